@@ -1,0 +1,123 @@
+"""Cartesian hand motions executed on the simulated arm.
+
+A hand path is a list of :class:`HandPose` (TCP position, yaw; the gripper always points
+down). It is interpolated every ``step`` metres (and every 3 degrees of yaw), solved by
+:func:`knotplan.sim.rv6sl.ik` warm-started from the previous solution (so the arm stays on
+one branch), checked for joint jumps, time-parameterised within ``speed_scale`` x the rated
+joint speeds, and streamed to the joint position controllers one physics step at a time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from knotplan.sim import rv6sl
+from knotplan.sim.world import Sim, down_pose
+
+__all__ = [
+    "HandPose",
+    "MotionError",
+    "current_hand",
+    "move_hand",
+    "plan_hand_path",
+    "run_joint_path",
+    "unwrap_yaws",
+]
+
+
+class MotionError(RuntimeError):
+    """A hand path has no continuous IK solution (jump between neighbouring samples)."""
+
+
+@dataclass(frozen=True)
+class HandPose:
+    """TCP position (m, world) and yaw (rad) of the finger-closing direction's normal."""
+
+    x: float
+    y: float
+    z: float
+    yaw: float
+
+    @property
+    def xyz(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.z])
+
+
+def _densify(poses: Sequence[HandPose], step: float) -> list[HandPose]:
+    out = [poses[0]]
+    for a, b in zip(poses, poses[1:], strict=False):
+        dist = float(np.linalg.norm(b.xyz - a.xyz))
+        n = max(1, math.ceil(dist / step), math.ceil(abs(b.yaw - a.yaw) / math.radians(3)))
+        for k in range(1, n + 1):
+            u = k / n
+            xyz = a.xyz + u * (b.xyz - a.xyz)
+            out.append(HandPose(*xyz.tolist(), a.yaw + u * (b.yaw - a.yaw)))
+    return out
+
+
+def plan_hand_path(
+    q_start: np.ndarray, poses: Sequence[HandPose], *, step: float = 0.005
+) -> np.ndarray:
+    """Joint path (M, 6) through the densified hand poses, starting at ``q_start``.
+
+    Raises:
+        rv6sl.IKError: a pose is unreachable within the joint limits.
+        MotionError: consecutive solutions differ by more than 0.5 rad in some joint.
+    """
+    q = np.asarray(q_start, dtype=float)
+    path = [q]
+    for hp in _densify(list(poses), step):
+        q_new = rv6sl.ik(down_pose(hp.xyz, hp.yaw), q, restarts=0 if len(path) > 1 else 8)
+        if np.max(np.abs(q_new - q)) > 0.5 and len(path) > 1:
+            raise MotionError(f"joint jump {np.max(np.abs(q_new - q)):.2f} rad at {hp}")
+        path.append(q_new)
+        q = q_new
+    return np.array(path)
+
+
+def run_joint_path(
+    sim: Sim, path: np.ndarray, *, speed_scale: float = 0.15, settle_tol: float = 2e-3
+) -> float:
+    """Stream a joint path to the arm within the scaled rated speeds; returns its duration."""
+    times = rv6sl.time_parameterize(path, speed_scale=speed_scale)
+    t0 = sim.time
+    dur = float(times[-1])
+    while sim.time - t0 < dur:
+        t = sim.time - t0 + sim.config.dt
+        q = np.array([np.interp(t, times, path[:, j]) for j in range(6)])
+        sim.command(q=q)
+        sim.step()
+    sim.command(q=path[-1])
+    for _ in range(240):
+        if np.max(np.abs(sim.joint_positions() - path[-1])) < settle_tol:
+            break
+        sim.step()
+    return dur
+
+
+def current_hand(sim: Sim) -> HandPose:
+    """The commanded TCP pose as a HandPose (yaw of the tool x axis)."""
+    t = rv6sl.tcp_pose(sim.q_cmd)
+    return HandPose(*t[:3, 3].tolist(), math.atan2(t[1, 0], t[0, 0]))
+
+
+def unwrap_yaws(start_yaw: float, poses: Sequence[HandPose]) -> list[HandPose]:
+    """Shift each yaw by multiples of pi (the gripper is symmetric) to follow the previous."""
+    out = []
+    prev = start_yaw
+    for hp in poses:
+        yaw = hp.yaw + math.pi * round((prev - hp.yaw) / math.pi)
+        out.append(HandPose(hp.x, hp.y, hp.z, yaw))
+        prev = yaw
+    return out
+
+
+def move_hand(sim: Sim, poses: Sequence[HandPose], *, speed_scale: float = 0.15) -> float:
+    """Move the TCP from its commanded pose through ``poses`` (straight lines between them)."""
+    start = current_hand(sim)
+    path = plan_hand_path(sim.q_cmd, [start, *unwrap_yaws(start.yaw, poses)])
+    return run_joint_path(sim, path, speed_scale=speed_scale)
