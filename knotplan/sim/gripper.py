@@ -92,16 +92,24 @@ def close_on_link(sim: Sim, link_index: int, max_time: float = 1.5) -> Grasp:
 
 def _weld(sim: Sim, body: int) -> int:
     c = sim.client
-    tcp = p.getLinkState(sim.arm.body, sim.arm.tcp_link, computeForwardKinematics=True,
-                         physicsClientId=c)
+    tcp = p.getLinkState(
+        sim.arm.body, sim.arm.tcp_link, computeForwardKinematics=True, physicsClientId=c
+    )
     tcp_pos, tcp_orn = tcp[4], tcp[5]
     pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=c)
     inv_p, inv_o = p.invertTransform(tcp_pos, tcp_orn)
     rel_p, rel_o = p.multiplyTransforms(inv_p, inv_o, pos, orn)
     cid = p.createConstraint(
-        sim.arm.body, sim.arm.tcp_link, body, -1, p.JOINT_FIXED, [0, 0, 0],
-        parentFramePosition=rel_p, childFramePosition=[0, 0, 0],
-        parentFrameOrientation=rel_o, childFrameOrientation=[0, 0, 0, 1],
+        sim.arm.body,
+        sim.arm.tcp_link,
+        body,
+        -1,
+        p.JOINT_FIXED,
+        [0, 0, 0],
+        parentFramePosition=rel_p,
+        childFramePosition=[0, 0, 0],
+        parentFrameOrientation=rel_o,
+        childFrameOrientation=[0, 0, 0, 1],
         physicsClientId=c,
     )
     p.changeConstraint(cid, maxForce=50.0, physicsClientId=c)

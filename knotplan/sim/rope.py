@@ -193,8 +193,5 @@ def rope_points(rope: Rope) -> np.ndarray:
 def rope_link_velocity(rope: Rope) -> np.ndarray:
     """Linear speeds of the links (n,), used to wait until the rope settles."""
     return np.array(
-        [
-            np.linalg.norm(p.getBaseVelocity(b, physicsClientId=rope.client)[0])
-            for b in rope.bodies
-        ]
+        [np.linalg.norm(p.getBaseVelocity(b, physicsClientId=rope.client)[0]) for b in rope.bodies]
     )

@@ -145,7 +145,9 @@ def _rot_error(r_target: np.ndarray, r_now: np.ndarray) -> np.ndarray:
     r_err = r_target @ r_now.T
     cos_a = np.clip((np.trace(r_err) - 1.0) / 2.0, -1.0, 1.0)
     angle = math.acos(cos_a)
-    vec = np.array([r_err[2, 1] - r_err[1, 2], r_err[0, 2] - r_err[2, 0], r_err[1, 0] - r_err[0, 1]])
+    vec = np.array(
+        [r_err[2, 1] - r_err[1, 2], r_err[0, 2] - r_err[2, 0], r_err[1, 0] - r_err[0, 1]]
+    )
     if angle < 1e-9:
         return 0.5 * vec
     s = math.sin(angle)
@@ -165,9 +167,7 @@ def pose_error(target: np.ndarray, actual: np.ndarray) -> tuple[float, float]:
     return dp, dr
 
 
-def _dls(
-    target: np.ndarray, q0: np.ndarray, base: np.ndarray | None, iters: int
-) -> np.ndarray:
+def _dls(target: np.ndarray, q0: np.ndarray, base: np.ndarray | None, iters: int) -> np.ndarray:
     q = np.clip(q0.copy(), JOINT_LOWER, JOINT_UPPER)
     lam = 0.01
     for _ in range(iters):
@@ -215,8 +215,11 @@ def ik(
     for s in seeds:
         q = _dls(target, s, base, iters)
         dp, dr = pose_error(target, tcp_pose(q, base))
-        if dp <= pos_tol and dr <= rot_tol and np.all(q >= JOINT_LOWER - 1e-9) and np.all(
-            q <= JOINT_UPPER + 1e-9
+        if (
+            dp <= pos_tol
+            and dr <= rot_tol
+            and np.all(q >= JOINT_LOWER - 1e-9)
+            and np.all(q <= JOINT_UPPER + 1e-9)
         ):
             return q
         score = dp + 0.1 * dr
@@ -289,7 +292,7 @@ def _inertial(mass: float, size: float) -> str:
 def _capsule(length: float, radius: float, t: np.ndarray, rgba: str) -> str:
     geo = f'<geometry><capsule radius="{radius}" length="{length:.4f}"/></geometry>'
     return (
-        f"<visual>{_origin(t)}{geo}<material name=\"m\"><color rgba=\"{rgba}\"/></material>"
+        f'<visual>{_origin(t)}{geo}<material name="m"><color rgba="{rgba}"/></material>'
         f"</visual><collision>{_origin(t)}{geo}</collision>"
     )
 
@@ -297,7 +300,7 @@ def _capsule(length: float, radius: float, t: np.ndarray, rgba: str) -> str:
 def _box(size: tuple[float, float, float], t: np.ndarray, rgba: str) -> str:
     geo = f'<geometry><box size="{size[0]} {size[1]} {size[2]}"/></geometry>'
     return (
-        f"<visual>{_origin(t)}{geo}<material name=\"m\"><color rgba=\"{rgba}\"/></material>"
+        f'<visual>{_origin(t)}{geo}<material name="m"><color rgba="{rgba}"/></material>'
         f"</visual><collision>{_origin(t)}{geo}</collision>"
     )
 
@@ -341,9 +344,14 @@ def urdf_text(*, finger_friction: float = 1.5) -> str:
     efforts = (300, 300, 150, 40, 40, 20)
     out = ['<?xml version="1.0"?>', '<robot name="rv6sl">']
     out.append(
-        '<link name="base_link">' + _inertial(15.0, 0.2)
-        + _capsule(0.06, 0.1, np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.06], [0, 0, 0, 1.0]]),
-                   "0.25 0.25 0.28 1")
+        '<link name="base_link">'
+        + _inertial(15.0, 0.2)
+        + _capsule(
+            0.06,
+            0.1,
+            np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.06], [0, 0, 0, 1.0]]),
+            "0.25 0.25 0.28 1",
+        )
         + "</link>"
     )
     parent_fixed = np.eye(4)
@@ -371,7 +379,7 @@ def urdf_text(*, finger_friction: float = 1.5) -> str:
     palm_t[2, 3] = PALM_LEN / 2
     out.append(
         f'<link name="palm">{_inertial(0.4, 0.06)}'
-        f'{_box((0.03, 0.09, PALM_LEN), palm_t, "0.2 0.2 0.2 1")}</link>'
+        f"{_box((0.03, 0.09, PALM_LEN), palm_t, '0.2 0.2 0.2 1')}</link>"
     )
     out.append(
         '<joint name="palm_joint" type="fixed"><parent link="flange"/><child link="palm"/>'
@@ -387,7 +395,7 @@ def urdf_text(*, finger_friction: float = 1.5) -> str:
         ft[2, 3] = FINGER_LEN / 2
         out.append(
             f'<link name="{name}">{contact}{_inertial(0.05, 0.03)}'
-            f'{_box((0.02, 0.012, FINGER_LEN), ft, "0.8 0.4 0.1 1")}</link>'
+            f"{_box((0.02, 0.012, FINGER_LEN), ft, '0.8 0.4 0.1 1')}</link>"
         )
         # the finger's inner face sits at y = sign * q; q=0 is closed
         out.append(

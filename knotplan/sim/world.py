@@ -71,9 +71,7 @@ def _load_arm(client: int) -> Arm:
     try:
         with os.fdopen(fd, "w") as f:
             f.write(rv6sl.urdf_text())
-        body = p.loadURDF(
-            path, basePosition=[0, 0, 0], useFixedBase=True, physicsClientId=client
-        )
+        body = p.loadURDF(path, basePosition=[0, 0, 0], useFixedBase=True, physicsClientId=client)
     finally:
         os.remove(path)
     names: dict[str, int] = {}
@@ -156,12 +154,19 @@ class Sim:
 
     def joint_positions(self) -> np.ndarray:
         return np.array(
-            [s[0] for s in p.getJointStates(self.arm.body, self.arm.joints, physicsClientId=self.client)]
+            [
+                s[0]
+                for s in p.getJointStates(
+                    self.arm.body, self.arm.joints, physicsClientId=self.client
+                )
+            ]
         )
 
     def tcp_pose(self) -> np.ndarray:
         st = p.getLinkState(
-            self.arm.body, self.arm.tcp_link, computeForwardKinematics=True,
+            self.arm.body,
+            self.arm.tcp_link,
+            computeForwardKinematics=True,
             physicsClientId=self.client,
         )
         t = np.eye(4)
@@ -169,12 +174,17 @@ class Sim:
         t[:3, 3] = st[4]
         return t
 
-    def settle(self, max_time: float = 3.0, speed_tol: float = 0.005, min_time: float = 0.3) -> float:
+    def settle(
+        self, max_time: float = 3.0, speed_tol: float = 0.005, min_time: float = 0.3
+    ) -> float:
         """Step until every rope link is slower than ``speed_tol`` m/s; returns time waited."""
         t0 = self.time
         while self.time - t0 < max_time:
             self.step(12)
-            if self.time - t0 >= min_time and float(np.max(rope_link_velocity(self.rope))) < speed_tol:
+            if (
+                self.time - t0 >= min_time
+                and float(np.max(rope_link_velocity(self.rope))) < speed_tol
+            ):
                 break
         return self.time - t0
 
@@ -197,8 +207,10 @@ def create_world(
     if rng is not None:
         table_mu *= float(rng.uniform(0.9, 1.1))
         rope_params = RopeParams(
-            **{**rope_params.__dict__, "lateral_friction": rope_params.lateral_friction
-               * float(rng.uniform(0.9, 1.1))}
+            **{
+                **rope_params.__dict__,
+                "lateral_friction": rope_params.lateral_friction * float(rng.uniform(0.9, 1.1)),
+            }
         )
         ang = np.radians(float(rng.uniform(-1.0, 1.0)))
         c = pts[:, :2].mean(axis=0)
