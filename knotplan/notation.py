@@ -4,7 +4,7 @@ Parsers raise :class:`~knotplan.errors.NotationError` (or :class:`DiagramError` 
 parses but is no diagram) with a one-line message naming what is wrong.
 
 >>> d = from_pdata("1 2 3 4 5 6; 1 2 3 1 2 3; - - - - - -; U L U L U L; 1 2 1 2 1 2",
-...                "F1(2b,5f) F2(2f,6b,4f) F3(3b,6f) F4(1,4b,7,3f,5b)")
+...                "F1(2b,5f) F2(2f,6f,4f) F3(3f,6b) F4(1,4b,7,3b,5b)")
 >>> d.gauss_word()
 '1 2 3 1 2 3'
 """

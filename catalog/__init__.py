@@ -1,0 +1,1 @@
+"""Shipped data, installed as ``knotplan.catalog``: named target states and cost tables."""
