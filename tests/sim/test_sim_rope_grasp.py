@@ -1,0 +1,94 @@
+"""Rope on the table, self-collision, grasp/lift/release with the simulated gripper."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from knotplan.sim.geometry import find_crossings
+from knotplan.sim.gripper import close_on_link, release
+from knotplan.sim.motion import HandPose, move_hand
+from knotplan.sim.rope import RopeError, RopeParams, create_rope, resample_chain, rope_points
+from knotplan.sim.world import connect, create_world
+
+
+def straight(n: int = 60, pitch: float = 0.016, x: float = 0.55) -> np.ndarray:
+    length = pitch * (n - 1)
+    return np.stack(
+        [np.full(n, x), np.linspace(-length / 2, length / 2, n), np.full(n, 0.006)], axis=1
+    )
+
+
+@pytest.fixture()
+def client():
+    cid = connect()
+    yield cid
+    p.disconnect(cid)
+
+
+def test_resample_chain_equal_spacing() -> None:
+    pts = resample_chain(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.0]]), 21)
+    d = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    assert np.allclose(d, 0.1)
+
+
+def test_rope_rejects_wrong_length(client: int) -> None:
+    with pytest.raises(RopeError):
+        create_rope(client, straight()[:20])
+
+
+def test_rope_lies_on_table_and_keeps_order(client: int) -> None:
+    sim = create_world(client, straight())
+    sim.settle(1.0)
+    pts = rope_points(sim.rope)
+    params = RopeParams()
+    assert pts.shape == (60, 3)
+    assert params.n_links >= 40 and 0.6 <= params.length <= 1.0
+    assert np.all(np.abs(pts[:, 2] - params.radius) < 1e-3)
+    assert np.all(np.diff(pts[:, 1]) > 0)  # ordered from the initial endpoint
+
+
+def test_rope_does_not_pass_through_itself(client: int) -> None:
+    # the last leg is laid across the first one, 13 mm up: it must come to rest on top of it
+    corners = np.array(
+        [[0.55, -0.2, 0], [0.55, 0.2, 0], [0.67, 0.2, 0], [0.67, 0.0, 0], [0.43, 0.0, 0.0]]
+    )
+    chain = resample_chain(corners, 400)
+    chain[:, 2] = 0.006
+    over = (np.abs(chain[:, 0] - 0.55) < 0.03) & (np.arange(len(chain)) > 300)
+    chain[over, 2] = 0.019
+    sim = create_world(client, chain)
+    sim.settle(2.0)
+    pts = rope_points(sim.rope)
+    crossings = find_crossings(pts)
+    assert len(crossings) == 1
+    c = crossings[0]
+    assert not c.first_over  # the later strand lies on top
+    assert c.gap > 0.009
+    assert pts[:, 2].min() > 0.0055
+
+
+def test_grasp_lift_holds_and_release_drops(client: int) -> None:
+    sim = create_world(client, straight())
+    sim.settle(0.5)
+    k = 30
+    g = rope_points(sim.rope)[k]
+    yaw = math.pi / 2  # tool x along the rope (+y): fingers close across it
+    move_hand(sim, [HandPose(g[0], g[1], 0.08, yaw), HandPose(g[0], g[1], 0.008, yaw)])
+    grasp = close_on_link(sim, k)
+    assert min(grasp.contacts) > 0
+    move_hand(sim, [HandPose(g[0], g[1], 0.07, yaw)])
+    lifted = rope_points(sim.rope)
+    assert lifted[grasp.link_index, 2] > 0.05
+    move_hand(sim, [HandPose(g[0] - 0.08, g[1], 0.07, yaw)])
+    carried = rope_points(sim.rope)[grasp.link_index]
+    assert carried[2] > 0.05 and carried[0] < g[0] - 0.06
+    release(sim, grasp)
+    move_hand(sim, [HandPose(g[0] - 0.08, g[1], 0.12, yaw)])
+    sim.settle(2.0)
+    dropped = rope_points(sim.rope)
+    assert dropped[grasp.link_index, 2] < 0.01
+    assert dropped[:, 2].min() > 0.005  # nothing sank into the table
