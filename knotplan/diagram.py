@@ -203,9 +203,7 @@ class Diagram:
     @cached_property
     def signs(self) -> tuple[int, ...]:
         """Crossing signs (right-hand rule): ``eps`` if the first passage is over, else ``-eps``."""
-        return tuple(
-            e if self.over[self.passages_of[c][0]] else -e for c, e in enumerate(self.eps)
-        )
+        return tuple(e if self.over[self.passages_of[c][0]] else -e for c, e in enumerate(self.eps))
 
     @property
     def writhe(self) -> int:

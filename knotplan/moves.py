@@ -374,7 +374,7 @@ _APPLY = {
 
 
 def apply_move(state: Diagram, move: Move) -> Step:
-    """Apply ``move`` to ``state``; raise :class:`MoveError` with the reason if it does not apply."""
+    """Apply ``move`` to ``state``; raise :class:`MoveError` saying why if it does not apply."""
     try:
         fn = _APPLY[move.kind]
     except KeyError:
@@ -464,3 +464,54 @@ def inverse_kind(kind: str) -> str:
     pairs = {"R_I+": "R_I-", "C_I+": "C_I-", "C_T+": "C_T-", "R_II+": "R_II-", "R_III": "R_III"}
     pairs.update({v: k for k, v in pairs.items()})
     return pairs[kind]
+
+
+def undoing_moves(before: Diagram, step: Step) -> list[Move]:
+    """The moves that take ``step.state`` back to ``before`` (a move followed by one of these is
+    the identity). Increasing moves have one inverse by formula; decreasing ones are matched."""
+    m, after = step.move, step.state
+    if m.kind == "R_I+":
+        return [Move("R_I-", (m.segs[0] + 1,))]
+    if m.kind in ("C_I+", "C_T+"):
+        return [Move(inverse_kind(m.kind))]
+    if m.kind == "R_II+":
+        inserts = [(m.segs[0], 2), (m.segs[1], 2)]
+        mids = sorted(dart_segment(_shift_dart(dart(s, True), inserts)) + 1 for s in m.segs)
+        return [Move("R_II-", tuple(mids))]
+    if m.kind == "R_III":
+        return [m]
+    return forward_moves(after, before, inverse_kind(m.kind), m)
+
+
+def forward_moves(pred: Diagram, target: Diagram, kind: str, undo: Move) -> list[Move]:
+    """The moves of ``kind`` that take ``pred`` to ``target``, given ``undo`` (target -> pred).
+
+    Parameters are read off the crossing that ``undo`` removed; only ``t`` is tried both ways.
+    """
+    t_opts: tuple[str | None, ...] = (None, "ccw", "cw")
+    if kind == "R_I+":
+        k = undo.segs[0] - 1
+        c = target.word[k - 1]
+        side = "l" if target.eps[c] < 0 else "r"
+        s = "+" if target.signs[c] > 0 else "-"
+        cands = [Move("R_I+", (k,), (side,), s, t) for t in t_opts]
+    elif kind in ("C_I+", "C_T+"):
+        last = 0 if kind == "C_I+" else len(target.word) - 1
+        c = target.word[last]
+        a, b = target.passages_of[c]
+        k = b if kind == "C_I+" else a + 1
+        side = "r" if target.eps[c] > 0 else "l"
+        v = "U" if target.over[last] else "L"
+        cands = [Move(kind, (k,), (side,), v, t) for t in t_opts]
+    elif kind == "R_III":
+        cands = [undo]
+    else:
+        cands = list(candidate_moves(pred, [kind]))
+    found = []
+    for m in cands:
+        try:
+            if apply_move(pred, m).state == target:
+                found.append(m)
+        except MoveError:
+            continue
+    return found

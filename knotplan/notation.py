@@ -18,7 +18,9 @@ from knotplan.errors import DiagramError, NotationError
 from knotplan.moves import Move
 
 # -- moves -----------------------------------------------------------------------------------------
-_MOVE_RE = re.compile(r"^\s*(R_I\+|R_I-|C_I\+|C_T\+|C_I-|C_T-|R_II\+|R_II-|R_III)\s*(\((.*)\))?\s*$")
+_MOVE_RE = re.compile(
+    r"^\s*(R_I\+|R_I-|C_I\+|C_T\+|C_I-|C_T-|R_II\+|R_II-|R_III)\s*(\((.*)\))?\s*$"
+)
 _ARITY = {
     "R_I+": "k d s [t]",
     "C_I+": "k d v [t]",
@@ -126,19 +128,25 @@ def _pdata_parse(text: str) -> tuple[list[int], list[bool], dict[int, int]]:
         return [], [], {}
     rows = [r.split() for r in re.split(r"[;\n/]", body.replace(",", " ")) if r.strip()]
     if len(rows) != 5:
-        raise NotationError(f"P-data needs 5 rows (index, crossing, sign, U/L, value), got {len(rows)}")
+        raise NotationError(
+            f"P-data needs 5 rows (index, crossing, sign, U/L, value), got {len(rows)}"
+        )
     if len({len(r) for r in rows}) != 1:
         raise NotationError(f"P-data rows differ in length: {[len(r) for r in rows]}")
     m = len(rows[0])
     if m % 2:
-        raise NotationError(f"P-data has {m} columns; every crossing is passed twice, so it must be even")
+        raise NotationError(
+            f"P-data has {m} columns; every crossing is passed twice, so it must be even"
+        )
     for i, x in enumerate(rows[0]):
         if x != str(i + 1):
             raise NotationError(f"P-data row 1 must count passages 1..{m}; column {i + 1} is {x!r}")
     labels = []
     for i, x in enumerate(rows[1]):
         if not x.isdigit() or int(x) < 1:
-            raise NotationError(f"P-data row 2, column {i + 1}: crossing number {x!r} is not positive")
+            raise NotationError(
+                f"P-data row 2, column {i + 1}: crossing number {x!r} is not positive"
+            )
         labels.append(int(x))
     for i, x in enumerate(rows[2]):
         if x not in ("+", "-"):
@@ -192,12 +200,16 @@ def parse_face_list(text: str) -> list[tuple[tuple[int, int], ...]]:
             raise NotationError(f"Face List: cannot read {body[pos : m.start()].strip()!r}")
         pos = m.end()
         if int(m.group(1)) != len(faces) + 1:
-            raise NotationError(f"Face List: face F{m.group(1)} is out of order (expected F{len(faces) + 1})")
+            raise NotationError(
+                f"Face List: face F{m.group(1)} is out of order (expected F{len(faces) + 1})"
+            )
         entries = []
         for raw in m.group(2).split(","):
             e = _ENTRY_RE.match(raw.strip())
             if not e:
-                raise NotationError(f"Face List: entry {raw.strip()!r} in F{m.group(1)} is not like 3, 2f or 4b")
+                raise NotationError(
+                    f"Face List: entry {raw.strip()!r} in F{m.group(1)} is not like 3, 2f or 4b"
+                )
             kind = {"": 0, "b": 1, "f": 2}[e.group(2)]
             entries.append((int(e.group(1)), kind))
         faces.append(tuple(entries))
@@ -231,14 +243,17 @@ def from_pdata(pdata: str, faces: str | None = None, surface: str = "plane") -> 
     actual = {f.entries: f for f in sphere.faces}
     if len(given) != len(actual):
         raise DiagramError(
-            f"Face List has {len(given)} faces but this P-data has {len(actual)} (n+1 = {sphere.n + 1})"
+            f"Face List has {len(given)} faces but this P-data has {len(actual)} "
+            f"(n+1 = {sphere.n + 1})"
         )
     for i, entries in enumerate(given):
         if _normal(entries) not in actual:
             text = ",".join(
                 str(s) if k == 0 else f"{s}{'b' if k == 1 else 'f'}" for s, k in entries
             )
-            raise DiagramError(f"Face List does not match the P-data: F{i + 1}({text}) is not a face")
+            raise DiagramError(
+                f"Face List does not match the P-data: F{i + 1}({text}) is not a face"
+            )
     if len({_normal(e) for e in given}) != len(given):
         raise DiagramError("Face List names the same face twice")
     if surface == "sphere":
@@ -275,7 +290,9 @@ def parse_code(code: str) -> tuple[Diagram, str]:
         raise NotationError(f"not a state code: {code!r} (expected e.g. po:1U2L3U1L2U3L:---:1)")
     surf, ends, passages, signs, outer = m.groups()
     if (surf == "p") != (outer is not None):
-        raise NotationError(f"state code {code!r}: a plane code ends with its outer face, a sphere code does not")
+        raise NotationError(
+            f"state code {code!r}: a plane code ends with its outer face, a sphere code does not"
+        )
     toks = re.findall(r"(\d+)([UL])", passages)
     labels = [int(n) for n, _ in toks]
     over = [u == "U" for _, u in toks]
@@ -303,6 +320,6 @@ def parse_code(code: str) -> tuple[Diagram, str]:
     if not 1 <= seg <= sphere.nsegments:
         raise NotationError(f"state code {code!r}: outer face segment {seg} does not exist")
     d = Diagram.from_passages(sphere.word, sphere.over, sphere.eps, dart(seg, e.group(2) != "b"))
-    if format_code(d) .split(":")[-1] != outer:
+    if format_code(d).split(":")[-1] != outer:
         raise NotationError(f"state code {code!r}: {outer} is not the first entry of a face")
     return d, "unoriented" if ends == "u" else "oriented"

@@ -61,7 +61,8 @@ def get_target(name: str) -> Target:
     path = _dir() / f"{name}.txt"
     if not path.is_file():
         raise NotationError(
-            f"unknown state name {name!r} (known: {', '.join(target_names())}; or give a state code)"
+            f"unknown state name {name!r} "
+            f"(known: {', '.join(target_names())}; or give a state code)"
         )
     return parse_target(path.read_text(encoding="utf-8"), name)
 
