@@ -1,0 +1,320 @@
+"""Closed-loop execution of a move plan on the simulated RV-6SL, logged to MCAP.
+
+The loop is generic: after every primitive the rope's link centres are handed to the
+injected ``recognize_fn(points) -> code`` and compared with the expected state code; on a
+mismatch the move is retried when the rope is still in the state before it (e.g. a failed
+grasp), otherwise ``replan_fn(code)`` (if given) supplies new moves from the recognised state.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+
+from knotplan.mcaplog import LOG_ERROR, LOG_WARNING, McapLogger
+from knotplan.sim.camera import render_jpeg
+from knotplan.sim.gripper import GraspError
+from knotplan.sim.motion import HandPose, MotionError, move_hand
+from knotplan.sim.primitives import PrimitiveError, plan_move
+from knotplan.sim.primitives import execute_plan as run_hand_plan
+from knotplan.sim.rope import RopeParams, rope_points
+from knotplan.sim.rv6sl import IKError
+from knotplan.sim.world import Sim, connect, create_world
+
+__all__ = [
+    "ExecutionError",
+    "ExecutionResult",
+    "StepResult",
+    "execute_plan",
+    "straight_rope",
+    "place_chain",
+]
+
+RecognizeFn = Callable[[np.ndarray], str]
+ReplanFn = Callable[[str], "Sequence[str] | tuple[Sequence[str], Sequence[str]]"]
+
+WORK_CENTRE = (0.55, 0.0)
+PARK = HandPose(0.30, 0.0, 0.35, 0.0)
+LOG_PERIOD = 0.1  # s of simulated time between /tf and /rope messages
+
+
+class ExecutionError(ValueError):
+    """The execution request itself is invalid (bad start state, mismatched lists)."""
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """One executed move: what was expected, what was recognised, and when (sim seconds)."""
+
+    index: int
+    attempt: int
+    move: str
+    expected: str
+    recognized: str
+    ok: bool
+    time: float
+    wall_time: float
+    error: str = ""
+
+
+@dataclass(frozen=True)
+class ExecutionResult:
+    """Outcome of :func:`execute_plan`."""
+
+    success: bool
+    steps: tuple[StepResult, ...]
+    log_path: str | None
+    final_code: str
+    sim_time: float
+    wall_time: float
+
+
+def straight_rope(params: RopeParams | None = None) -> np.ndarray:
+    """Link centres of a straight rope along +y through the work centre (I at -y)."""
+    params = params or RopeParams()
+    n = params.n_links
+    half = params.pitch * (n - 1) / 2
+    return np.stack(
+        [np.full(n, WORK_CENTRE[0]), np.linspace(-half, half, n), np.full(n, params.radius)],
+        axis=1,
+    )
+
+
+def place_chain(points: np.ndarray, params: RopeParams | None = None) -> np.ndarray:
+    """Scale a chain (any units/placement) to the rope length and centre it in the work area.
+
+    x/y are scaled about the centroid so the projected length equals the rope's; heights
+    are scaled by the same factor and then at least one rope radius.
+    """
+    params = params or RopeParams()
+    pts = np.asarray(points, dtype=float).copy()
+    length = float(np.sum(np.linalg.norm(np.diff(pts[:, :2], axis=0), axis=1)))
+    if length <= 0:
+        raise ExecutionError("start chain has zero length")
+    scale = params.pitch * (params.n_links - 1) / length
+    c = pts[:, :2].mean(axis=0)
+    pts[:, :2] = (pts[:, :2] - c) * scale + np.array(WORK_CENTRE)
+    pts[:, 2] = np.maximum(pts[:, 2] * scale, params.radius)
+    return pts
+
+
+def _versions() -> dict[str, str]:
+    out = {}
+    for pkg in ("knotplan", "pybullet", "numpy", "mcap", "zstandard", "pillow"):
+        try:
+            out[pkg] = importlib_metadata.version(pkg)
+        except importlib_metadata.PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
+
+
+def _link_frames(sim: Sim) -> list[tuple[str, str, tuple, tuple]]:
+    frames = []
+    for j, name in enumerate(sim.arm.link_names):
+        st = p.getLinkState(
+            sim.arm.body, j, computeForwardKinematics=True, physicsClientId=sim.client
+        )
+        frames.append(("world", name, tuple(st[4]), tuple(st[5])))
+    return frames
+
+
+class _Recorder:
+    """on_step callback writing /tf and /rope every LOG_PERIOD of simulated time."""
+
+    def __init__(self, logger: McapLogger):
+        self.logger = logger
+        self.next_t = 0.0
+
+    def __call__(self, sim: Sim) -> None:
+        if sim.time + 1e-9 < self.next_t:
+            return
+        self.next_t = sim.time + LOG_PERIOD
+        self.logger.transforms(sim.time, _link_frames(sim))
+        self.logger.rope(sim.time, rope_points(sim.rope), sim.rope.params.radius)
+
+
+def _start_points(start: np.ndarray | Sequence | str, embed_fn: Callable | None) -> np.ndarray:
+    if isinstance(start, str):
+        if start in ("", "straight"):
+            return straight_rope()
+        if embed_fn is None:
+            raise ExecutionError(f"start state {start!r} needs embed_fn to lay it out")
+        return place_chain(np.asarray(embed_fn(start), dtype=float))
+    pts = np.asarray(start, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ExecutionError(f"start points must be (N,3), got {pts.shape}")
+    return pts
+
+
+def execute_plan(
+    start_points_or_state: np.ndarray | Sequence | str,
+    moves: Sequence[str],
+    expected_codes: Sequence[str],
+    *,
+    seed: int,
+    log_path: str | Path | None,
+    gui: bool = False,
+    recognize_fn: RecognizeFn,
+    replan_fn: ReplanFn | None = None,
+    max_retries: int = 2,
+    embed_fn: Callable[[str], np.ndarray] | None = None,
+    start_code: str | None = None,
+    costs: dict | None = None,
+    images: bool = True,
+) -> ExecutionResult:
+    """Execute ``moves`` on a simulated rope, checking ``expected_codes`` after each.
+
+    Args:
+        start_points_or_state: (N,3) link-centre chain in metres (table frame), or a state
+            code laid out by ``embed_fn`` (``"straight"`` needs none).
+        moves, expected_codes: the plan and the state code expected after each move.
+        seed: seeds the friction and start-pose variation (``numpy.random.default_rng``).
+        log_path: MCAP file to write, or None for no log.
+        recognize_fn: rope points (N,3) -> state code; exceptions count as recognised "".
+        replan_fn: recognised code -> new moves (or ``(moves, expected_codes)``) from it.
+        max_retries: failed attempts allowed in total before giving up.
+        start_code: code of the start state (default: ``recognize_fn`` of the start chain).
+
+    Success means every move ran and the last recognised code equals the last expected one.
+    """
+    if len(moves) != len(expected_codes):
+        raise ExecutionError("moves and expected_codes differ in length")
+    pts0 = _start_points(start_points_or_state, embed_fn)
+    rng = np.random.default_rng(seed)
+    wall0 = time.perf_counter()
+    client = connect(gui)
+    logger = McapLogger(log_path) if log_path is not None else None
+    try:
+        sim = create_world(client, pts0, rng=rng)
+        if logger is not None:
+            logger.metadata(
+                "knotplan",
+                {
+                    "plan": list(moves),
+                    "expected": list(expected_codes),
+                    "seed": str(seed),
+                    "costs": costs or {},
+                    "versions": _versions(),
+                    "start": str(start_points_or_state)
+                    if isinstance(start_points_or_state, str)
+                    else "points",
+                },
+            )
+            sim.on_step.append(_Recorder(logger))
+        sim.settle(1.0)
+        code = _recognize(recognize_fn, rope_points(sim.rope))
+        before = start_code if start_code is not None else code
+        if logger is not None:
+            logger.rope_points(sim.time, -1, rope_points(sim.rope))
+            logger.log(sim.time, f"start: {code!r}")
+            if images:
+                logger.image(sim.time, render_jpeg(client))
+        plan, expected = list(moves), list(expected_codes)
+        steps: list[StepResult] = []
+        i, failures, attempt = 0, 0, 0
+        final = code
+        while i < len(plan):
+            move, exp = plan[i], expected[i]
+            error = ""
+            try:
+                run_hand_plan(sim, plan_move(rope_points(sim.rope), move))
+                move_hand(sim, [PARK])
+            except (PrimitiveError, GraspError, IKError, MotionError) as exc:
+                error = f"{type(exc).__name__}: {exc}"
+                _safe_park(sim)
+            pts = rope_points(sim.rope)
+            final = _recognize(recognize_fn, pts)
+            ok = not error and final == exp
+            steps.append(
+                StepResult(
+                    len(steps),
+                    attempt,
+                    move,
+                    exp,
+                    final,
+                    ok,
+                    sim.time,
+                    time.perf_counter() - wall0,
+                    error,
+                )
+            )
+            if logger is not None:
+                logger.step(
+                    sim.time,
+                    step=len(steps) - 1,
+                    move=move,
+                    expected=exp,
+                    recognized=final,
+                    ok=ok,
+                    points=pts,
+                    attempt=attempt,
+                    wall_time=time.perf_counter() - wall0,
+                    error=error,
+                )
+                logger.rope_points(sim.time, len(steps) - 1, pts)
+                logger.log(
+                    sim.time,
+                    f"{move}: expected {exp!r} got {final!r}" + (f" ({error})" if error else ""),
+                    level=LOG_WARNING if not ok else 2,
+                )
+                if images:
+                    logger.image(sim.time, render_jpeg(client))
+            if ok:
+                before, i, attempt = final, i + 1, 0
+                continue
+            failures += 1
+            if failures > max_retries:
+                break
+            if final == before:
+                attempt += 1  # nothing changed: try the same move again
+                continue
+            if replan_fn is None:
+                break
+            new = replan_fn(final)
+            if isinstance(new, tuple):
+                new_moves, new_expected = list(new[0]), list(new[1])
+            else:
+                new_moves = list(new)
+                new_expected = [""] * (len(new_moves) - 1) + [expected[-1]] if new_moves else []
+            plan, expected, i, attempt, before = new_moves, new_expected, 0, 0, final
+        success = i >= len(plan) and bool(expected) and final == expected[-1]
+        if logger is not None:
+            logger.log(sim.time, f"finished: success={success}", level=2 if success else LOG_ERROR)
+        return ExecutionResult(
+            success,
+            tuple(steps),
+            str(log_path) if log_path else None,
+            final,
+            sim.time,
+            time.perf_counter() - wall0,
+        )
+    finally:
+        if logger is not None:
+            logger.close()
+        p.disconnect(client)
+
+
+def _recognize(fn: RecognizeFn, pts: np.ndarray) -> str:
+    try:
+        return str(fn(pts))
+    except Exception:  # noqa: BLE001 - any recogniser failure is an unrecognised state
+        return ""
+
+
+def _safe_park(sim: Sim) -> None:
+    """Open the hand and move up and away after a failed primitive, ignoring motion errors."""
+    from knotplan.sim.gripper import open_fingers
+
+    open_fingers(sim)
+    try:
+        now = sim.tcp_pose()[:3, 3]
+        move_hand(sim, [HandPose(now[0], now[1], 0.12, 0.0), PARK])
+    except (IKError, MotionError):
+        pass
+    sim.settle(2.0)

@@ -1,0 +1,404 @@
+"""Deterministic motion primitives computed from the rope's current point chain.
+
+Every primitive is planned as a :class:`HandPlan` — grasp link, hand waypoints while the
+link is held (all in the table frame, TCP heights), release — from the point chain and the
+segment geometry of :mod:`knotplan.sim.geometry`, then executed by :func:`execute_plan`.
+
+Strategies (``d`` = side, looking forward along I->T, left = ``z x tangent``):
+
+* ``C_I+(k,d,U[,t])`` / ``C_T+(k,d,U[,t])`` — **carry the endpoint over**: grasp the second
+  link from that end, lift to ``lift`` (5 cm), travel to an approach point ``A`` 6 cm from
+  segment ``k`` on the start side, pass over segment ``k`` and lay the end at ``B`` on the far
+  side (half the free width of the face there, at most 5 cm). The crossing point on segment
+  ``k`` is chosen among its interior points as the one with the shortest collision-free hand
+  path from the end; when the end is in the outer face and ``t`` is given, the path goes
+  round the string's convex hull (inflated by 8 cm) counter-clockwise for ``ccw`` (string on
+  the left of the motion) or clockwise for ``cw``.
+* ``C_I+(k,d,L[,t])`` / ``C_T+(k,d,L[,t])`` — **lift the other strand**: the endpoint cannot
+  pass under with one hand, so the point of segment ``k`` nearest the endpoint is lifted and
+  laid across the endpoint's own segment, 40% of its free length (at most 4 cm) from the
+  end, so that the end is left on the other side of segment ``k`` (same state, spec note).
+* ``R_I+(k,d,s[,t])`` on an end segment — **self-cross with the end**: the end of segment
+  ``k`` is carried out 10 cm to side ``d`` of its own segment, 0.45 m along it, and laid
+  across it. The I end makes the earlier strand the upper one (``s = eps``), the T end the
+  later one (``s = -eps``); ``eps = -1`` for ``l``, ``+1`` for ``r``. Dragging the end
+  forward folds the dragged rope into a hairpin that becomes the loop. Inner segments and the
+  other sign are not supported (:class:`PrimitiveError`).
+* ``C_I-`` / ``C_T-`` — **retract the endpoint** through the crossing nearest to it: if the
+  end passes over there it is lifted and carried back across the strand (4 cm beyond);
+  if under, the upper strand is lifted and moved past the endpoint.
+
+The result is judged afterwards from the recognised state, never assumed.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from knotplan.sim.geometry import arclength, find_crossings, point_at, segment_bounds
+from knotplan.sim.gripper import close_on_link, open_fingers, release
+from knotplan.sim.motion import HandPose, move_hand
+from knotplan.sim.world import Sim
+
+__all__ = [
+    "HandPlan",
+    "MoveSpec",
+    "PrimitiveError",
+    "execute_plan",
+    "parse_move",
+    "plan_move",
+]
+
+GRASP_Z = 0.008  # TCP height when grasping a link lying on the table
+LIFT = 0.05
+APPROACH = 0.06
+CLEAR_Z = 0.10
+
+
+class PrimitiveError(ValueError):
+    """The move cannot be planned on this rope (unsupported case or bad geometry)."""
+
+
+@dataclass(frozen=True)
+class MoveSpec:
+    """A parsed move: kind (``R_I+``, ``C_I+``, ``C_T+``, ``C_I-``, ``C_T-``, ``R_I-``) and
+    parameters; ``vs`` is ``v`` (U/L) for Cross and ``s`` (+/-) for R_I."""
+
+    kind: str
+    k: int = 0
+    d: str = ""
+    vs: str = ""
+    t: str = ""
+    text: str = ""
+
+
+_MOVE = re.compile(r"^\s*(R_I[+-]|C_[IT][+-])\s*(?:\((.*)\))?\s*$")
+
+
+def parse_move(text: str) -> MoveSpec:
+    """Parse ``R_I+(1,l,-,ccw)``, ``C_T+(3,l,L)``, ``C_T-``, ``R_I-(2)``."""
+    m = _MOVE.match(text)
+    if not m:
+        raise PrimitiveError(f"not a move the simulator knows: {text!r}")
+    kind = m.group(1)
+    args = [a.strip() for a in (m.group(2) or "").split(",") if a.strip()]
+    if kind in ("C_I-", "C_T-"):
+        return MoveSpec(kind, text=text)
+    if kind == "R_I-":
+        return MoveSpec(kind, k=int(args[0]) if args else 0, text=text)
+    if len(args) < 3:
+        raise PrimitiveError(f"{text!r}: expected (k,d,{'s' if kind == 'R_I+' else 'v'}[,t])")
+    return MoveSpec(kind, int(args[0]), args[1], args[2], args[3] if len(args) > 3 else "", text)
+
+
+@dataclass(frozen=True)
+class HandPlan:
+    """Grasp rope link ``grasp_index`` with tool yaw ``yaw``; move through ``carry`` while
+    holding; release at the last carry pose. ``strategy`` names the method used."""
+
+    grasp_index: int
+    yaw: float
+    carry: tuple[HandPose, ...]
+    strategy: str
+
+
+# ---------------------------------------------------------------------------------------------
+# geometry helpers
+
+
+def _left(t: np.ndarray) -> np.ndarray:
+    return np.array([-t[1], t[0]])
+
+
+def _segments_cross(p1: np.ndarray, p2: np.ndarray, pts: np.ndarray) -> bool:
+    """Does the 2D segment p1-p2 cross the polyline ``pts`` (N,2)?"""
+    a, b = pts[:-1], pts[1:]
+    d = p2 - p1
+    e = b - a
+    den = d[0] * e[:, 1] - d[1] * e[:, 0]
+    r = a - p1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = (r[:, 0] * e[:, 1] - r[:, 1] * e[:, 0]) / den
+        v = (r[:, 0] * d[1] - r[:, 1] * d[0]) / den
+    return bool(np.any((np.abs(den) > 1e-12) & (u > 0) & (u < 1) & (v >= 0) & (v <= 1)))
+
+
+def _free_width(
+    x: np.ndarray, direction: np.ndarray, pts: np.ndarray, skip: float, s: np.ndarray, s_x: float
+) -> float:
+    """Distance from ``x`` along ``direction`` to the polyline (ignoring ``skip`` around s_x)."""
+    best = 0.3
+    for i in range(len(pts) - 1):
+        if abs(s[i] - s_x) < skip or abs(s[i + 1] - s_x) < skip:
+            continue
+        a, b = pts[i], pts[i + 1]
+        e = b - a
+        den = direction[0] * e[1] - direction[1] * e[0]
+        if abs(den) < 1e-12:
+            continue
+        r = a - x
+        u = (r[0] * e[1] - r[1] * e[0]) / den
+        v = (r[0] * direction[1] - r[1] * direction[0]) / den
+        if u > 0 and 0 <= v <= 1:
+            best = min(best, u)
+    return best
+
+
+def _convex_hull(pts: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull (monotone chain) of 2D points."""
+    p = sorted(map(tuple, pts))
+    if len(p) < 3:
+        return np.array(p)
+
+    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        h: list[tuple[float, float]] = []
+        for q in seq:
+            while (
+                len(h) >= 2
+                and (
+                    (h[-1][0] - h[-2][0]) * (q[1] - h[-2][1])
+                    - (h[-1][1] - h[-2][1]) * (q[0] - h[-2][0])
+                )
+                <= 0
+            ):
+                h.pop()
+            h.append(q)
+        return h
+
+    lower, upper = half(p), half(p[::-1])
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def _hull_path(
+    start: np.ndarray, goal: np.ndarray, pts: np.ndarray, turn: str, margin: float = 0.08
+) -> list[np.ndarray]:
+    """Via points from ``start`` to ``goal`` round the inflated hull of ``pts``."""
+    circle = np.array([[math.cos(a), math.sin(a)] for a in np.linspace(0, 2 * math.pi, 16)])
+    hull = _convex_hull((pts[:, None, :] + margin * circle[None, :, :]).reshape(-1, 2))
+    if turn == "cw":
+        hull = hull[::-1]
+    i0 = int(np.argmin(np.linalg.norm(hull - start, axis=1)))
+    i1 = int(np.argmin(np.linalg.norm(hull - goal, axis=1)))
+    via = []
+    i = i0
+    while i != i1:
+        i = (i + 1) % len(hull)
+        via.append(hull[i])
+    return via
+
+
+def _path_len(path: list[np.ndarray]) -> float:
+    return float(sum(np.linalg.norm(b - a) for a, b in zip(path, path[1:], strict=False)))
+
+
+def _yaw_at(points: np.ndarray, index: int) -> float:
+    s = arclength(points)
+    _, t = point_at(points, float(s[index]))
+    return math.atan2(t[1], t[0])
+
+
+def _index_at(points: np.ndarray, s_query: float) -> int:
+    return int(np.argmin(np.abs(arclength(points) - s_query)))
+
+
+def _carry(waypoints: list[np.ndarray], yaw: float, lift: float, lay_z: float) -> tuple:
+    poses = [HandPose(float(w[0]), float(w[1]), lift, yaw) for w in waypoints]
+    last = waypoints[-1]
+    poses.append(HandPose(float(last[0]), float(last[1]), lay_z, yaw))
+    return tuple(poses)
+
+
+# ---------------------------------------------------------------------------------------------
+# planners
+
+
+def _end_info(points: np.ndarray, end: str) -> tuple[int, float, np.ndarray]:
+    """(grasp index, arclength of the end, the end's xy)."""
+    n = len(points)
+    s = arclength(points)
+    if end == "I":
+        return 1, 0.0, points[0, :2]
+    return n - 2, float(s[-1]), points[-1, :2]
+
+
+def _plan_endpoint_over(points: np.ndarray, end: str, k: int, d: str, t: str) -> HandPlan:
+    bounds = segment_bounds(points)
+    if not 1 <= k <= len(bounds):
+        raise PrimitiveError(f"segment {k} does not exist (rope has {len(bounds)} segments)")
+    s = arclength(points)
+    gi, s_end, e_xy = _end_info(points, end)
+    xy = points[:, :2]
+    s0, s1 = bounds[k - 1]
+    # the end's own free part may not be used as the target
+    own = (0.0, 0.1) if end == "I" else (s[-1] - 0.1, s[-1])
+    others = xy[(s < own[0]) | (s > own[1])]
+    best: tuple[float, list[np.ndarray]] | None = None
+    for frac in np.linspace(0.15, 0.85, 15):
+        sx = s0 + frac * (s1 - s0)
+        if own[0] <= sx <= own[1]:
+            continue
+        x3, tan = point_at(points, sx)
+        x = x3[:2]
+        n = _left(tan)
+        start = -n if d == "r" else n
+        a = x + APPROACH * start
+        w = _free_width(x, -start, xy, 0.03, s, sx)
+        b = x - start * min(0.05, 0.5 * w)
+        path = [e_xy, a]
+        if _segments_cross(e_xy + 0.02 * (a - e_xy) / (np.linalg.norm(a - e_xy) + 1e-9), a, others):
+            if not t:
+                continue
+            path = [e_xy, *_hull_path(e_xy, a, others, t), a]
+            if any(_segments_cross(p, q, others) for p, q in zip(path[1:], path[2:], strict=False)):
+                continue
+        cost = _path_len(path)
+        if best is None or cost < best[0]:
+            best = (cost, [*path[1:], x, b])
+    if best is None:
+        raise PrimitiveError(f"no collision-free approach to segment {k} from end {end}")
+    return HandPlan(
+        gi,
+        _yaw_at(points, gi),
+        _carry(best[1], _yaw_at(points, gi), LIFT, 0.012),
+        f"carry end {end} over segment {k}",
+    )
+
+
+def _plan_self_cross(points: np.ndarray, end: str, d: str) -> HandPlan:
+    gi, s_end, e_xy = _end_info(points, end)
+    bounds = segment_bounds(points)
+    s0, s1 = bounds[0] if end == "I" else bounds[-1]
+    reach = min(0.45, 0.7 * (s1 - s0))
+    sx = s0 + reach if end == "I" else s1 - reach
+    x3, tan = point_at(points, sx)
+    x = x3[:2]
+    side = _left(tan) * (1 if d == "l" else -1)
+    a = x + 0.10 * side
+    b = x - 0.05 * side
+    yaw = _yaw_at(points, gi)
+    mid = e_xy + 0.5 * (a - e_xy) + 0.05 * side
+    return HandPlan(gi, yaw, _carry([mid, a, x, b], yaw, LIFT, 0.012), f"self-cross end {end}")
+
+
+def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
+    bounds = segment_bounds(points)
+    if not 1 <= k <= len(bounds):
+        raise PrimitiveError(f"segment {k} does not exist")
+    s = arclength(points)
+    e_s = 0.0 if end == "I" else float(s[-1])
+    tail = bounds[0] if end == "I" else bounds[-1]
+    tail_len = tail[1] - tail[0]
+    delta = min(0.04, 0.4 * tail_len)
+    p_xy = point_at(points, e_s + delta if end == "I" else e_s - delta)[0][:2]
+    e_xy = points[0, :2] if end == "I" else points[-1, :2]
+    s0, s1 = bounds[k - 1]
+    cand = np.linspace(s0 + 0.15 * (s1 - s0), s1 - 0.15 * (s1 - s0), 30)
+    xs = np.array([point_at(points, c)[0][:2] for c in cand])
+    j = int(np.argmin(np.linalg.norm(xs - e_xy, axis=1)))
+    x = xs[j]
+    gi = _index_at(points, float(cand[j]))
+    u = (p_xy - x) / (np.linalg.norm(p_xy - x) + 1e-9)
+    lay = p_xy + 0.01 * u
+    yaw = _yaw_at(points, gi)
+    return HandPlan(
+        gi, yaw, _carry([x, lay], yaw, 0.045, 0.02), f"lift segment {k} across end {end}"
+    )
+
+
+def _plan_retract(points: np.ndarray, end: str) -> HandPlan:
+    crossings = find_crossings(points)
+    if not crossings:
+        raise PrimitiveError("no crossing to retract through")
+    if end == "I":
+        c = min(crossings, key=lambda c: c.s_first)
+        s_c, end_over = c.s_first, c.first_over
+    else:
+        c = max(crossings, key=lambda c: c.s_second)
+        s_c, end_over = c.s_second, not c.first_over
+    x3, tan = point_at(points, s_c)
+    x = x3[:2]
+    back = -tan if end == "T" else tan  # from the crossing, away from the end's side
+    if end_over:
+        gi = 1 if end == "I" else len(points) - 2
+        target = x + 0.04 * back
+        yaw = _yaw_at(points, gi)
+        return HandPlan(gi, yaw, _carry([x, target], yaw, LIFT, 0.012), f"retract end {end} over")
+    # end under: move the upper strand past the endpoint
+    s_other = c.s_second if end == "I" else c.s_first
+    gi = _index_at(points, s_other)
+    e_xy = points[0, :2] if end == "I" else points[-1, :2]
+    u = (e_xy - x) / (np.linalg.norm(e_xy - x) + 1e-9)
+    target = e_xy + 0.04 * u
+    yaw = _yaw_at(points, gi)
+    return HandPlan(
+        gi,
+        yaw,
+        _carry([x, target], yaw, 0.045, 0.012),
+        f"retract end {end} by moving the upper strand",
+    )
+
+
+def plan_move(points: np.ndarray, move: MoveSpec | str) -> HandPlan:
+    """The hand plan realising ``move`` on the rope whose link centres are ``points``."""
+    spec = parse_move(move) if isinstance(move, str) else move
+    pts = np.asarray(points, dtype=float)
+    n_seg = len(segment_bounds(pts))
+    if spec.kind in ("C_I+", "C_T+"):
+        end = spec.kind[2]
+        if spec.vs == "U":
+            return _plan_endpoint_over(pts, end, spec.k, spec.d, spec.t)
+        if spec.vs == "L":
+            return _plan_lift_other(pts, end, spec.k)
+        raise PrimitiveError(f"{spec.text}: v must be U or L")
+    if spec.kind == "R_I+":
+        eps = -1 if spec.d == "l" else 1
+        s = 1 if spec.vs == "+" else -1
+        if spec.k == 1 and s == eps:
+            return _plan_self_cross(pts, "I", spec.d)
+        if spec.k == n_seg and s == -eps:
+            return _plan_self_cross(pts, "T", spec.d)
+        raise PrimitiveError(
+            f"{spec.text}: R_I+ is only realised on an end segment with the end's strand on top"
+        )
+    if spec.kind in ("C_I-", "C_T-"):
+        return _plan_retract(pts, spec.kind[2])
+    raise PrimitiveError(f"{spec.text}: no physical primitive for {spec.kind} yet")
+
+
+# ---------------------------------------------------------------------------------------------
+# execution
+
+
+def execute_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None:
+    """Approach, grasp, carry, lay, release, retreat; then let the rope settle.
+
+    Raises:
+        knotplan.sim.gripper.GraspError, knotplan.sim.rv6sl.IKError,
+        knotplan.sim.motion.MotionError: the physical execution failed.
+    """
+    from knotplan.sim.rope import rope_points
+
+    g = rope_points(sim.rope)[plan.grasp_index]
+    open_fingers(sim, 0.015)
+    move_hand(
+        sim,
+        [
+            HandPose(g[0], g[1], CLEAR_Z, plan.yaw),
+            HandPose(g[0], g[1], GRASP_Z + 0.03, plan.yaw),
+            HandPose(g[0], g[1], GRASP_Z, plan.yaw),
+        ],
+        speed_scale=speed_scale,
+    )
+    grasp = close_on_link(sim, plan.grasp_index)
+    try:
+        move_hand(sim, [HandPose(g[0], g[1], plan.carry[0].z, plan.yaw)], speed_scale=speed_scale)
+        move_hand(sim, list(plan.carry), speed_scale=speed_scale)
+    finally:
+        release(sim, grasp)  # never leave the weld behind, also when a motion fails
+    last = plan.carry[-1]
+    move_hand(sim, [HandPose(last.x, last.y, CLEAR_Z, last.yaw)], speed_scale=speed_scale)
+    sim.settle(3.0)
