@@ -284,29 +284,72 @@ def _plan_self_cross(points: np.ndarray, end: str, d: str) -> HandPlan:
     return HandPlan(gi, yaw, _carry([mid, a, x, b], yaw, LIFT, 0.012), f"self-cross end {end}")
 
 
+def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    def side(p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+        return (p2[0] - p1[0]) * (q[:, 1] - p1[1]) - (p2[1] - p1[1]) * (q[:, 0] - p1[0])
+
+    s1, s2, s3 = side(a, b), side(b, c), side(c, a)
+    return ((s1 >= 0) & (s2 >= 0) & (s3 >= 0)) | ((s1 <= 0) & (s2 <= 0) & (s3 <= 0))
+
+
 def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
+    """Lift a point X of segment k and lay it across the end's tail so the end changes side.
+
+    The strand near X is dragged along into a V whose tip is the lay point L; the V sweeps
+    roughly the triangle (X - 5 cm, X + 5 cm along the strand, L). X and L are chosen so
+    that this triangle holds the endpoint and no rope other than the end's tail tip and the
+    strand at X itself.
+    """
     bounds = segment_bounds(points)
     if not 1 <= k <= len(bounds):
         raise PrimitiveError(f"segment {k} does not exist")
+    dense = resample_dense(points)
     s = arclength(points)
+    sd = arclength(dense)
     e_s = 0.0 if end == "I" else float(s[-1])
     tail = bounds[0] if end == "I" else bounds[-1]
     tail_len = tail[1] - tail[0]
-    delta = min(0.04, 0.4 * tail_len)
-    p_xy = point_at(points, e_s + delta if end == "I" else e_s - delta)[0][:2]
     e_xy = points[0, :2] if end == "I" else points[-1, :2]
     s0, s1 = bounds[k - 1]
-    cand = np.linspace(s0 + 0.15 * (s1 - s0), s1 - 0.15 * (s1 - s0), 30)
-    xs = np.array([point_at(points, c)[0][:2] for c in cand])
-    j = int(np.argmin(np.linalg.norm(xs - e_xy, axis=1)))
-    x = xs[j]
-    gi = _index_at(points, float(cand[j]))
-    u = (p_xy - x) / (np.linalg.norm(p_xy - x) + 1e-9)
-    lay = p_xy + 0.01 * u
+    best: tuple[float, np.ndarray, np.ndarray, float] | None = None
+    for sx in np.linspace(s0 + 0.1 * (s1 - s0), s1 - 0.1 * (s1 - s0), 40):
+        x3, tan = point_at(points, float(sx))
+        x = x3[:2]
+        for delta in (0.5 * tail_len, 0.35 * tail_len, 0.65 * tail_len):
+            if delta < 0.012 or delta > 0.06:
+                continue
+            p_s = e_s + delta if end == "I" else e_s - delta
+            p_xy = point_at(points, p_s)[0][:2]
+            u = p_xy - x
+            dist = float(np.linalg.norm(u))
+            if dist < 0.02:
+                continue
+            lay = p_xy + 0.012 * u / dist
+            tri = (x - 0.05 * tan, x + 0.05 * tan, lay)
+            if not _in_triangle(e_xy[None, :], *tri)[0]:
+                continue
+            allowed = (np.abs(sd - sx) < 0.06) | (np.abs(sd - e_s) < delta + 0.02)
+            inside = _in_triangle(dense[:, :2], *tri) & ~allowed
+            if np.any(inside):
+                continue
+            cost = abs(dist - 0.06)
+            if best is None or cost < best[0]:
+                best = (cost, x, lay, float(sx))
+    if best is None:
+        raise PrimitiveError(f"no clean sweep of segment {k} across end {end}")
+    _, x, lay, sx = best
+    gi = _index_at(points, sx)
     yaw = _yaw_at(points, gi)
     return HandPlan(
         gi, yaw, _carry([x, lay], yaw, 0.045, 0.02), f"lift segment {k} across end {end}"
     )
+
+
+def resample_dense(points: np.ndarray, step: float = 0.004) -> np.ndarray:
+    """The chain resampled every ``step`` metres of projected arclength."""
+    s = arclength(points)
+    q = np.arange(0.0, s[-1], step)
+    return np.stack([np.interp(q, s, points[:, k]) for k in range(3)], axis=1)
 
 
 def _plan_retract(points: np.ndarray, end: str) -> HandPlan:
