@@ -5,11 +5,12 @@ from __future__ import annotations
 import pytest
 from hypothesis import given, settings
 
-from conftest import PAPER_OVERHAND, states
 from knotplan.diagram import Diagram
 from knotplan.errors import DiagramError
 from knotplan.moves import apply_moves, legal_steps
 from knotplan.notation import parse_moves, pdata_rows
+
+from strategies import PAPER_OVERHAND, states
 
 
 def run(moves: str) -> Diagram:

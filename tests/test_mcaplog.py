@@ -23,8 +23,16 @@ def _write(path: Path, n: int = 40) -> None:
             lg.log(t, f"tick {i}")
             if i % 10 == 9:
                 pts = np.full((60, 3), float(i))
-                lg.step(t, step=i // 10, move=f"m{i}", expected="e", recognized="e", ok=True,
-                        points=pts, crossings=1)
+                lg.step(
+                    t,
+                    step=i // 10,
+                    move=f"m{i}",
+                    expected="e",
+                    recognized="e",
+                    ok=True,
+                    points=pts,
+                    crossings=1,
+                )
                 lg.rope_points(t, i // 10, pts)
 
 

@@ -6,7 +6,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import PAPER_OVERHAND, states, walks
 from knotplan.diagram import Diagram
 from knotplan.errors import MoveError
 from knotplan.moves import (
@@ -18,6 +17,8 @@ from knotplan.moves import (
     undoing_moves,
 )
 from knotplan.notation import parse_move, parse_moves
+
+from strategies import PAPER_OVERHAND, states, walks
 
 
 def run(moves: str, start: Diagram | None = None) -> Diagram:

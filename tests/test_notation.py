@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 from hypothesis import given, settings
 
-from conftest import states
 from knotplan.canonical import canonical_code, from_code
 from knotplan.errors import DiagramError, NotationError
 from knotplan.notation import (
@@ -17,6 +16,8 @@ from knotplan.notation import (
     parse_moves,
     pdata_text,
 )
+
+from strategies import states
 
 OVERHAND_PDATA = "1 2 3 4 5 6; 1 2 3 1 2 3; - - - - - -; U L U L U L; 1 2 1 2 1 2"
 OVERHAND_FACES = "F1(2b,5f) F2(2f,6f,4f) F3(3f,6b) F4(1,4b,7,3b,5b)"

@@ -1,4 +1,4 @@
-"""Shared fixtures and strategies: random states reached by random legal move sequences."""
+"""Hypothesis strategies shared by the tests: random states reached by random legal moves."""
 
 from __future__ import annotations
 
