@@ -1,0 +1,75 @@
+"""Motion primitives on the simulated rope, judged from the projected chain and heights."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from knotplan.sim.execute import execute_plan, straight_rope
+from knotplan.sim.geometry import find_crossings, passage_code, segment_bounds
+from knotplan.sim.primitives import PrimitiveError, parse_move, plan_move
+from knotplan.sim.primitives import execute_plan as run_hand_plan
+from knotplan.sim.rope import rope_points
+from knotplan.sim.world import connect, create_world
+
+OVERHAND = ["R_I+(1,l,-,ccw)", "C_T+(2,r,U,ccw)", "C_T+(3,l,L)"]
+OVERHAND_CODES = ["1U- 1L-", "1U- 2L- 1L- 2U-", "1U- 2L- 3U- 1L- 2U- 3L-"]
+
+
+def test_parse_move() -> None:
+    m = parse_move("C_T+(2,r,U,ccw)")
+    assert (m.kind, m.k, m.d, m.vs, m.t) == ("C_T+", 2, "r", "U", "ccw")
+    assert parse_move("C_T-").kind == "C_T-"
+    with pytest.raises(PrimitiveError):
+        parse_move("X(1)")
+
+
+def test_geometry_of_a_drawn_crossing() -> None:
+    corners = np.array([[0, 0, 0.02], [1, 1, 0.02], [1, 0, 0.0], [0, 1, 0.0]])
+    (c,) = find_crossings(corners)
+    assert c.first_over and c.eps == 1 and c.sign == 1
+    assert np.allclose(c.xy, (0.5, 0.5))
+    assert passage_code(corners) == "1U+ 1L+"
+    assert len(segment_bounds(corners)) == 3
+
+
+def test_cross_endpoint_over_straight_segment_gives_one_crossing() -> None:
+    cid = connect()
+    try:
+        sim = create_world(cid, straight_rope())
+        sim.settle(0.5)
+        plan = plan_move(rope_points(sim.rope), "C_T+(1,r,U,ccw)")
+        run_hand_plan(sim, plan)
+        pts = rope_points(sim.rope)
+        crossings = find_crossings(pts)
+        assert len(crossings) == 1
+        c = crossings[0]
+        assert not c.first_over  # the terminal end (second passage) lies on top
+        assert c.gap > 0.008
+        assert c.eps == 1  # d = r: the new crossing has eps = +1
+    finally:
+        p.disconnect(cid)
+
+
+def test_execute_one_move_logs_steps(tmp_path) -> None:
+    from knotplan.mcaplog import read_log
+
+    log = tmp_path / "one.mcap"
+    res = execute_plan("straight", ["C_T+(1,r,U,ccw)"], ["1L- 1U-"], seed=1, log_path=log,
+                       recognize_fn=passage_code)
+    assert res.success and res.steps[0].recognized == "1L- 1U-"
+    back = read_log(log)
+    assert back.complete and [s.move for s in back.steps] == ["C_T+(1,r,U,ccw)"]
+    assert back.steps[0].ok and back.steps[0].points.shape == (60, 3)
+    assert len(back.images) == 2 and back.images[0][1][:2] == b"\xff\xd8"
+    assert [k for k, _ in back.rope_points] == [-1, 0]
+    assert passage_code(back.rope_points[-1][1]) == "1L- 1U-"  # a replay re-recognises
+
+
+@pytest.mark.slow
+def test_overhand_plan_realised(tmp_path) -> None:
+    res = execute_plan("straight", OVERHAND, OVERHAND_CODES, seed=0,
+                       log_path=tmp_path / "overhand.mcap", recognize_fn=passage_code)
+    assert res.success, res.steps
+    assert [s.recognized for s in res.steps] == OVERHAND_CODES
