@@ -354,5 +354,170 @@ def targets(as_json) -> None:
     console.print(table)
 
 
+# --- catalogue commands ---
+def catalog_option(fn):
+    """``--catalog PATH`` (default ``$KNOTPLAN_CATALOG`` or ``./knotplan.sqlite``)."""
+    return click.option(
+        "--catalog", "catalog", type=click.Path(dir_okay=False),
+        help="Catalogue file (default: $KNOTPLAN_CATALOG or ./knotplan.sqlite).",
+    )(fn)
+
+
+@main.command()
+@click.option("--max-crossings", type=int, required=True, help="Largest crossing number kept.")
+@click.option("--surface", type=click.Choice(["plane", "sphere"]), default="plane",
+              show_default=True)
+@click.option("--ends", type=click.Choice(["oriented", "unoriented"]), default="oriented",
+              show_default=True)
+@click.option("--moves", "moves_list", help="Comma-separated move kinds (default: R_I+,C_I+,C_T+).")
+@click.option("--edges", is_flag=True, help="Also store every edge (src, dst, move, class, cost).")
+@click.option("--costs", "costs_path", type=click.Path(dir_okay=False), help="Cost model TOML.")
+@click.option("--builder", type=click.Choice(["auto", "fast", "generic"]), default="auto",
+              show_default=True, help="Fast shadow builder where it applies, or plain BFS.")
+@catalog_option
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@domain_errors
+def build(max_crossings, surface, ends, moves_list, edges, costs_path, builder, catalog,
+          as_json) -> None:
+    """Build the state catalogue up to --max-crossings (written atomically on success)."""
+    import time
+
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from knotplan.catalogue import BuildSettings, build_catalogue, default_catalogue_path
+    from knotplan.costs import load_costs
+    from knotplan.moves import PAPER_MOVES
+
+    kinds = PAPER_MOVES if not moves_list else tuple(k.strip() for k in moves_list.split(","))
+    settings = BuildSettings(max_crossings, surface, ends, kinds, edges, load_costs(costs_path))
+    settings.check()
+    path = catalog or default_catalogue_path()
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("{task.fields[states]:>10,} states  {task.fields[rate]:>8,.0f}/s"),
+               TimeElapsedColumn(), TimeRemainingColumn())
+    t0 = time.perf_counter()
+    with Progress(*columns, console=Console(stderr=True), disable=as_json) as bar:
+        tasks: dict[str, int] = {}
+
+        def progress(phase, done, total, states):
+            if phase not in tasks:
+                tasks[phase] = bar.add_task(phase, total=total, states=0, rate=0.0)
+            rate = states / max(time.perf_counter() - t0, 1e-9)
+            bar.update(tasks[phase], completed=done, total=total, states=states, rate=rate)
+
+        summary = build_catalogue(settings, path, progress, builder)
+    if as_json:
+        emit_json(summary)
+        return
+    console.print(f"built {summary['states']:,} states ({summary['builder']} builder) in "
+                  f"{summary['seconds']:.1f} s -> {summary['path']}")
+
+
+@main.command()
+@catalog_option
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@domain_errors
+def stats(catalog, as_json) -> None:
+    """Counts of catalogue states by crossings, knot type and endpoint faces."""
+    from knotplan.catalogue import open_catalogue
+    from knotplan.catalogue import stats as catalogue_stats
+
+    rec = catalogue_stats(open_catalogue(catalog))
+    if as_json:
+        emit_json(rec)
+        return
+    s = rec["settings"]
+    console.print(f"catalogue: {s['surface']}, {s['ends']}, moves {','.join(s['moves'])}, "
+                  f"up to {s['max_crossings']} crossings, costs {s['cost_model']}")
+    table = Table("crossings", "shadows", "states")
+    for n, c in rec["by_crossings"].items():
+        table.add_row(n, f"{rec['shadows_by_crossings'].get(n, 0):,}", f"{c:,}")
+    table.add_row("total", f"{sum(rec['shadows_by_crossings'].values()):,}", f"{rec['total']:,}")
+    console.print(table)
+    ends = Table("endpoints", "states")
+    for k, c in rec["by_endpoints"].items():
+        ends.add_row(k, f"{c:,}")
+    console.print(ends)
+    knots = Table("closure knot", "states")
+    for k, c in rec["by_knot"].items():
+        knots.add_row(k, f"{c:,}")
+    console.print(knots)
+
+
+@main.command()
+@catalog_option
+@click.option("--crossings", type=int, help="Only states with this many crossings.")
+@click.option("--knot", help="Only states whose closure is this knot (e.g. m3_1, 0_1).")
+@click.option("--ends-outer", is_flag=True, help="Both endpoints in the outer face.")
+@click.option("--I", "i_face", type=click.Choice(["inner", "outer"]), help="Face of I.")
+@click.option("--T", "t_face", type=click.Choice(["inner", "outer"]), help="Face of T.")
+@click.option("--plan", "with_plan", is_flag=True, help="Also give each state's plan.")
+@click.option("--limit", type=int, default=20, show_default=True, help="0 for no limit.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@domain_errors
+def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit,
+          as_json) -> None:
+    """States of the catalogue matching the filters, with their cost from straight."""
+    from knotplan.catalogue import open_catalogue, plan_from_straight
+    from knotplan.catalogue import query as catalogue_query
+
+    if ends_outer:
+        i_face, t_face = i_face or "outer", t_face or "outer"
+    conn = open_catalogue(catalog)
+    rows = catalogue_query(conn, crossings, knot, i_face, t_face, limit or None)
+    if with_plan:
+        for r in rows:
+            r["plan"] = [{"move": m, "class": c, "cost": k, "code": s}
+                         for m, c, k, s in plan_from_straight(conn, r["code"])]
+    if as_json:
+        emit_json({"states": rows, "count": len(rows)})
+        return
+    table = Table("code", "n", "cost", "I", "T", "knot", "Face List")
+    for r in rows:
+        table.add_row(r["code"], str(r["crossings"]), f"{r['cost']:g}",
+                      f"F{r['i_face']}{'o' if r['i_outer'] else ''}",
+                      f"F{r['t_face']}{'o' if r['t_outer'] else ''}", r["knot"] or "",
+                      r["face_list"])
+    console.print(table)
+    if with_plan:
+        for r in rows:
+            console.print(f"{r['code']}: " + " -> ".join(p["move"] for p in r["plan"]))
+    console.print(f"{len(rows)} states" + (f" (limit {limit})" if limit and len(rows) == limit
+                                           else ""))
+
+
+@main.command()
+@catalog_option
+@click.option("--format", "fmt", type=click.Choice(["graphml", "json", "csv"]), required=True)
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="File (default: stdout).")
+@click.option("--no-edges", is_flag=True, help="States only.")
+@domain_errors
+def export(catalog, fmt, output, no_edges) -> None:
+    """Export the catalogue as GraphML (networkx), JSON lines or CSV.
+
+    Edges are the stored ones (build --edges) or, without them, generated on demand (slow).
+    """
+    from knotplan.catalogue import export as catalogue_export
+    from knotplan.catalogue import open_catalogue
+
+    conn = open_catalogue(catalog)
+    if output is None:
+        out = sys.stdout.buffer if fmt == "graphml" else sys.stdout
+        catalogue_export(conn, fmt, out, not no_edges)
+    else:
+        mode = "wb" if fmt == "graphml" else "w"
+        with open(output, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as out:
+            counts = catalogue_export(conn, fmt, out, not no_edges)
+        click.echo(f"wrote {counts['states']} states, {counts['edges']} edges to {output}",
+                   err=True)
+
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
