@@ -253,7 +253,10 @@ class CatalogueWriter:
         return self.path
 
     def abort(self) -> None:
+        """Drop the partial file (an interrupted build leaves the previous catalogue as it was)."""
         self.conn.close()
+        for f in (self.tmp, Path(f"{self.tmp}-wal"), Path(f"{self.tmp}-shm")):
+            f.unlink(missing_ok=True)
 
 
 # -- per-state data shared by both builders --------------------------------------------------------
@@ -572,14 +575,15 @@ def export(conn: sqlite3.Connection, fmt: str, out, edges: bool = True) -> dict:
     if fmt == "graphml":
         import networkx as nx
 
-        g = nx.DiGraph()
+        g = nx.MultiDiGraph()  # two moves may join the same pair of states
         for rec in iter_states(conn):
             attrs = {k: v for k, v in rec.items() if k != "code" and v is not None}
             g.add_node(rec["code"], **attrs)
             n_states += 1
         if edges:
             for e in iter_edges(conn):
-                g.add_edge(e.src, e.dst, move=e.move, cost_class=e.cost_class, cost=e.cost)
+                g.add_edge(e.src, e.dst, key=e.move, move=e.move, cost_class=e.cost_class,
+                           cost=e.cost)
                 n_edges += 1
         nx.write_graphml(g, out)
     elif fmt == "json":
