@@ -47,6 +47,36 @@ def _key(d: Diagram) -> tuple:
     return (d.word, d.eps, d.outer)
 
 
+def _removed(s: Diagram, gone: tuple[int, int], lost: set[int]) -> tuple:
+    """Key of the shadow left when passages ``gone`` (one crossing) are deleted from ``s``.
+
+    ``lost`` holds the segments that vanish. Same result as the inverse moves in
+    :mod:`knotplan.moves` (checked in the tests), without building printed face entries.
+    """
+    a, b = gone
+    word = s.word[:a] + s.word[a + 1 : b] + s.word[b + 1 :]
+    c = s.word[a]
+    word = tuple(x - (x > c) for x in word)  # first-passage order of the others is kept
+    eps = s.eps[:c] + s.eps[c + 1 :]
+    over = tuple(x not in word[:q] for q, x in enumerate(word))
+    pred = Diagram(word, over, eps, 0)
+    # any dart of the outer face that survives tells the new outer face; if none does, the
+    # outer face merges with its neighbours across the vanishing segments
+    seen, todo = set(), [s.outer]
+    while todo:
+        walk = s.faces_raw[s.face_index[todo.pop()]]
+        for d in walk:
+            seg = d // 2 + 1
+            if seg not in lost:
+                new = seg - (seg - 1 > a) - (seg - 1 > b)
+                return word, eps, min(pred.faces_raw[pred.face_index[2 * (new - 1) + d % 2]])
+        for d in walk:
+            if d ^ 1 not in seen:
+                seen.add(d ^ 1)
+                todo.append(d ^ 1)
+    raise AssertionError("outer face lost")
+
+
 def _t(d: Diagram, seg: int, ccw_dart: int) -> str | None:
     """``t`` of the move that created segment ``seg``: given iff that piece touches the outer
     face (the split face was outer); ``ccw`` iff ``ccw_dart`` is on the outer face."""
@@ -81,7 +111,9 @@ def shadow_edges(s: Diagram, parent: int, prev_keys: dict[tuple, int]) -> list[P
     last = 2 * n
     t = _t(s, last, dart(last, False))
     io = "out" if t else "in"
-    pred = prev_keys[_key(apply_move(s, Move("C_T-")).state)]
+    a = s.passages_of[c][0]
+    lost = {last + 1} | ({last} if a == last - 2 else set())
+    pred = prev_keys[_removed(s, (a, last - 1), lost)]
     moves = (_move_text("C_T+", k, side, "U", t), _move_text("C_T+", k, side, "L", t))
     edges.append(PredEdge(pred, c, moves, (f"CR+(U,{io})", f"CR+(L,{io})")))
     # R_I+: every kink (two consecutive passages of one crossing).
@@ -93,7 +125,7 @@ def shadow_edges(s: Diagram, parent: int, prev_keys: dict[tuple, int]) -> list[P
         side = "l" if s.eps[c] < 0 else "r"
         t = _t(s, loop, dart(loop, False))
         io = "out" if s.is_outer(dart(loop, side == "l")) else "in"
-        pred = prev_keys[_key(apply_move(s, Move("R_I-", (loop,))).state)]
+        pred = prev_keys[_removed(s, (j, j + 1), {loop})]
         # sign = eps if the first passage is over (bit 1), else -eps
         marks = ("-", "+") if s.eps[c] > 0 else ("+", "-")
         edges.append(PredEdge(pred, c,

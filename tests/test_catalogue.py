@@ -239,3 +239,23 @@ def test_cli_build_stats_query_export(tmp_path):
     assert r.exit_code == 0 and len(csv_file.read_text().splitlines()) == 130
     r = run(main, ["build", "--max-crossings", "1", "--moves", "R_X", "--catalog", path])
     assert r.exit_code == 1 and "unknown move kind" in r.output
+
+
+def test_fast_predecessor_keys_match_inverse_moves():
+    """The fast builder's shortcut for C_T- / R_I- predecessors equals apply_move's, n <= 4."""
+    from knotplan.enumerate import _key, _removed
+    from knotplan.moves import Move
+
+    level = [Diagram.straight()]
+    for _ in range(4):
+        level = [c for p in level for c in children(p)]
+        for s in level:
+            n, c = s.n, s.word[-1]
+            a = s.passages_of[c][0]
+            lost = {2 * n + 1} | ({2 * n} if a == 2 * n - 2 else set())
+            want = _key(apply_move(s, Move("C_T-")).state)
+            assert _removed(s, (a, 2 * n - 1), lost) == want
+            for j in range(2 * n - 1):
+                if s.word[j] == s.word[j + 1]:
+                    want = _key(apply_move(s, Move("R_I-", (j + 2,))).state)
+                    assert _removed(s, (j, j + 1), {j + 2}) == want
