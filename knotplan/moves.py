@@ -454,6 +454,37 @@ def candidate_moves(d: Diagram, kinds: Iterable[str] = ALL_KINDS) -> Iterator[Mo
             yield m
 
 
+def preview(d: Diagram, m: Move) -> tuple[str, int]:
+    """Cost class and crossing count of ``apply_move(d, m)``, read off ``d`` alone.
+
+    Searches use it to price a move before building its result; ``m`` must be legal (as listed
+    by :func:`candidate_moves`).
+    """
+    k = m.kind
+    outer = d.outer is not None
+    if k == "R_I+":
+        seg, side = m.segs[0], m.sides[0]
+        big = outer and d.is_outer(dart(seg, side == "l")) and (side == "l") == (m.t == "cw")
+        return f"RM_I+({'out' if big else 'in'})", d.n + 1
+    if k in ("C_I+", "C_T+"):
+        end = dart(1, True) if k == "C_I+" else dart(d.nsegments, True)
+        return f"CR+({m.mark},{'out' if d.is_outer(end) else 'in'})", d.n + 1
+    if k == "R_II+":
+        side_a = dart(m.segs[0], m.sides[0] == "l")
+        return f"RM_II+({m.mark},{'out' if d.is_outer(side_a) else 'in'})", d.n + 2
+    if k == "R_I-":
+        seg = m.segs[0]
+        monogon = dart(seg, d.eps[d.word[seg - 1]] < 0)
+        return f"RM_I-({'out' if d.is_outer(monogon) else 'in'})", d.n - 1
+    if k in ("C_I-", "C_T-"):
+        q, seg = (0, 2) if k == "C_I-" else (2 * d.n - 1, 2 * d.n)
+        out = d.is_outer(dart(seg, True)) or d.is_outer(dart(seg, False))
+        return f"CR-({'U' if d.over[q] else 'L'},{'out' if out else 'in'})", d.n - 1
+    if k == "R_II-":
+        return "RM_II-", d.n - 2
+    return "RM_III", d.n
+
+
 def legal_steps(d: Diagram, kinds: Iterable[str] = ALL_KINDS) -> list[Step]:
     """Every legal move of ``d`` with its result and cost class, in a fixed order."""
     return [apply_move(d, m) for m in candidate_moves(d, kinds)]

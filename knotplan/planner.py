@@ -32,7 +32,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 from knotplan.costs import CostModel, load_costs
-from knotplan.diagram import Diagram
+from knotplan.diagram import Diagram, dart
 from knotplan.errors import MoveError, NoPlanError
 from knotplan.moves import (
     ALL_KINDS,
@@ -43,6 +43,7 @@ from knotplan.moves import (
     candidate_moves,
     forward_moves,
     inverse_kind,
+    preview,
 )
 from knotplan.notation import format_code
 
@@ -127,10 +128,6 @@ def resolve_moves(spec: str | Iterable[str] | None) -> tuple[str, ...] | None:
     return kinds
 
 
-def _code(d: Diagram) -> str:
-    return format_code(d)
-
-
 def successors(d: Diagram, kinds: Iterable[str], cost: Cost) -> Iterator[tuple[Step, float]]:
     """Every legal move of ``d`` of the given kinds, with its cost."""
     for m in candidate_moves(d, kinds):
@@ -175,37 +172,112 @@ def _unwind(label: _Label) -> list[PlanStep]:
     return steps
 
 
+def _is_loop(d: Diagram, seg: int) -> bool:
+    return 2 <= seg <= 2 * d.n and d.word[seg - 2] == d.word[seg - 1]
+
+
+def child_kinks(d: Diagram, m: Move, j: int) -> int:
+    """Kinks of the result of an increasing move, from ``d`` (which has ``j`` kinks) alone."""
+    if m.kind == "R_II+":
+        return j - _is_loop(d, m.segs[0]) - _is_loop(d, m.segs[1])
+    seg = m.segs[0]
+    if m.kind == "R_I+":
+        return j + 1 - _is_loop(d, seg)
+    own_end = seg == (1 if m.kind == "C_I+" else d.nsegments)
+    return j - _is_loop(d, seg) + own_end
+
+
+class _Heuristic:
+    """A* lower bound: ``exact(state)`` and, cheaper, ``estimator(parent)(move)``.
+
+    The estimate for a move must not exceed ``exact`` of its result; ``None`` means the result
+    cannot lead to a goal within the bound and is pruned.
+    """
+
+    def exact(self, d: Diagram) -> float:
+        return 0.0
+
+    def estimator(self, d: Diagram) -> Callable[[Move, int], float | None]:
+        return lambda m, n_after: 0.0
+
+    def expand(
+        self, d: Diagram, kinds: tuple[str, ...], cost: Cost, bound: int | None
+    ) -> Iterator[tuple[Move, str, float, float]]:
+        """Every legal move of ``d`` within the bound: (move, class, cost, estimate)."""
+        estimate = self.estimator(d)
+        for m in candidate_moves(d, kinds):
+            mcls, n_after = preview(d, m)
+            if bound is not None and n_after > bound:
+                continue
+            he = estimate(m, n_after)
+            if he is not None:
+                yield m, mcls, cost(mcls), he
+
+
 def _search(
     start: Diagram,
-    expand: Callable[[Diagram], Iterable[tuple[Step, Diagram, float]]],
+    kinds: tuple[str, ...],
+    cost: Cost,
     is_goal: Callable[[Diagram], bool],
-    h: Callable[[Diagram], float],
+    h: _Heuristic,
     k: int,
     max_crossings: int | None,
 ) -> list[_Label]:
-    """K-best A*: each state may be settled ``k`` times; returns up to ``k`` goal labels."""
+    """Lazy K-best A* forwards: a move is priced from its parent (:func:`preview`) and only
+    applied when its entry is popped; each state may be settled ``k`` times. A popped entry
+    whose exact bound is larger than its estimate goes back on the heap.
+    """
     tie = itertools.count()
-    first = _Label(0.0, start, None, None)
-    heap = [(h(start), 0.0, _code(start), next(tie), first)]
-    settled: dict[str, int] = {}
+    heap: list = [(h.exact(start), 0.0, next(tie), None, None, None, 0.0, 0.0)]
+    settled: dict[Diagram, int] = {}
     goals: list[_Label] = []
     while heap and len(goals) < k:
-        _f, g, code, _t, label = heapq.heappop(heap)
-        if settled.get(code, 0) >= k:
+        _f, g, _t, parent, move, cls, c, hx = heapq.heappop(heap)
+        if parent is None:
+            label = _Label(0.0, start, None, None)
+        else:
+            state = apply_move(parent.state, move).state
+            if settled.get(state, 0) >= k:
+                continue
+            exact = h.exact(state)
+            if exact > hx:
+                heapq.heappush(heap, (g + exact, g, next(tie), parent, move, cls, c, exact))
+                continue
+            label = _Label(g, state, PlanStep(move, cls, c, state), parent)
+        count = settled.get(label.state, 0)
+        if count >= k:
             continue
-        settled[code] = settled.get(code, 0) + 1
+        settled[label.state] = count + 1
         if is_goal(label.state):
             goals.append(label)
             continue
-        for step, nxt, c in expand(label.state):
-            if max_crossings is not None and nxt.n > max_crossings:
-                continue
-            ncode = _code(nxt)
-            if settled.get(ncode, 0) >= k:
-                continue
-            ps = PlanStep(step.move, step.cost_class, c, step.state)
-            nl = _Label(g + c, nxt, ps, label)
-            heapq.heappush(heap, (g + c + h(nxt), g + c, ncode, next(tie), nl))
+        for m, mcls, mc, he in h.expand(label.state, kinds, cost, max_crossings):
+            heapq.heappush(heap, (g + mc + he, g + mc, next(tie), label, m, mcls, mc, he))
+    return goals
+
+
+def _search_back(target: Diagram, start: Diagram, kinds, cost: Cost, k: int) -> list[_Label]:
+    """K-best Dijkstra backwards from ``target`` over predecessors (increasing move sets)."""
+    tie = itertools.count()
+    heap: list = [(0.0, next(tie), _Label(0.0, target, None, None))]
+    settled: dict[Diagram, int] = {}
+    goals: list[_Label] = []
+    while heap and len(goals) < k:
+        g, _t, label = heapq.heappop(heap)
+        count = settled.get(label.state, 0)
+        if count >= k:
+            continue
+        settled[label.state] = count + 1
+        if label.state == start:
+            goals.append(label)
+            continue
+        if label.state.n <= start.n:
+            continue
+        for step, pred, c in predecessors(label.state, kinds, cost):
+            # The label's step is the forward move out of ``pred``, so unwinding from the
+            # start's label reads the plan forwards.
+            ps = PlanStep(step.move, step.cost_class, c, label.state)
+            heapq.heappush(heap, (g + c, next(tie), _Label(g + c, pred, ps, label)))
     return goals
 
 
@@ -227,9 +299,10 @@ def _kink_break_cost(kinds: tuple[str, ...], cost: Cost) -> float:
 
 def knot_goal(name: str) -> KnotGoal:
     """The goal "closure is knot ``name``" (``3_1``, ``m3_1``, ``4_1``, ``3_1#m3_1`` ...)."""
-    from knotplan.invariants import crossing_number_of
+    from knotplan.invariants import parse_knot_name
 
-    return KnotGoal(name, crossing_number_of(name))
+    kt = parse_knot_name(name)
+    return KnotGoal(kt.name, kt.crossing_number)
 
 
 def choose_moves(start: Diagram, goal: Diagram | KnotGoal, moves=None) -> tuple[str, ...]:
@@ -294,18 +367,7 @@ def _plan_to_state(start, target, kinds, cost, k, max_crossings) -> list[_Label]
                 f"the target has {target.n} crossings, fewer than the start's {start.n}, and "
                 f"{', '.join(kinds)} only add crossings (use --moves inverse or both)"
             )
-        start_code = _code(start)
-
-        def expand_back(d: Diagram):
-            if d.n <= start.n:
-                return
-            for step, pred, c in predecessors(d, kinds, cost):
-                # Walking backwards, the label's step is the forward move out of ``pred``.
-                yield Step(step.move, d, step.cost_class), pred, c
-
-        labels = _search(
-            target, expand_back, lambda d: _code(d) == start_code, lambda d: 0.0, k, None
-        )
+        labels = _search_back(target, start, kinds, cost, k)
         if not labels:
             raise NoPlanError(
                 f"the target is not reachable from the start with {', '.join(kinds)} "
@@ -315,13 +377,8 @@ def _plan_to_state(start, target, kinds, cost, k, max_crossings) -> list[_Label]
     bound = max_crossings if max_crossings is not None else max(start.n, target.n) + 1
     if target.n > bound or start.n > bound:
         raise NoPlanError(f"the crossing bound {bound} is below the start or target")
-    tcode = _code(target)
 
-    def expand(d: Diagram):
-        for step, c in successors(d, kinds, cost):
-            yield step, step.state, c
-
-    labels = _search(start, expand, lambda d: _code(d) == tcode, lambda d: 0.0, k, bound)
+    labels = _search(start, kinds, cost, lambda d: d == target, _Heuristic(), k, bound)
     if not labels:
         raise NoPlanError(
             f"no plan within {bound} crossings with {', '.join(kinds)} "
@@ -337,23 +394,109 @@ def _plan_to_knot(start, goal: KnotGoal, kinds, cost, k, max_crossings) -> list[
             f"knot {goal.name} needs at least {goal.min_crossings} crossings; "
             f"the bound {bound} is too low"
         )
-    monotone = _monotone_up(kinds)
-    per_kink = _kink_break_cost(kinds, cost) if monotone else 0.0
-
-    def h(d: Diagram) -> float:
-        return per_kink * kinks(d)
-
-    def expand(d: Diagram):
-        for step, c in successors(d, kinds, cost):
-            yield step, step.state, c
-
-    labels = _search(start, expand, goal, h, k, bound)
+    h = _KnotHeuristic(kinds, cost, goal, bound) if _monotone_up(kinds) else _Heuristic()
+    labels = _search(start, kinds, cost, goal, h, k, bound)
     if not labels:
         raise NoPlanError(
             f"no state with closure {goal.name} within {bound} crossings reachable with "
             f"{', '.join(kinds)} (raise --max-crossings)"
         )
     return labels
+
+
+class _KnotHeuristic(_Heuristic):
+    """Admissible, consistent lower bound for increasing moves towards a knot goal.
+
+    Every kink must still be broken and every endpoint in an inner face must still cross out
+    (faces only split, so nothing else brings an endpoint out); one cross does at most one of
+    each, so at least ``max(kinks, inner ends)`` kink-breaking moves remain, plus one cheapest
+    move per crossing still missing below the crossing number. Every move adds a crossing, so
+    a state needing more such moves than the bound leaves room for is pruned.
+    """
+
+    def __init__(self, kinds: tuple[str, ...], cost: Cost, goal: KnotGoal, bound: int):
+        self.per = _kink_break_cost(kinds, cost)
+        self.cheapest = min(cost(c) for c in _classes_of(kinds))
+        self.goal, self.bound = goal, bound
+
+    def _value(self, j: int, inner: int, n: int) -> float | None:
+        crosses = max(j, inner)
+        if crosses > self.bound - n:
+            return None
+        return self.per * crosses + self.cheapest * max(0, self.goal.min_crossings - n - crosses)
+
+    def exact(self, d: Diagram) -> float:
+        inner = 2 - d.endpoint_in_outer("I") - d.endpoint_in_outer("T")
+        v = self._value(kinks(d), inner, d.n)
+        return float("inf") if v is None else v
+
+    def expand(self, d: Diagram, kinds, cost: Cost, bound: int | None):
+        """The paper's moves, generated a segment at a time so hopeless groups are skipped."""
+        if any(kk not in PAPER_MOVES for kk in kinds):
+            yield from super().expand(d, kinds, cost, bound)
+            return
+        n1, nseg, j = d.n + 1, d.nsegments, kinks(d)
+        if n1 > self.bound:
+            return
+        fi = d.face_index
+        outer = fi[d.outer] if d.outer is not None else -1
+        loops = {q + 2 for q in range(len(d.word) - 1) if d.word[q] == d.word[q + 1]}
+        inner_i, inner_t = not d.endpoint_in_outer("I"), not d.endpoint_in_outer("T")
+        price = {}
+
+        def priced(cls: str) -> float:
+            if cls not in price:
+                price[cls] = cost(cls)
+            return price[cls]
+
+        if "R_I+" in kinds:
+            for seg in range(1, nseg + 1):
+                he = self._value(j + 1 - (seg in loops), inner_i + inner_t, n1)
+                if he is None:
+                    continue
+                for side in ("l", "r"):
+                    is_out = fi[dart(seg, side == "l")] == outer
+                    for t in ("ccw", "cw") if is_out else (None,):
+                        big = is_out and (side == "l") == (t == "cw")
+                        cls = "RM_I+(out)" if big else "RM_I+(in)"
+                        for sign in ("+", "-"):
+                            yield Move("R_I+", (seg,), (side,), sign, t), cls, priced(cls), he
+        for kind, end, own in (("C_I+", dart(1, True), 1), ("C_T+", dart(nseg, True), nseg)):
+            if kind not in kinds:
+                continue
+            face = fi[end]
+            where = "out" if face == outer else "in"
+            inner = (inner_i and kind != "C_I+") + (inner_t and kind != "C_T+")
+            for seg in range(1, nseg + 1):
+                he = self._value(j - (seg in loops) + (seg == own), inner, n1)
+                if he is None:
+                    continue
+                for side in ("l", "r"):
+                    if fi[dart(seg, side == "l")] != face:
+                        continue
+                    for t in ("ccw", "cw") if where == "out" else (None,):
+                        for v in ("U", "L"):
+                            cls = f"CR+({v},{where})"
+                            yield Move(kind, (seg,), (side,), v, t), cls, priced(cls), he
+
+    def estimator(self, d: Diagram):
+        j = kinks(d)
+        inner_i, inner_t = not d.endpoint_in_outer("I"), not d.endpoint_in_outer("T")
+
+        def estimate(m: Move, n_after: int) -> float | None:
+            # A cross may take its own endpoint out; nothing else changes an endpoint's face
+            # from inner to outer.
+            inner = (inner_i and m.kind != "C_I+") + (inner_t and m.kind != "C_T+")
+            return self._value(child_kinks(d, m, j), inner, n_after)
+
+        return estimate
+
+
+def _classes_of(kinds: tuple[str, ...]) -> list[str]:
+    from knotplan.costs import CLASSES
+
+    prefix = {"R_I+": "RM_I+", "C_I+": "CR+", "C_T+": "CR+", "R_II+": "RM_II+"}
+    return [c for c in CLASSES if any(c.startswith(prefix[k] + "(") for k in kinds)]
 
 
 def _catalogue_plan(path, start: Diagram, goal: Diagram, kinds, cost) -> Plan | None:

@@ -88,3 +88,13 @@ def resolve_state(
     else:
         d = load_target(text)
     return canonical(d, surface, ends)
+
+
+def closure_name(d: Diagram) -> str | None:
+    """Knot type name of the closure when both endpoints are outer, else None."""
+    if d.outer is None or not (d.endpoint_in_outer("I") and d.endpoint_in_outer("T")):
+        return None
+    from knotplan.invariants import knot_type
+
+    kt = knot_type(list(d.word), list(d.over), list(d.signs))
+    return kt.name if kt is not None else "unknown"

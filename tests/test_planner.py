@@ -10,7 +10,7 @@ from knotplan.costs import load_costs
 from knotplan.diagram import Diagram
 from knotplan.errors import NoPlanError
 from knotplan.moves import PAPER_MOVES, apply_move, legal_steps
-from knotplan.planner import plan, search_tree
+from knotplan.planner import knot_goal, plan, search_tree
 from knotplan.targets import load_target
 
 
@@ -118,3 +118,67 @@ def test_plans_are_deterministic():
     ]
     assert runs[0] == runs[1]
     assert list(itertools.chain(*runs))
+
+
+def cheapest_by_dp(goal, bound: int) -> float:
+    """Slow reference: cheapest cost to any goal state, by DP over every state level by level."""
+    cost = load_costs()
+    level = {Diagram.straight(): 0.0}
+    best = float("inf")
+    for n in range(bound + 1):
+        for d, g in level.items():
+            if d.n >= goal.min_crossings and d.outer is not None and goal_ignoring_kinks(goal, d):
+                best = min(best, g)
+        if n == bound:
+            break
+        nxt: dict[Diagram, float] = {}
+        for d, g in level.items():
+            for s in legal_steps(d, PAPER_MOVES):
+                c = g + cost(s.cost_class)
+                if c < nxt.get(s.state, float("inf")):
+                    nxt[s.state] = c
+        level = nxt
+    return best
+
+
+def goal_ignoring_kinks(goal, d: Diagram) -> bool:
+    """Closure test without the planner's no-kink restriction (which the DP must justify)."""
+    from knotplan.invariants import knot_type
+
+    if not (d.endpoint_in_outer("I") and d.endpoint_in_outer("T")):
+        return False
+    kt = knot_type(list(d.word), list(d.over), list(d.signs))
+    return kt is not None and kt.name == goal.name
+
+
+def test_knot_plan_is_optimal_against_dp():
+    goal = knot_goal("m3_1")
+    (p,) = plan(Diagram.straight(), goal, max_crossings=3)
+    assert p.total == cheapest_by_dp(goal, 3) == 17
+    assert goal(p.end)
+
+
+@pytest.mark.slow
+def test_figure_eight_plan_is_optimal_against_dp():
+    goal = knot_goal("4_1")
+    (p,) = plan(Diagram.straight(), goal, max_crossings=4)
+    assert p.total == cheapest_by_dp(goal, 4)
+
+
+def test_knot_goal_finds_the_shipped_figure_eight():
+    (p,) = plan(Diagram.straight(), knot_goal("4_1"), max_crossings=4)
+    assert p.total == 18
+    assert p.end == load_target("figure-eight")
+
+
+def test_knot_k_best_are_ordered_goals():
+    goal = knot_goal("m3_1")
+    plans = plan(Diagram.straight(), goal, max_crossings=3, k=3)
+    assert [p.total for p in plans] == sorted(p.total for p in plans)
+    assert all(goal(p.end) for p in plans)
+    assert len({tuple(str(s.move) for s in p.steps) for p in plans}) == 3
+
+
+def test_knot_bound_too_low():
+    with pytest.raises(NoPlanError, match="too low"):
+        plan(Diagram.straight(), knot_goal("4_1"), max_crossings=3)
