@@ -183,7 +183,7 @@ def _candidate_pairs(xy: np.ndarray, pad: float) -> tuple[np.ndarray, np.ndarray
     return code // m, code % m
 
 
-def _seg_dist(p, q, r, s):
+def _seg_dist(p, r, q, s):
     """Distance between segments p+t*r and q+u*s that do not intersect, with the parameters."""
     best = np.full(len(p), np.inf)
     bt, bu = np.zeros(len(p)), np.zeros(len(p))
