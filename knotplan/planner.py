@@ -500,25 +500,39 @@ def _classes_of(kinds: tuple[str, ...]) -> list[str]:
 
 
 def _catalogue_plan(path, start: Diagram, goal: Diagram, kinds, cost) -> Plan | None:
-    """A stored plan from straight, when the catalogue's moves and costs are the query's."""
-    from knotplan.catalogue import lookup_plan
+    """A stored plan from straight, when the catalogue was built with the query's moves and
+    costs (plane, oriented) and holds the goal; otherwise None and the search runs."""
+    from knotplan.catalogue import open_catalogue, plan_from_straight, settings_of
+    from knotplan.errors import CatalogueError
+    from knotplan.notation import parse_move
 
     if start != Diagram.straight(start.surface) or not isinstance(cost, CostModel):
         return None
-    found = lookup_plan(path, format_code(goal), kinds=kinds, costs=cost.as_dict())
-    if found is None:
-        return None
-    steps = []
-    state = start
-    for text, _cls, _c in found:
-        from knotplan.notation import parse_move
-
+    conn = open_catalogue(path)
+    try:
+        s = settings_of(conn)
+        same = (
+            (s.surface, s.ends) == (goal.surface, "oriented")
+            and set(s.moves) == set(kinds)
+            and s.costs.as_dict() == cost.as_dict()
+            and goal.n <= s.max_crossings
+        )
+        if not same:
+            return None
+        try:
+            found = plan_from_straight(conn, format_code(goal))
+        except CatalogueError:
+            return None
+    finally:
+        conn.close()
+    steps, state = [], start
+    for text, _cls, _c, _code in found:
         step = apply_move(state, parse_move(text))
         steps.append(PlanStep(step.move, step.cost_class, cost(step.cost_class), step.state))
         state = step.state
-    if state != goal:
+    if state != goal:  # a catalogue that disagrees with the model is not trusted
         return None
-    return Plan(start, tuple(steps), sum(s.cost for s in steps))
+    return Plan(start, tuple(steps), sum(x.cost for x in steps))
 
 
 def search_tree(
