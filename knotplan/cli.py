@@ -358,27 +358,37 @@ def targets(as_json) -> None:
 def catalog_option(fn):
     """``--catalog PATH`` (default ``$KNOTPLAN_CATALOG`` or ``./knotplan.sqlite``)."""
     return click.option(
-        "--catalog", "catalog", type=click.Path(dir_okay=False),
+        "--catalog",
+        "catalog",
+        type=click.Path(dir_okay=False),
         help="Catalogue file (default: $KNOTPLAN_CATALOG or ./knotplan.sqlite).",
     )(fn)
 
 
 @main.command()
 @click.option("--max-crossings", type=int, required=True, help="Largest crossing number kept.")
-@click.option("--surface", type=click.Choice(["plane", "sphere"]), default="plane",
-              show_default=True)
-@click.option("--ends", type=click.Choice(["oriented", "unoriented"]), default="oriented",
-              show_default=True)
+@click.option(
+    "--surface", type=click.Choice(["plane", "sphere"]), default="plane", show_default=True
+)
+@click.option(
+    "--ends", type=click.Choice(["oriented", "unoriented"]), default="oriented", show_default=True
+)
 @click.option("--moves", "moves_list", help="Comma-separated move kinds (default: R_I+,C_I+,C_T+).")
 @click.option("--edges", is_flag=True, help="Also store every edge (src, dst, move, class, cost).")
 @click.option("--costs", "costs_path", type=click.Path(dir_okay=False), help="Cost model TOML.")
-@click.option("--builder", type=click.Choice(["auto", "fast", "generic"]), default="auto",
-              show_default=True, help="Fast shadow builder where it applies, or plain BFS.")
+@click.option(
+    "--builder",
+    type=click.Choice(["auto", "fast", "generic"]),
+    default="auto",
+    show_default=True,
+    help="Fast shadow builder where it applies, or plain BFS.",
+)
 @catalog_option
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @domain_errors
-def build(max_crossings, surface, ends, moves_list, edges, costs_path, builder, catalog,
-          as_json) -> None:
+def build(
+    max_crossings, surface, ends, moves_list, edges, costs_path, builder, catalog, as_json
+) -> None:
     """Build the state catalogue up to --max-crossings (written atomically on success)."""
     import time
 
@@ -399,9 +409,14 @@ def build(max_crossings, surface, ends, moves_list, edges, costs_path, builder, 
     settings = BuildSettings(max_crossings, surface, ends, kinds, edges, load_costs(costs_path))
     settings.check()
     path = catalog or default_catalogue_path()
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("{task.fields[states]:>10,} states  {task.fields[rate]:>8,.0f}/s"),
-               TimeElapsedColumn(), TimeRemainingColumn())
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[states]:>10,} states  {task.fields[rate]:>8,.0f}/s"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    )
     t0 = time.perf_counter()
     with Progress(*columns, console=Console(stderr=True), disable=as_json) as bar:
         tasks: dict[str, int] = {}
@@ -416,8 +431,10 @@ def build(max_crossings, surface, ends, moves_list, edges, costs_path, builder, 
     if as_json:
         emit_json(summary)
         return
-    console.print(f"built {summary['states']:,} states ({summary['builder']} builder) in "
-                  f"{summary['seconds']:.1f} s -> {summary['path']}")
+    console.print(
+        f"built {summary['states']:,} states ({summary['builder']} builder) in "
+        f"{summary['seconds']:.1f} s -> {summary['path']}"
+    )
 
 
 @main.command()
@@ -434,8 +451,10 @@ def stats(catalog, as_json) -> None:
         emit_json(rec)
         return
     s = rec["settings"]
-    console.print(f"catalogue: {s['surface']}, {s['ends']}, moves {','.join(s['moves'])}, "
-                  f"up to {s['max_crossings']} crossings, costs {s['cost_model']}")
+    console.print(
+        f"catalogue: {s['surface']}, {s['ends']}, moves {','.join(s['moves'])}, "
+        f"up to {s['max_crossings']} crossings, costs {s['cost_model']}"
+    )
     table = Table("crossings", "shadows", "states")
     for n, c in rec["by_crossings"].items():
         table.add_row(n, f"{rec['shadows_by_crossings'].get(n, 0):,}", f"{c:,}")
@@ -462,8 +481,7 @@ def stats(catalog, as_json) -> None:
 @click.option("--limit", type=int, default=20, show_default=True, help="0 for no limit.")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 @domain_errors
-def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit,
-          as_json) -> None:
+def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit, as_json) -> None:
     """States of the catalogue matching the filters, with their cost from straight."""
     from knotplan.catalogue import open_catalogue, plan_from_straight
     from knotplan.catalogue import query as catalogue_query
@@ -474,23 +492,31 @@ def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit
     rows = catalogue_query(conn, crossings, knot, i_face, t_face, limit or None)
     if with_plan:
         for r in rows:
-            r["plan"] = [{"move": m, "class": c, "cost": k, "code": s}
-                         for m, c, k, s in plan_from_straight(conn, r["code"])]
+            r["plan"] = [
+                {"move": m, "class": c, "cost": k, "code": s}
+                for m, c, k, s in plan_from_straight(conn, r["code"])
+            ]
     if as_json:
         emit_json({"states": rows, "count": len(rows)})
         return
     table = Table("code", "n", "cost", "I", "T", "knot", "Face List")
     for r in rows:
-        table.add_row(r["code"], str(r["crossings"]), f"{r['cost']:g}",
-                      f"F{r['i_face']}{'o' if r['i_outer'] else ''}",
-                      f"F{r['t_face']}{'o' if r['t_outer'] else ''}", r["knot"] or "",
-                      r["face_list"])
+        table.add_row(
+            r["code"],
+            str(r["crossings"]),
+            f"{r['cost']:g}",
+            f"F{r['i_face']}{'o' if r['i_outer'] else ''}",
+            f"F{r['t_face']}{'o' if r['t_outer'] else ''}",
+            r["knot"] or "",
+            r["face_list"],
+        )
     console.print(table)
     if with_plan:
         for r in rows:
             console.print(f"{r['code']}: " + " -> ".join(p["move"] for p in r["plan"]))
-    console.print(f"{len(rows)} states" + (f" (limit {limit})" if limit and len(rows) == limit
-                                           else ""))
+    console.print(
+        f"{len(rows)} states" + (f" (limit {limit})" if limit and len(rows) == limit else "")
+    )
 
 
 @main.command()
@@ -515,8 +541,76 @@ def export(catalog, fmt, output, no_edges) -> None:
         mode = "wb" if fmt == "graphml" else "w"
         with open(output, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as out:
             counts = catalogue_export(conn, fmt, out, not no_edges)
-        click.echo(f"wrote {counts['states']} states, {counts['edges']} edges to {output}",
-                   err=True)
+        click.echo(
+            f"wrote {counts['states']} states, {counts['edges']} edges to {output}", err=True
+        )
+
+
+# --- geometry commands ---
+@main.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option(
+    "--tol", type=float, help="Height tolerance in metres (default: see docs/geometry.md)."
+)
+@click.option(
+    "--surface", type=click.Choice(["plane", "sphere"]), default="plane", show_default=True
+)
+@click.option(
+    "--ends", type=click.Choice(["oriented", "unoriented"]), default="oriented", show_default=True
+)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@domain_errors
+def recognize(file, tol, surface, ends, as_json) -> None:
+    """Recognise the state of a 3D point chain (CSV, .npy or JSON; initial endpoint first)."""
+    from knotplan.recognize import load_points
+    from knotplan.recognize import recognize as recognize_chain
+
+    points = load_points(file)
+    kwargs = {} if tol is None else {"tol": tol}
+    rec = describe(recognize_chain(points, surface=surface, **kwargs), ends)
+    emit_json(rec) if as_json else render_state(rec, f"{file}: {len(points)} points")
+
+
+@main.command()
+@click.argument("state", required=False)
+@state_options
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Output chain: .csv, .npy or .json.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@domain_errors
+def embed(state, pdata, faces, surface, ends, output, as_json) -> None:
+    """Lay STATE out as a smooth 3D rope (point chain) that recognises back to it."""
+    from knotplan.chainfile import save_points
+    from knotplan.embed import embed as embed_state
+
+    d = resolve_state(state, pdata, faces, surface, ends)
+    points = embed_state(d)
+    save_points(points, output)
+    rec = {"output": output, "points": len(points), "state": describe(d, ends)}
+    if as_json:
+        emit_json(rec)
+    else:
+        console.print(f"wrote {len(points)} points to {output} ({rec['state']['code']})")
+
+
+@main.command()
+@click.argument("state", required=False)
+@state_options
+@click.option(
+    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="Picture: .svg or .png."
+)
+@domain_errors
+def draw(state, pdata, faces, surface, ends, output) -> None:
+    """Draw STATE like the paper's figures (segments, faces, gaps, direction)."""
+    from knotplan.draw import draw as draw_state
+
+    draw_state(resolve_state(state, pdata, faces, surface, ends), output)
+    console.print(f"wrote {output}")
 
 
 if __name__ == "__main__":  # pragma: no cover
