@@ -17,7 +17,10 @@ crossing ``c``'s first passage is over.
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,7 +30,8 @@ from knotplan.diagram import Diagram, dart
 from knotplan.moves import Move, apply_move, candidate_moves
 from knotplan.notation import format_code, pdata_text
 
-CHUNK = 2048  # shadows per vectorised batch
+CHUNK = 1024  # shadows per vectorised batch
+FORK_MIN = 200  # parents needed before a level is worth a producer process
 
 
 @dataclass(frozen=True)
@@ -135,6 +139,27 @@ def shadow_edges(s: Diagram, parent: int, prev_keys: dict[tuple, int]) -> list[P
     return edges
 
 
+@dataclass(frozen=True)
+class ShadowInfo:
+    """All a batch needs of one shadow, cheap to pickle: the shadow without cached faces, its
+    shadows-table row (id left out), the outer-face entry of its code, its predecessors, and
+    the closure knot type per mask when both ends are outer (else None)."""
+
+    shadow: Diagram
+    row: tuple
+    outer_entry: str
+    edges: tuple[PredEdge, ...]
+    knots: tuple[str, ...] | None
+
+
+def shadow_info(s: Diagram, parent: int, prev_keys: dict[tuple, int]) -> ShadowInfo:
+    row = shadow_row(0, s)[1:]
+    bare = Diagram(s.word, s.over, s.eps, s.outer)
+    return ShadowInfo(bare, row, s.faces[-1].text().split(",")[0],
+                      tuple(shadow_edges(s, parent, prev_keys)),
+                      tuple(knot_names(bare)) if row[4] and row[6] else None)
+
+
 def children(p: Diagram) -> list[Diagram]:
     """The shadows made from ``p`` by ``C_I+`` (one per legal k, d, t; v fixed to U)."""
     return [apply_move(p, m).state for m in candidate_moves(p, ("C_I+",)) if m.mark == "U"]
@@ -145,9 +170,11 @@ def _bits(masks: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return (masks[None, :, None] >> idx[:, None, :]) & 1
 
 
-def state_texts(shadows: list[Diagram]) -> tuple[list[str], list[str]]:
+def state_texts(shadows: list[Diagram], outer_entries: list[str] | None = None,
+                ) -> tuple[list[str], list[str]]:
     """Codes and P-data texts of every state of the given n-crossing shadows, in (shadow, mask)
-    order. Vectorised for n <= 9 (one-digit crossing numbers); plain per state beyond."""
+    order. Vectorised for n <= 9 (one-digit crossing numbers); plain per state beyond.
+    ``outer_entries`` (the code's last field per shadow) saves computing the faces."""
     n = shadows[0].n
     m_count = 1 << n
     masks = np.arange(m_count, dtype=np.int64)
@@ -175,7 +202,9 @@ def state_texts(shadows: list[Diagram]) -> tuple[list[str], list[str]]:
     digit = (word + ord("1")).astype(np.uint8)
     S, M, Q = len(shadows), m_count, 2 * n
     # code: "po:" + (digit UL)*2n + ":" + signs + ":" + outer entry (zero padded, numpy strips)
-    suffix = [s.faces[-1].text().split(",")[0].encode() for s in shadows]
+    if outer_entries is None:
+        outer_entries = [s.faces[-1].text().split(",")[0] for s in shadows]
+    suffix = [x.encode() for x in outer_entries]
     width = 5 + 5 * n + max(len(x) for x in suffix)
     code = np.zeros((S, M, width), dtype=np.uint8)
     code[:, :, 0:3] = np.frombuffer(b"po:", dtype=np.uint8)
@@ -248,7 +277,7 @@ class _Level:
     shadow_base: int
 
 
-def _process_chunk(n: int, chunk: list[tuple[Diagram, list[PredEdge]]], prev: _Level,
+def _process_chunk(n: int, chunk: list[ShadowInfo], prev: _Level,
                    base: int, shadow_base: int, settings: BuildSettings,
                    writer: CatalogueWriter) -> np.ndarray:
     """Costs, predecessors, texts and knot types of a batch of n-crossing shadows; write them."""
@@ -258,8 +287,8 @@ def _process_chunk(n: int, chunk: list[tuple[Diagram, list[PredEdge]]], prev: _L
     owner, pred, cbit, c0, c1 = [], [], [], [], []
     move_txt, class_txt = [], []
     rank = []
-    for i, (_s, edges) in enumerate(chunk):
-        for r, e in enumerate(edges):
+    for i, info in enumerate(chunk):
+        for r, e in enumerate(info.edges):
             owner.append(i)
             rank.append(r)
             pred.append(e.pred)
@@ -288,17 +317,13 @@ def _process_chunk(n: int, chunk: list[tuple[Diagram, list[PredEdge]]], prev: _L
     pick = 2 * arg + bit[arg, rows_m]
     moves = np.array(move_txt, dtype=object)[pick].ravel().tolist()
     classes = np.array(class_txt, dtype=object)[pick].ravel().tolist()
-    shadows = [s for s, _e in chunk]
-    codes, pds = state_texts(shadows)
+    codes, pds = state_texts([x.shadow for x in chunk], [x.outer_entry for x in chunk])
     knots: list[str | None] = []
-    for s in shadows:
-        if s.endpoint_in_outer("I") and s.endpoint_in_outer("T"):
-            knots.extend(knot_names(s))
-        else:
-            knots.extend([None] * m_count)
+    for x in chunk:
+        knots.extend(x.knots if x.knots is not None else [None] * m_count)
     total = len(chunk) * m_count
     sids = np.repeat(np.arange(shadow_base, shadow_base + len(chunk)), m_count).tolist()
-    writer.add_shadows(shadow_row(shadow_base + i, s) for i, s in enumerate(shadows))
+    writer.add_shadows((shadow_base + i, *x.row) for i, x in enumerate(chunk))
     writer.add_states(zip(range(base, base + total), codes, sids, [n] * total, pds,
                           best.ravel().tolist(), pred_id.ravel().tolist(), moves, classes, knots,
                           strict=True))
@@ -313,36 +338,81 @@ def _process_chunk(n: int, chunk: list[tuple[Diagram, list[PredEdge]]], prev: _L
     return best
 
 
+def _batches(prev: _Level, size: int) -> Iterator[tuple[int, list[ShadowInfo]]]:
+    """(parents done, shadow batch) in order: children of ``prev``'s shadows with their data."""
+    batch: list[ShadowInfo] = []
+    last = len(prev.shadows) - 1
+    for pi, p in enumerate(prev.shadows):
+        batch.extend(shadow_info(s, pi, prev.keys) for s in children(p))
+        if batch and (len(batch) >= size or pi == last):
+            yield pi + 1, batch
+            batch = []
+
+
+def _produce(prev: _Level, size: int, conn) -> None:
+    """Producer process: send every batch, then None."""
+    for item in _batches(prev, size):
+        conn.send(item)
+    conn.send(None)
+    conn.close()
+
+
+def _forked_batches(prev: _Level, size: int) -> Iterator[tuple[int, list[ShadowInfo]]]:
+    """:func:`_batches` computed in a forked process, so shadow work overlaps the numpy/SQLite
+    work of the main process (two cores)."""
+    ctx = multiprocessing.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_produce, args=(prev, size, send), daemon=True)
+    proc.start()
+    send.close()
+    try:
+        while True:
+            try:
+                item = recv.recv()
+            except EOFError:
+                raise RuntimeError("shadow producer process died") from None
+            if item is None:
+                break
+            yield item
+    finally:
+        recv.close()
+        if proc.is_alive():
+            proc.terminate()
+        proc.join()
+
+
 def _build_level(n: int, prev: _Level, states: int, shadow_base: int, settings: BuildSettings,
-                 writer: CatalogueWriter, progress: Progress | None) -> _Level:
+                 writer: CatalogueWriter, progress: Progress | None, fork: bool) -> _Level:
     """Generate, cost and store every n-crossing state from the finished level ``prev``."""
     keep = n < settings.max_crossings  # the last level is streamed, not kept
     level = _Level([], {}, np.zeros((0, 1 << n)), states, shadow_base)
     parts: list[np.ndarray] = []
-    chunk: list[tuple[Diagram, list[PredEdge]]] = []
     count = 0
-    last = len(prev.shadows) - 1
-    for pi, p in enumerate(prev.shadows):
-        for s in children(p):
-            if keep:
-                level.keys[_key(s)] = len(level.shadows)
-                level.shadows.append(Diagram(s.word, s.over, s.eps, s.outer))  # no caches
-            chunk.append((s, shadow_edges(s, pi, prev.keys)))
-        if chunk and (len(chunk) >= CHUNK or pi == last):
-            parts.append(_process_chunk(n, chunk, prev, states + (count << n),
-                                        shadow_base + count, settings, writer))
-            count += len(chunk)
-            chunk = []
-        if progress and (pi % 64 == 0 or pi == last):
-            progress(f"{n} crossings", pi + 1, last + 1, states + ((count + len(chunk)) << n))
+    source = _forked_batches if fork and len(prev.shadows) >= FORK_MIN else _batches
+    for done, batch in source(prev, CHUNK):
+        if keep:
+            for x in batch:
+                level.keys[_key(x.shadow)] = len(level.shadows)
+                level.shadows.append(x.shadow)
+        parts.append(_process_chunk(n, batch, prev, states + (count << n), shadow_base + count,
+                                    settings, writer))
+        count += len(batch)
+        if progress:
+            progress(f"{n} crossings", done, len(prev.shadows), states + (count << n))
     if parts:
         level.cost = np.concatenate(parts)
     return level
 
 
 def build_fast(settings: BuildSettings, writer: CatalogueWriter,
-               progress: Progress | None = None) -> dict:
-    """Build a plane oriented catalogue over the paper's moves; see the module docstring."""
+               progress: Progress | None = None, fork: bool | None = None) -> dict:
+    """Build a plane oriented catalogue over the paper's moves; see the module docstring.
+
+    ``fork`` (default: when there are two or more CPUs) moves the per-shadow work of the big
+    levels into a producer process.
+    """
+    if fork is None:
+        fork = (os.cpu_count() or 1) > 1
     straight = Diagram.straight()
     writer.add_shadows([shadow_row(0, straight)])
     writer.add_states([(0, format_code(straight), 0, 0, pdata_text(straight), 0.0, None, None,
@@ -352,7 +422,7 @@ def build_fast(settings: BuildSettings, writer: CatalogueWriter,
     per_level = {0: {"shadows": 1, "states": 1, "seconds": 0.0}}
     for n in range(1, settings.max_crossings + 1):
         t0 = time.perf_counter()
-        prev = _build_level(n, prev, states, shadows, settings, writer, progress)
+        prev = _build_level(n, prev, states, shadows, settings, writer, progress, fork)
         count = len(prev.cost)
         states += count << n
         shadows += count

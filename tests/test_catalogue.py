@@ -259,3 +259,17 @@ def test_fast_predecessor_keys_match_inverse_moves():
                 if s.word[j] == s.word[j + 1]:
                     want = _key(apply_move(s, Move("R_I-", (j + 2,))).state)
                     assert _removed(s, (j, j + 1), {j + 2}) == want
+
+
+def test_forked_producer_matches_in_process(cat4, tmp_path):
+    """Level 4 runs in a producer process by default; the in-process path gives the same rows."""
+    from knotplan.catalogue import CatalogueWriter
+    from knotplan.enumerate import build_fast
+
+    path = tmp_path / "inproc.sqlite"
+    settings = BuildSettings(4)
+    writer = CatalogueWriter(path, settings)
+    build_fast(settings, writer, fork=False)
+    writer.commit()
+    q = f"SELECT id, {COLS}, pred_code, pred_move FROM state_info ORDER BY id"
+    assert open_catalogue(path).execute(q).fetchall() == open_catalogue(cat4).execute(q).fetchall()
