@@ -429,9 +429,9 @@ def embed(
     return chain
 
 
-def face_at(d: Diagram, lay: Layout, point: tuple[float, float]) -> int | None:
+def face_at(d: Diagram, lay: Layout, point: tuple[float, float], pas=None) -> int:
     """Index into ``d.faces`` of the face holding ``point`` (for checking labels)."""
-    pas = find_passages(lay.points)
+    pas = find_passages(lay.points) if pas is None else pas
     dd = face_dart_at(pas, point)
     if dd is None:
         return len(d.faces) - 1

@@ -34,6 +34,8 @@ def sample(states: list[Diagram], k: int, seed: int = 0) -> list[Diagram]:
 
 
 def state(*moves: str) -> Diagram:
+    if not moves:
+        return Diagram.straight()
     return apply_moves(Diagram.straight(), parse_moves(list(moves)))[-1].state
 
 
