@@ -125,3 +125,22 @@ def test_r3_is_its_own_inverse(d):
         after = apply_move(d, m).state
         assert after != d
         assert apply_move(after, m).state == d
+
+
+@settings(max_examples=50, deadline=None)
+@given(states(max_crossings=4))
+def test_preview_agrees_with_apply(d):
+    from knotplan.moves import preview
+
+    for m in candidate_moves(d):
+        step = apply_move(d, m)
+        assert preview(d, m) == (step.cost_class, step.state.n)
+
+
+@settings(max_examples=50, deadline=None)
+@given(states(kinds=("R_I+", "C_I+", "C_T+", "R_II+"), max_crossings=4))
+def test_child_kinks_agrees_with_apply(d):
+    from knotplan.planner import child_kinks, kinks
+
+    for m in candidate_moves(d, ("R_I+", "C_I+", "C_T+", "R_II+")):
+        assert child_kinks(d, m, kinks(d)) == kinks(apply_move(d, m).state)
