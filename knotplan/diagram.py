@@ -311,4 +311,18 @@ class Diagram:
 
     def on_sphere(self) -> Diagram:
         """Forget the outer face."""
-        return Diagram(self.word, self.over, self.eps, None)
+        return self.with_outer(None)
+
+    def with_outer(self, outer_dart: int | None) -> Diagram:
+        """The same diagram with the face of ``outer_dart`` as outer face (None: the sphere).
+
+        The face structure does not depend on the outer face, so it is shared, not recomputed.
+        """
+        outer = None
+        if outer_dart is not None:
+            outer = min(self.faces_raw[self.face_index[outer_dart]])
+        d = Diagram(self.word, self.over, self.eps, outer)
+        for key in ("passages_of", "next_dart", "faces_raw", "face_index"):
+            if key in self.__dict__:
+                d.__dict__[key] = self.__dict__[key]
+        return d

@@ -80,9 +80,7 @@ def _sphere(word: list[int], over: list[bool], eps: dict[int, int]) -> Diagram:
 
 
 def _place_outer(d: Diagram, outer_dart: int | None) -> Diagram:
-    if outer_dart is None:
-        return d
-    return Diagram(d.word, d.over, d.eps, min(d.face_of_dart(outer_dart).darts))
+    return d if outer_dart is None else d.with_outer(outer_dart)
 
 
 def _shift_dart(old: int, inserts: Iterable[tuple[int, int]]) -> int:
