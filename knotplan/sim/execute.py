@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
+from knotplan.errors import KnotplanError
 from knotplan.mcaplog import LOG_ERROR, LOG_WARNING, McapLogger
 from knotplan.sim.camera import render_jpeg
 from knotplan.sim.gripper import GraspError
@@ -44,7 +45,7 @@ PARK = HandPose(0.30, 0.0, 0.35, 0.0)
 LOG_PERIOD = 0.1  # s of simulated time between /tf and /rope messages
 
 
-class ExecutionError(ValueError):
+class ExecutionError(KnotplanError, ValueError):
     """The execution request itself is invalid (bad start state, mismatched lists)."""
 
 
@@ -167,6 +168,8 @@ def execute_plan(
     start_code: str | None = None,
     costs: dict | None = None,
     images: bool = True,
+    is_goal: Callable[[str], bool] | None = None,
+    metadata: dict | None = None,
 ) -> ExecutionResult:
     """Execute ``moves`` on a simulated rope, checking ``expected_codes`` after each.
 
@@ -180,8 +183,11 @@ def execute_plan(
         replan_fn: recognised code -> new moves (or ``(moves, expected_codes)``) from it.
         max_retries: failed attempts allowed in total before giving up.
         start_code: code of the start state (default: ``recognize_fn`` of the start chain).
+        is_goal: recognised code -> goal reached? (default: equals the last expected code).
+        metadata: extra string-valued entries for the log's ``knotplan`` metadata record.
 
-    Success means every move ran and the last recognised code equals the last expected one.
+    Success means every move ran and the last recognised state is the goal. A replan that
+    returns no moves ends the run (success if the recognised state is the goal).
     """
     if len(moves) != len(expected_codes):
         raise ExecutionError("moves and expected_codes differ in length")
@@ -204,6 +210,7 @@ def execute_plan(
                     "start": str(start_points_or_state)
                     if isinstance(start_points_or_state, str)
                     else "points",
+                    **(metadata or {}),
                 },
             )
             sim.on_step.append(_Recorder(logger))
@@ -230,6 +237,10 @@ def execute_plan(
                 _safe_park(sim)
             pts = rope_points(sim.rope)
             final = _recognize(recognize_fn, pts)
+            if not final:  # degenerate projection (touching strands): let it settle, look again
+                sim.settle(2.0, min_time=1.0)
+                pts = rope_points(sim.rope)
+                final = _recognize(recognize_fn, pts)
             ok = not error and final == exp
             steps.append(
                 StepResult(
@@ -274,7 +285,7 @@ def execute_plan(
             if final == before:
                 attempt += 1  # nothing changed: try the same move again
                 continue
-            if replan_fn is None:
+            if replan_fn is None or not final:
                 break
             new = replan_fn(final)
             if isinstance(new, tuple):
@@ -283,7 +294,8 @@ def execute_plan(
                 new_moves = list(new)
                 new_expected = [""] * (len(new_moves) - 1) + [expected[-1]] if new_moves else []
             plan, expected, i, attempt, before = new_moves, new_expected, 0, 0, final
-        success = i >= len(plan) and bool(expected) and final == expected[-1]
+        goal_test = is_goal or (lambda c: bool(expected) and c == expected[-1])
+        success = i >= len(plan) and goal_test(final)
         if logger is not None:
             logger.log(sim.time, f"finished: success={success}", level=2 if success else LOG_ERROR)
         return ExecutionResult(

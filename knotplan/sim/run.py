@@ -1,0 +1,194 @@
+"""The paper's closed loop in simulation: plan, execute one primitive, recognise, replan.
+
+:func:`run` glues the library together: the start state is laid out as a rope
+(:func:`knotplan.embed.embed` unless it is straight), the planner
+(:func:`knotplan.planner.plan`) gives the cheapest plan to the goal, every primitive is
+executed on the simulated RV-6SL (:mod:`knotplan.sim.primitives`), the rope is recognised
+with the real recogniser (:func:`knotplan.recognize.recognize`) and compared, as a canonical
+code (P-data *and* Face List), with the state the plan expects. On a mismatch the planner is
+called again from the recognised state (bounded by ``max_retries``), as the paper's loop does.
+
+Only moves the simulator can perform are planned (:data:`SIM_MOVES`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from knotplan.canonical import canonical_code, from_code
+from knotplan.costs import CostModel, load_costs
+from knotplan.diagram import Diagram
+from knotplan.errors import KnotplanError, NoPlanError
+from knotplan.planner import KnotGoal, knot_goal, plan
+from knotplan.recognize import recognize
+from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
+from knotplan.targets import resolve_state
+
+__all__ = [
+    "SIM_MOVES",
+    "PlannedRun",
+    "RunError",
+    "recognize_code",
+    "resolve_goal",
+    "run",
+    "start_points",
+]
+
+#: Move kinds with a physical primitive (used when planning and replanning).
+SIM_MOVES: tuple[str, ...] = ("R_I+", "C_I+", "C_T+", "C_I-", "C_T-")
+
+
+class RunError(KnotplanError):
+    """A run that cannot be started: bad start/goal, no plan, a start that cannot be laid out."""
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """The moves to execute and the canonical state code expected after each."""
+
+    moves: tuple[str, ...]
+    expected: tuple[str, ...]
+
+
+def recognize_code(points: np.ndarray) -> str:
+    """Canonical code of the state recognised from a rope's link centres (raises on failure)."""
+    return canonical_code(recognize(np.asarray(points, dtype=float)))
+
+
+def resolve_goal(target: str | Diagram | KnotGoal | None, knot: str | None = None):
+    """A goal from a state (name, code or Diagram) or a knot type name (``4_1``)."""
+    if (target is None) == (knot is None):
+        raise RunError("give exactly one goal: a target state or a knot type")
+    if knot is not None:
+        try:
+            return knot_goal(knot)
+        except ValueError as exc:  # knottable.KnotNameError is not a KnotplanError
+            raise RunError(str(exc)) from None
+    if isinstance(target, (Diagram, KnotGoal)):
+        return target
+    return resolve_state(target)
+
+
+def start_points(start: Diagram) -> np.ndarray:
+    """Link-centre chain (metres, table frame) for the start state (embedded unless straight)."""
+    from knotplan.sim.execute import straight_rope
+
+    if start.n == 0:
+        return straight_rope()
+    from knotplan.embed import embed
+
+    return place_chain(embed(start))
+
+
+def _plan_moves(
+    start: Diagram, goal, cost: CostModel, max_crossings: int | None, kinds: Sequence[str]
+) -> PlannedRun:
+    plans = plan(start, goal, cost=cost, moves=tuple(kinds), max_crossings=max_crossings)
+    best = plans[0]
+    return PlannedRun(
+        tuple(str(s.move) for s in best.steps), tuple(canonical_code(s.state) for s in best.steps)
+    )
+
+
+def _goal_n(goal) -> int:
+    return goal.min_crossings if isinstance(goal, KnotGoal) else goal.n
+
+
+def _is_goal(goal):
+    def test(code: str) -> bool:
+        if not code:
+            return False
+        d, _ = from_code(code)
+        return bool(goal(d)) if isinstance(goal, KnotGoal) else code == canonical_code(goal)
+
+    return test
+
+
+def initial_plan(start: Diagram, goal, cost: CostModel) -> PlannedRun:
+    """The cheapest plan under the paper's increasing moves (falling back to :data:`SIM_MOVES`)."""
+    for kinds, bound in ((("R_I+", "C_I+", "C_T+"), None), (SIM_MOVES, None)):
+        try:
+            return _plan_moves(start, goal, cost, bound, kinds)
+        except NoPlanError:
+            continue
+    raise RunError(f"no plan from {canonical_code(start)} to the goal with moves {SIM_MOVES}")
+
+
+def replan(code: str, goal, cost: CostModel) -> PlannedRun:
+    """Cheapest plan from a recognised state back to the goal (small crossing bounds first).
+
+    Raises :class:`NoPlanError` when none is found within one crossing above the larger of
+    the recognised and the goal crossing numbers.
+    """
+    d, _ = from_code(code)
+    top = max(d.n, _goal_n(goal))
+    for bound in (top, top + 1):
+        try:
+            return _plan_moves(d, goal, cost, bound, SIM_MOVES)
+        except NoPlanError:
+            continue
+    raise NoPlanError(f"no plan from the recognised state {code} to the goal")
+
+
+def run(
+    start: str | Diagram | None = None,
+    goal: str | Diagram | KnotGoal | None = None,
+    *,
+    knot: str | None = None,
+    seed: int = 0,
+    log_path: str | Path | None = None,
+    costs: CostModel | str | Path | None = None,
+    gui: bool = False,
+    max_retries: int = 3,
+    planned: PlannedRun | None = None,
+    images: bool = True,
+) -> ExecutionResult:
+    """Tie the rope from ``start`` (default straight) to ``goal`` (state) or ``knot`` (type).
+
+    Args:
+        start, goal: state names or codes (or Diagrams); ``knot`` a knot type instead of goal.
+        seed: seeds the friction and start-pose variation of the simulation.
+        log_path: MCAP log to write (None: no log).
+        costs: a cost model or the path of a cost TOML (default: the paper's Table I).
+        max_retries: failed steps allowed in total (each followed by a retry or a replan).
+        planned: moves and expected codes to execute first (e.g. from ``knotplan plan --json``);
+            default: the planner's cheapest plan.
+
+    Returns the :class:`~knotplan.sim.execute.ExecutionResult` (``success`` when the
+    recognised final state is the goal).
+    """
+    cost = costs if isinstance(costs, CostModel) else load_costs(costs)
+    s = start if isinstance(start, Diagram) else resolve_state(start)
+    g = resolve_goal(goal, knot)
+    todo = planned if planned is not None else initial_plan(s, g, cost)
+
+    def replan_fn(code: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        try:
+            new = replan(code, g, cost)
+        except (NoPlanError, KnotplanError):
+            return (), ()
+        return new.moves, new.expected
+
+    return execute_plan(
+        start_points(s),
+        list(todo.moves),
+        list(todo.expected),
+        seed=seed,
+        log_path=log_path,
+        gui=gui,
+        recognize_fn=recognize_code,
+        replan_fn=replan_fn,
+        max_retries=max_retries,
+        start_code=canonical_code(s),
+        costs={"name": cost.name},
+        images=images,
+        is_goal=_is_goal(g),
+        metadata={
+            "goal": g.name if isinstance(g, KnotGoal) else canonical_code(g),
+            "start_code": canonical_code(s),
+        },
+    )

@@ -1,0 +1,98 @@
+"""``knotplan execute`` and ``knotplan replay`` through click's CliRunner (one short run)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from knotplan.cli import main
+
+KINK = "po:1U1L:-:1"
+
+
+@pytest.fixture(scope="module")
+def one_step(tmp_path_factory) -> tuple[object, object]:
+    """One executed step (straight -> one kink) with its log."""
+    d = tmp_path_factory.mktemp("exe")
+    log = d / "run.mcap"
+    res = CliRunner().invoke(
+        main, ["execute", "--to", KINK, "--log", str(log), "--seed", "1", "--json"]
+    )
+    return res, log
+
+
+def test_execute_one_step_json(one_step) -> None:
+    res, log = one_step
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    assert out["success"] is True and out["log"] == str(log)
+    (step,) = out["steps"]
+    assert step["move"] == "R_I+(1,l,-,ccw)"
+    assert step["expected"] == step["recognized"] == KINK and step["ok"]
+
+
+def test_replay_re_recognises(one_step, tmp_path) -> None:
+    _, log = one_step
+    res = CliRunner().invoke(main, ["replay", str(log), "--json", "--frames", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    assert out["complete"] and out["consistent"] and out["start"] == "po:::1"
+    assert [s["rerecognized"] for s in out["steps"]] == [KINK]
+    assert len(out["frames"]) == 2
+    assert (tmp_path / out["frames"][0].split("/")[-1]).read_bytes()[:2] == b"\xff\xd8"
+    table = CliRunner().invoke(main, ["replay", str(log)])
+    assert table.exit_code == 0 and "R_I+" in table.output
+
+
+def test_replay_damaged_log_reports_and_fails(one_step, tmp_path) -> None:
+    _, log = one_step
+    data = log.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) - 2000])
+    res = CliRunner().invoke(main, ["replay", str(cut)])
+    assert res.exit_code == 2
+    assert "damaged" in res.output and "Traceback" not in res.output
+
+
+def test_replay_errors(tmp_path) -> None:
+    res = CliRunner().invoke(main, ["replay", str(tmp_path / "missing.mcap")])
+    assert res.exit_code == 1 and "no such log file" in res.output
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    res = CliRunner().invoke(main, ["replay", str(junk)])
+    assert res.exit_code != 0 and "Traceback" not in res.output
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        ([], "exactly one of"),
+        (["--to", "overhand", "--knot", "3_1"], "exactly one of"),
+        (["--to", "no-such-target"], "unknown state name"),
+        (["--knot", "99_9"], ""),
+    ],
+)
+def test_execute_argument_errors(tmp_path, args, message) -> None:
+    res = CliRunner().invoke(main, ["execute", *args, "--log", str(tmp_path / "x.mcap")])
+    assert res.exit_code == 1, res.output
+    assert message in res.output and "Traceback" not in res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
+def test_execute_bad_plan_files(tmp_path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    res = CliRunner().invoke(main, ["execute", "--plan", str(bad), "--log", "x.mcap"])
+    assert res.exit_code == 1 and "not JSON" in res.output
+    bad.write_text(json.dumps({"steps": []}))
+    res = CliRunner().invoke(main, ["execute", "--plan", str(bad), "--log", "x.mcap"])
+    assert res.exit_code == 1 and "not a plan" in res.output
+    plan = CliRunner().invoke(main, ["plan", "--to", "overhand", "--json"])
+    good = tmp_path / "plan.json"
+    good.write_text(plan.output)
+    res = CliRunner().invoke(
+        main, ["execute", "--plan", str(good), "--from", KINK, "--log", "x.mcap"]
+    )
+    assert res.exit_code == 1 and "differs from the plan's start" in res.output
