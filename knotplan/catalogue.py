@@ -246,7 +246,6 @@ class CatalogueWriter:
             **(extra or {}),
         }
         self._many("INSERT INTO meta VALUES (?,?)", [(k, json.dumps(v)) for k, v in info.items()])
-        self.conn.execute("ANALYZE")
         self.conn.execute("PRAGMA journal_mode=DELETE")  # fold the WAL in: one self-contained file
         self.conn.close()
         os.replace(self.tmp, self.path)
