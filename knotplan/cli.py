@@ -500,6 +500,8 @@ def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit
         emit_json({"states": rows, "count": len(rows)})
         return
     table = Table("code", "n", "cost", "I", "T", "knot", "Face List")
+    table.columns[0].no_wrap = True  # a code is never cut or wrapped
+    table.columns[0].min_width = max((len(r["code"]) for r in rows), default=4)
     for r in rows:
         table.add_row(
             r["code"],
