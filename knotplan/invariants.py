@@ -15,6 +15,7 @@ V = t + t^3 - t^4 = KnotInfo's ``3_1``; the left-handed trefoil is ``m3_1``.
 from __future__ import annotations
 
 import functools
+import random
 from collections.abc import Sequence
 
 import numpy as np
@@ -49,6 +50,7 @@ __all__ = [
     "mirror_diagram",
     "parse_knot_name",
     "pd_to_diagram",
+    "random_planar_diagram",
     "reduce_kinks",
     "writhe",
 ]
@@ -134,27 +136,35 @@ def canonical_key(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]
     m = len(word)
     if m == 0:
         return ()
-    best: tuple | None = None
+    best: list[int] | None = None
     for w, o in ((word, over), (word[::-1], over[::-1])):
         ww, oo = list(w) * 2, list(o) * 2
         for start in range(m):
             if not oo[start]:
                 continue
             label: dict[int, int] = {}
-            code = []
+            code: list[int] = []
+            tie = best is not None  # still equal to best so far: compare as we go
             for i in range(start, start + m):
                 c = ww[i]
                 k = label.get(c)
                 if k is None:
                     k = label[c] = len(label)
-                code.append(2 * k + oo[i])
-            sgn = [0] * len(label)
-            for c, k in label.items():
-                sgn[k] = sign[c]
-            cand = (*code, *sgn)
-            if best is None or cand < best:
-                best = cand
-    return best  # type: ignore[return-value]
+                x = 2 * k + oo[i]
+                if tie:
+                    y = best[len(code)]  # type: ignore[index]
+                    if x > y:
+                        break
+                    tie = x == y
+                code.append(x)
+            else:
+                sgn = [0] * len(label)
+                for c, k in label.items():
+                    sgn[k] = sign[c]
+                code.extend(sgn)
+                if best is None or code < best:
+                    best = code
+    return tuple(best)  # type: ignore[arg-type]
 
 
 def _legs(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> Legs:
@@ -208,6 +218,24 @@ def is_planar(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) ->
     return faces == n + 2
 
 
+def random_planar_diagram(rng: random.Random, n: int, kink_free: bool = False) -> Diagram:
+    """Random sphere-realisable closed n-crossing diagram by rejection sampling (for tests and
+    benchmarks): random Gauss code, over/under and signs, kept only if planar."""
+    while True:
+        word = [c for c in range(n) for _ in (0, 1)]
+        rng.shuffle(word)
+        if kink_free and any(word[i] == word[(i + 1) % (2 * n)] for i in range(2 * n)):
+            continue
+        first_over: dict[int, bool] = {}
+        over = []
+        for c in word:
+            over.append(not first_over[c] if c in first_over else rng.random() < 0.5)
+            first_over.setdefault(c, over[-1])
+        diagram = _relabel(word, over, [rng.choice((1, -1)) for _ in range(n)])
+        if is_planar(*diagram):
+            return diagram
+
+
 # ---------------------------------------------------------------------------------------------
 # Kauffman bracket and Jones polynomial
 # ---------------------------------------------------------------------------------------------
@@ -249,8 +277,9 @@ def _bracket_reference_legs(legs: Legs, fixed: tuple[tuple[int, int], ...], m: i
 
 
 @functools.lru_cache(maxsize=64)
-def _state_tables(n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per (crossings, ends): state bits, B-counts, and the (B-count, loops) -> A-poly tensor."""
+def _state_tables(n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Per (crossings, ends): state bits, B-counts, the (B-count*width + loops) -> A-poly matrix,
+    its A-exponents and width."""
     states = np.arange(1 << n, dtype=np.int64)
     bits = ((states[:, None] >> np.arange(n)) & 1).astype(np.int64)
     pop = bits.sum(axis=1)
@@ -264,7 +293,7 @@ def _state_tables(n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
             for e, c in dpow.items():
                 tensor[k, loops, n - 2 * k + e + off] += c
         dpow = _poly_mul(dpow, {2: -1, -2: -1})
-    return bits, pop, tensor, np.arange(-off, off + 1)
+    return bits, pop, tensor.reshape(-1, 2 * off + 1), np.arange(-off, off + 1), max_loops + 1
 
 
 _CHUNK_BITS = 14
@@ -287,9 +316,9 @@ def _bracket_fast_legs(legs: Legs, fixed: tuple[tuple[int, int], ...], m: int) -
     tau = np.arange(m) ^ 1
     # sigma = mu o tau on ends: follow an edge to its other end, then the smoothing's join.
     sig_a, sig_b, cross_t = mu_a[tau], mu_b[tau], cross[tau]
-    bits_all, pop_all, tensor, exps = _state_tables(n, m)
+    bits_all, pop_all, tensor, exps, width = _state_tables(n, m)
     steps = max(1, int(np.ceil(np.log2(m))))
-    total = np.zeros(tensor.shape[2], dtype=np.int64)
+    total = np.zeros(tensor.shape[1], dtype=np.int64)
     chunk = 1 << min(n, _CHUNK_BITS)
     for s0 in range(0, 1 << n, chunk):
         bits, pop = bits_all[s0:s0 + chunk], pop_all[s0:s0 + chunk]
@@ -302,9 +331,8 @@ def _bracket_fast_legs(legs: Legs, fixed: tuple[tuple[int, int], ...], m: int) -
             lab = np.minimum(lab, lab[perm])
             perm = perm[perm]
         loops = np.count_nonzero((lab == ident).reshape(size, m), axis=1) >> 1
-        hist = np.bincount(pop * tensor.shape[1] + loops, minlength=tensor.shape[0] * tensor.shape[1])
-        total += hist.reshape(tensor.shape[0], tensor.shape[1]).ravel() @ tensor.reshape(
-            -1, tensor.shape[2])
+        hist = np.bincount(pop * width + loops, minlength=tensor.shape[0])
+        total += hist @ tensor
     nz = np.nonzero(total)[0]
     return {int(exps[i]): int(total[i]) for i in nz}
 

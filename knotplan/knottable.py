@@ -15,6 +15,10 @@ import re
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import sympy
 
 Terms = tuple[tuple[int, int], ...]
 
@@ -66,12 +70,13 @@ class Laurent:
         total = sum((c * Fraction(x) ** e for e, c in self.terms), Fraction(0))
         return int(total) if total.denominator == 1 else total
 
-    def to_sympy(self):  # noqa: ANN201 - sympy is optional presentation only
-        """The polynomial as a sympy expression (presentation only)."""
+    def to_sympy(self) -> sympy.Expr:
+        """The polynomial as a sympy expression (presentation only; sympy imported on demand)."""
         import sympy
 
         v = sympy.Symbol(self.var)
-        return sum((c * v ** sympy.Rational(e, self.scale) for e, c in self.terms), sympy.Integer(0))
+        zero = sympy.Integer(0)
+        return sum((c * v ** sympy.Rational(e, self.scale) for e, c in self.terms), zero)
 
     def __str__(self) -> str:
         if not self.terms:
