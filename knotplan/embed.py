@@ -27,6 +27,13 @@ from knotplan.recognize import RecognitionError, face_dart_at, find_passages, re
 __all__ = ["EmbedError", "Layout", "embed", "layout_2d", "chain_metrics"]
 
 SUBDIV = 5  # subdivision vertices per segment in the combinatorial layout
+BEND_W = 0.5  # relaxation weights (edge lengths normalised to 1): bending along the string,
+REPULSE_W = 0.05  # vertex-edge repulsion,
+REPULSE_R = 2.5  # its range,
+CROSS_W = 0.5  # pull towards right-angled crossings,
+STEP = 0.2  # step per unit force
+QUIET = 0.01  # stop when no vertex moved more than this for 3 steps
+SPLINE_PER = 12  # B-spline samples per control polygon edge
 ROPE_LENGTH = 0.9  # m: target total length (the simulated rope is 0.944 m)
 BOX = 0.5  # m: the chain lies within a BOX x BOX square
 SPACING = 0.005  # m: point spacing of the output chain
@@ -55,6 +62,7 @@ class Layout:
     passage_xy: np.ndarray
     arc: np.ndarray
     face_points: tuple[tuple[float, float] | None, ...]
+    kind: str = ""  # which candidate produced it (see :func:`layout_2d`)
 
 
 # -- the thickened triangulation ------------------------------------------------------------------
@@ -128,38 +136,68 @@ def _tutte(mesh: _Mesh) -> np.ndarray:
     np.add.at(L, (b, a), -1.0)
     L[np.arange(nv), np.arange(nv)] = -L.sum(axis=1)
     free = ~mesh.fixed
-    rhs = -L[np.ix_(free, mesh.fixed)] @ mesh.pos[mesh.fixed]
+    fix = mesh.pos[mesh.fixed]
+    rhs = -(L[np.ix_(free, mesh.fixed)][:, :, None] * fix[None]).sum(axis=1)
     pos = mesh.pos.copy()
-    pos[free] = np.linalg.solve(L[np.ix_(free, free)], rhs)
+    pos[free] = _solve_dd(L[np.ix_(free, free)], rhs)
     return pos
 
 
-def _areas(pos: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    a, b, c = pos[tris[:, 0]], pos[tris[:, 1]], pos[tris[:, 2]]
-    return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+def _solve_dd(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Solve ``A X = B`` for a diagonally dominant ``A`` (no pivoting needed).
+
+    Plain vectorised Gaussian elimination: for the ~150-unknown Tutte systems it takes a few ms
+    and, unlike ``np.linalg.solve``, starts no BLAS threads (which cost 100+ ms on a busy machine).
+    """
+    A = A.astype(float, copy=True)
+    B = B.astype(float, copy=True)
+    n = len(A)
+    for k in range(n - 1):
+        m = A[k + 1 :, k] / A[k, k]
+        A[k + 1 :, k:] -= m[:, None] * A[k, k:][None, :]
+        B[k + 1 :] -= m[:, None] * B[k][None, :]
+    X = np.zeros_like(B)
+    for k in range(n - 1, -1, -1):
+        X[k] = (B[k] - (A[k, k + 1 :, None] * X[k + 1 :]).sum(axis=0)) / A[k, k]
+    return X
 
 
 def _seg_point_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray):
-    """Distances (V,E) from points to segments, and the vectors from the nearest points."""
+    """Distances (V,E) from points to segments, the parameters and the vectors from them."""
     ab = b - a
     ap = p[:, None, :] - a[None, :, :]
     den = np.maximum(np.einsum("ej,ej->e", ab, ab), 1e-300)
     t = np.clip(np.einsum("vej,ej->ve", ap, ab) / den, 0.0, 1.0)
     vec = ap - t[..., None] * ab[None]
-    return np.hypot(vec[..., 0], vec[..., 1]), vec
+    return np.hypot(vec[..., 0], vec[..., 1]), t, vec
 
 
-def _string_graph(mesh: _Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Compact ids: polyline as vertex ids, edges, and positions (crossings are one vertex)."""
-    ids: dict[int, int] = {}
+@dataclass
+class _Graph:
+    """The string as a plane graph: polyline of vertex ids (a crossing appears twice)."""
+
+    poly: np.ndarray  # (L,) vertex ids from I to T
+    edges: np.ndarray  # (E,2)
+    pos: np.ndarray  # (V,2)
+    occ: np.ndarray  # (n,2) polyline indices of each crossing's two passages, by crossing
+
+
+def _string_graph(mesh: _Mesh, n: int) -> _Graph:
+    """Compact ids for the string vertices of the mesh (crossings are vertices 0..n-1)."""
+    ids: dict[int, int] = {c: c for c in range(n)}
     for v in mesh.string:
         ids.setdefault(v, len(ids))
     poly = np.array([ids[v] for v in mesh.string])
-    edges = np.c_[poly[:-1], poly[1:]]
     pos = np.zeros((len(ids), 2))
     for v, i in ids.items():
         pos[i] = mesh.pos[v]
-    return poly, edges, pos
+    occ = np.zeros((n, 2), dtype=np.int64)
+    seen = np.zeros(n, dtype=np.int64)
+    for i, v in enumerate(poly):
+        if v < n:
+            occ[v, seen[v]] = i
+            seen[v] += 1
+    return _Graph(poly, np.c_[poly[:-1], poly[1:]], pos, occ)
 
 
 def _cross_force(pos: np.ndarray, occ: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -174,15 +212,14 @@ def _cross_force(pos: np.ndarray, occ: np.ndarray, poly: np.ndarray) -> np.ndarr
     w = b2 - a2
     u /= np.maximum(np.hypot(*u.T), 1e-300)[:, None]
     w /= np.maximum(np.hypot(*w.T), 1e-300)[:, None]
-    sgn = np.sign(u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0])[:, None]
+    sgn = np.where(u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0] >= 0, 1.0, -1.0)[:, None]
     bis = u + sgn * np.c_[w[:, 1], -w[:, 0]]  # u and w turned back by 90 deg agree
     bis /= np.maximum(np.hypot(*bis.T), 1e-300)[:, None]
-    u2 = bis
     w2 = sgn * np.c_[-bis[:, 1], bis[:, 0]]
     r = 0.25 * sum(np.hypot(*(p - c).T) for p in (a1, b1, a2, b2))[:, None]
     for idx, target in (
-        (i1 - 1, c - r * u2),
-        (i1 + 1, c + r * u2),
+        (i1 - 1, c - r * bis),
+        (i1 + 1, c + r * bis),
         (i2 - 1, c - r * w2),
         (i2 + 1, c + r * w2),
     ):
@@ -190,65 +227,129 @@ def _cross_force(pos: np.ndarray, occ: np.ndarray, poly: np.ndarray) -> np.ndarr
     return f
 
 
-def _pred(poly: np.ndarray, edges: np.ndarray, pos: np.ndarray, iters: int) -> np.ndarray:
-    """Planarity-keeping force layout (PrEd): every vertex moves less than a third of its
-    distance to any edge it is not on, and edge ends less than a third of any vertex's distance
-    to that edge, so no vertex ever meets an edge and the embedding (rotation, faces) is kept."""
-    nv = len(pos)
+def _relax(g: _Graph, pos: np.ndarray, iters: int) -> np.ndarray:
+    """Planarity-keeping force layout (PrEd) of the string graph; returns vertex positions.
+
+    Forces (edge lengths normalised to mean 1 every step): springs, bending along the string,
+    vertex-edge repulsion between pieces that are not neighbours, right-angled crossings. Every
+    vertex moves less than a third of its distance to any edge it is not on, and edge ends less
+    than a third of any vertex's distance to that edge, so no vertex ever meets an edge and the
+    embedding (rotation system, faces, outer face) is kept. Stops early when nothing moves.
+    """
+    poly, edges = g.poly, g.edges
+    nv, ne = len(pos), len(edges)
     a, b = edges.T
-    inc = np.zeros((nv, len(edges)), dtype=bool)
-    inc[a, np.arange(len(edges))] = True
-    inc[b, np.arange(len(edges))] = True
-    adj = np.zeros((nv, nv), dtype=bool)
-    adj[a, b] = adj[b, a] = True
-    np.fill_diagonal(adj, True)
-    # Pairs of polyline positions: interior ones get a straightening force.
+    ar = np.arange(ne)
+    inc = np.zeros((nv, ne), dtype=bool)
+    inc[a, ar] = inc[b, ar] = True
+    # Bending: each interior point pulled to its neighbours' midpoint, the reaction split
+    # between the neighbours so that the forces sum to zero.
     prev, mid, nxt = poly[:-2], poly[1:-1], poly[2:]
-    first: dict[int, int] = {}
-    occ_l = []
-    for i, v in enumerate(poly):
-        if v in first:
-            occ_l.append((first[v], i))
-        first.setdefault(int(v), i)
-    occ = np.array(occ_l, dtype=np.int64).reshape(-1, 2)
-    for it in range(iters):
-        ln = np.maximum(np.hypot(*(pos[b] - pos[a]).T), 1e-300)
-        rest = float(np.median(ln)) if it < iters // 4 else float(np.mean(ln))
-        f = np.zeros_like(pos)
-        g = ((ln - rest) / ln)[:, None] * (pos[b] - pos[a])
-        np.add.at(f, a, g)
-        np.add.at(f, b, -g)
-        diff = pos[:, None, :] - pos[None, :, :]
-        dist = np.maximum(np.hypot(diff[..., 0], diff[..., 1]), 1e-9 * rest)
-        rep = np.where(adj, 0.0, (rest / dist) ** 2) * (dist < 6 * rest)
-        f += 0.5 * rest * (rep[..., None] * diff / dist[..., None]).sum(axis=1)
-        de, vec = _seg_point_dist(pos, pos[a], pos[b])
-        de = np.where(inc, np.inf, de)
-        erep = np.where(de < 3 * rest, (rest / np.maximum(de, 1e-9 * rest)) ** 2, 0.0)
-        f += 0.5 * rest * (erep[..., None] * vec / np.maximum(de, 1e-150)[..., None]).sum(axis=1)
+    tgt = np.r_[mid, prev, nxt]
+    wgt = np.r_[np.ones(len(mid)), np.full(2 * len(mid), -0.5)] * BEND_W
+
+    def scatter(idx: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Sum rows of ``v`` into vertex rows ``idx`` (bincount: no BLAS threads)."""
+        return np.c_[
+            np.bincount(idx, v[:, 0], minlength=nv), np.bincount(idx, v[:, 1], minlength=nv)
+        ]
+
+    pos = _normalise(pos, a, b)
+    quiet = 0
+    for _ in range(iters):
+        ev = pos[b] - pos[a]
+        ln = np.maximum(np.hypot(ev[:, 0], ev[:, 1]), 1e-12)
+        g_s = ((ln - 1.0) / ln)[:, None] * ev
         bend = 0.5 * (pos[prev] + pos[nxt]) - pos[mid]
-        np.add.at(f, mid, 0.6 * bend)
-        np.add.at(f, prev, -0.3 * bend)
-        np.add.at(f, nxt, -0.3 * bend)
-        f += 0.5 * _cross_force(pos, occ, poly)
-        lim_v = de.min(axis=1)
+        f = scatter(a, g_s) - scatter(b, g_s) + scatter(tgt, wgt[:, None] * np.tile(bend, (3, 1)))
+        de, t, vec = _seg_point_dist(pos, pos[a], pos[b])
+        de = np.where(inc, np.inf, de)
+        dsafe = np.maximum(de, 1e-12)
+        w = np.where(de < REPULSE_R, (REPULSE_R / dsafe - 1.0) ** 2 / dsafe, 0.0)
+        wv = w[..., None] * vec  # (V,E,2): push on the vertex, away from the edge
+        on_b = (t[..., None] * wv).sum(axis=0)
+        f += REPULSE_W * (wv.sum(axis=1) - scatter(a, wv.sum(axis=0) - on_b) - scatter(b, on_b))
+        f += CROSS_W * _cross_force(pos, g.occ, poly)
         lim_e = de.min(axis=0)
-        lim = lim_v
-        lim_end = np.full(nv, np.inf)
-        np.minimum.at(lim_end, a, lim_e)
-        np.minimum.at(lim_end, b, lim_e)
-        lim = np.minimum(lim, lim_end) / 3.0 * 0.98
-        fn = np.hypot(*f.T)
-        step = np.minimum(np.minimum(fn * 0.1, lim), rest * 0.1)
-        pos = pos + f * (step / np.maximum(fn, 1e-300))[:, None]
+        lim = np.minimum(de.min(axis=1), np.where(inc, lim_e, np.inf).min(axis=1))
+        fn = np.maximum(np.hypot(f[:, 0], f[:, 1]), 1e-300)
+        step = np.minimum(np.minimum(STEP * fn, 0.98 * lim / 3.0), 0.2)
+        pos = _normalise(pos + f * (step / fn)[:, None], a, b)
+        quiet = quiet + 1 if step.max() < QUIET else 0
+        if quiet >= 3:
+            break
     return pos
 
 
-def _relax(mesh: _Mesh, iters: int = 800) -> np.ndarray:
-    """String polyline positions after the planarity-keeping relaxation."""
-    poly, edges, pos = _string_graph(mesh)
-    pos = _pred(poly, edges, pos, iters)
-    return pos[poly]
+def _normalise(pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Centre and scale to mean edge length 1 (a similarity: the embedding is unchanged)."""
+    ln = float(np.hypot(*(pos[b] - pos[a]).T).mean())
+    return (pos - pos.mean(axis=0)) / ln
+
+
+# -- crossing surgery: a right-angled X inside a small disk round every crossing ---------------
+def _crossing_x(g: _Graph, pos: np.ndarray, per: int = 6) -> np.ndarray:
+    """The string polyline with each crossing replaced by a transversal right-angled X.
+
+    Inside a disk of radius ``r`` (under half the distance from the crossing to any edge not at
+    it, and under the incident edges' lengths) the four incident edges are replaced: from where
+    each meets the circle a polar curve (radius ``r`` to ``r/2``, angle interpolated, cyclic order
+    kept, so the four curves are disjoint) runs to one end of two perpendicular diameters of the
+    ``r/2`` disk. The diameters cross once, at right angles, in the interior of a segment of
+    each; nothing else enters the disk. So the polyline has exactly the state's crossings, with
+    the same rotation system, and no vertex on the other strand.
+    """
+    poly, edges = g.poly, g.edges
+    a, b = edges.T
+    n = len(g.occ)
+    xy = pos[poly]
+    if n == 0:
+        return xy
+    inc = np.zeros((len(pos), len(edges)), dtype=bool)
+    inc[a, np.arange(len(edges))] = inc[b, np.arange(len(edges))] = True
+    de, _, _ = _seg_point_dist(pos[:n], pos[a], pos[b])
+    de = np.where(inc[:n], np.inf, de)
+    pieces: dict[int, np.ndarray] = {}  # polyline index of a passage -> replacement points
+    skip = np.zeros(len(poly), dtype=bool)
+    for c in range(n):
+        i1, i2 = g.occ[c]
+        p = pos[c]
+        nbrs = [poly[i1 - 1], poly[i1 + 1], poly[i2 - 1], poly[i2 + 1]]  # in1, out1, in2, out2
+        lens = [float(np.hypot(*(pos[v] - p))) for v in nbrs]
+        r = min(0.45 * float(de[c].min()), 0.6 * min(lens))
+        alpha = np.array([math.atan2(*(pos[v] - p)[::-1]) for v in nbrs])
+        order = [int(k) for k in np.argsort(alpha)]  # ccw order of the four rays
+        rank = {k: order.index(k) for k in range(4)}
+        if (rank[0] - rank[1]) % 4 != 2:
+            raise _LayoutBroken("the drawing does not cross at a crossing")
+        # Inner ends: ranks rotated by theta + j*pi/2 (j = ccw rank), theta the best fit.
+        j = np.array([rank[k] for k in range(4)])
+        theta = math.atan2(np.sin(alpha - j * np.pi / 2).sum(), np.cos(alpha - j * np.pi / 2).sum())
+        a0 = alpha[order[0]]
+        lift_a = a0 + np.mod(alpha - a0, 2 * np.pi)  # increasing along ccw rank
+        b0 = theta + np.round((a0 - theta) / (2 * np.pi)) * 2 * np.pi
+        lift_b = b0 + j * np.pi / 2
+        tt = np.linspace(0.0, 1.0, per)
+        ends = []
+        for k in range(4):
+            rho = r * (1 - 0.5 * tt)
+            phi = lift_a[k] + tt * (lift_b[k] - lift_a[k])
+            ends.append(p + np.c_[rho * np.cos(phi), rho * np.sin(phi)])  # outer -> inner
+        # Diameter points: not the centre itself (the crossing is inside a segment).
+        u = np.array([-0.5, -0.3, -0.1, 0.1, 0.3, 0.5]) * r
+        for (k_in, k_out), i in (((0, 1), i1), ((2, 3), i2)):
+            d = (ends[k_out][-1] - ends[k_in][-1]) / r
+            diam = p + u[:, None] * d[None, :]
+            pieces[i] = np.vstack([ends[k_in], diam[1:-1], ends[k_out][::-1]])
+        skip[[i1, i2]] = True
+    out = []
+    for i in range(len(poly)):
+        out.append(pieces[i] if skip[i] else xy[i : i + 1])
+    return np.vstack(out)
+
+
+class _LayoutBroken(Exception):
+    """Internal: a candidate layout is unusable (numerically degenerate); try the next one."""
 
 
 # -- smoothing and scaling ------------------------------------------------------------------------
@@ -292,14 +393,14 @@ def _straight_curve(length: float, box: float) -> np.ndarray:
 def layout_2d(d: Diagram, *, spacing: float = SPACING, length: float = ROPE_LENGTH) -> Layout:
     """A smooth planar curve realising ``d``'s shadow (a sphere state gets face 0 as outer).
 
-    Tries a few subdivision/relaxation settings and returns the first whose curve reads back
-    as ``d``'s shadow; raises :class:`EmbedError` if none does.
+    Candidates, best first, each checked by recognition (the first that reads back as ``d``'s
+    shadow and meets the clearance/bend thresholds wins, else the first that reads back): the
+    relaxed layout smoothed by a B-spline; the same with right-angled crossings built in; the
+    relaxed polyline with built-in crossings; Tutte's polyline with built-in crossings. The last
+    two are correct by construction (see :func:`_crossing_x`).
     """
     outer = d.outer if d.outer is not None else min(d.faces_raw[0])
     return _layout_cached(d.word, d.eps, outer, spacing, length)
-
-
-ATTEMPTS = ((5, 800), (7, 1200), (4, 1500), (9, 2000))  # (subdivisions, relaxation steps)
 
 
 @lru_cache(maxsize=8192)
@@ -309,22 +410,68 @@ def _layout_cached(word, eps, outer, spacing: float, length: float) -> Layout:
     if d.n == 0:
         pts = _resample(_straight_curve(length, BOX), spacing)
         pas = find_passages(pts)
-        return Layout(pts, pas.s, np.zeros((0, 2)), pas.arc, (None,))
+        return Layout(pts, pas.s, np.zeros((0, 2)), pas.arc, (None,), "straight")
+    g = _string_graph(_mesh(d, SUBDIV), d.n)
+    fallback: Layout | None = None
     why = ""
-    for k, iters in ATTEMPTS:
-        try:
-            lay = _try_layout(d, k, iters, spacing, length)
-        except RecognitionError as exc:
-            why = str(exc)
-            continue
-        chain = np.c_[lay.points, _heights(d, lay, BUMP)]
-        try:
-            if recognize(chain) == d:
+    pos = g.pos
+    for steps in RELAX_STAGES:
+        pos = _relax(g, pos, steps)
+        for name in CANDIDATES:
+            try:
+                lay = _candidate(d, g, pos, name, spacing, length)
+                chain = np.c_[lay.points, _heights(d, lay, BUMP)]
+                if recognize(chain) != d:
+                    why = f"{name}: curve reads back as a different shadow"
+                    continue
+            except (RecognitionError, _LayoutBroken) as exc:
+                why = f"{name}: {exc}"
+                continue
+            m = chain_metrics(chain, lay.passage_s)
+            if m["clearance"] >= MIN_CLEARANCE and m["bend_radius"] >= MIN_BEND_RADIUS:
                 return lay
-            why = "curve reads back as a different shadow"
-        except RecognitionError as exc:
-            why = str(exc)
+            fallback = fallback or lay
+        if fallback is not None:
+            return fallback
+    try:  # last resort: Tutte's drawing itself (exact, but often with tiny features)
+        lay = _candidate(d, g, g.pos, "tutte-x", spacing, length)
+        if recognize(np.c_[lay.points, _heights(d, lay, BUMP)]) == d:
+            return lay
+    except (RecognitionError, _LayoutBroken) as exc:
+        why = f"tutte-x: {exc}"
     raise EmbedError(f"no layout found for this state ({why})")
+
+
+CANDIDATES = ("smooth", "smooth-x", "relaxed-x")
+RELAX_STAGES = (100, 200, 400)  # relaxation steps before each round of candidates
+
+
+def _candidate(
+    d: Diagram, g: _Graph, pos: np.ndarray, name: str, spacing: float, length: float
+) -> Layout:
+    """One candidate layout (see :func:`layout_2d`), scaled to ``length`` within ``BOX``."""
+    if name == "smooth":
+        curve = _bspline(pos[g.poly], SPLINE_PER)
+    elif name == "smooth-x":
+        curve = _bspline(_crossing_x(g, pos, 4), SPLINE_PER // 2)
+    else:
+        curve = _crossing_x(g, pos)
+    exact = name.endswith("-x") and not name.startswith("smooth")
+    curve, _ = _fit(curve, length, BOX)
+    pts = _densify(curve, spacing) if exact else _resample(curve, spacing)
+    pas = find_passages(pts)
+    if len(pas.s) != 2 * d.n:
+        raise _LayoutBroken(f"layout has {len(pas.s) // 2} crossings, the state {d.n}")
+    return Layout(pts, pas.s, _passage_xy(pas), pas.arc, (None,) * len(d.faces), name)
+
+
+def _densify(curve: np.ndarray, spacing: float) -> np.ndarray:
+    """Keep every vertex (the shape is exact) and split edges longer than ``spacing``."""
+    seg = np.diff(curve, axis=0)
+    k = np.maximum(1, np.ceil(np.hypot(*seg.T) / spacing).astype(int))
+    t = np.concatenate([np.arange(m) / m for m in k])
+    base = np.repeat(np.arange(len(seg)), k)
+    return np.vstack([curve[base] + t[:, None] * seg[base], curve[-1:]])
 
 
 def _first_passages(word):
@@ -332,25 +479,6 @@ def _first_passages(word):
     for q, c in enumerate(word):
         yield q, q if c not in seen else -1
         seen.add(c)
-
-
-def _try_layout(d: Diagram, k: int, iters: int, spacing: float, length: float) -> Layout:
-    mesh = _mesh(d, k)
-    poly = _relax(mesh, iters)
-    curve, scale_pts = _fit(_bspline(poly, 12), length, BOX)
-    pts = _resample(curve, spacing)
-    pas = find_passages(pts)
-    if len(pas.s) != 2 * d.n:
-        raise RecognitionError(f"layout has {len(pas.s) // 2} crossings, the state {d.n}")
-    faces_pts: list[tuple[float, float] | None] = []
-    for f in d.faces:
-        fi = d.face_index[f.darts[0]]
-        if fi in mesh.centres:
-            x, y = scale_pts(mesh.pos[mesh.centres[fi]])
-            faces_pts.append((float(x), float(y)))
-        else:
-            faces_pts.append(None)
-    return Layout(pts, pas.s, _passage_xy(pas), pas.arc, tuple(faces_pts))
 
 
 def _passage_xy(pas) -> np.ndarray:
