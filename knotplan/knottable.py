@@ -17,13 +17,15 @@ from dataclasses import dataclass
 from fractions import Fraction
 from typing import TYPE_CHECKING
 
+from knotplan.errors import KnotplanError
+
 if TYPE_CHECKING:
     import sympy
 
 Terms = tuple[tuple[int, int], ...]
 
 
-class KnotNameError(ValueError):
+class KnotNameError(KnotplanError, ValueError):
     """A knot name that cannot be parsed or is not in the KnotInfo table."""
 
 
@@ -177,37 +179,72 @@ class _Prime:
     alexander: str
 
 
-@functools.cache
-def _primes() -> dict[str, _Prime]:
-    """All KnotInfo knots keyed by name (loaded once, on first use)."""
-    from database_knotinfo import link_list
+_LOADED: dict[str, _Prime] = {}  # lazy cache: the KnotInfo rows read so far, in table order
+_READ_UPTO = [-1]  # crossing number up to which _LOADED is complete
 
-    out: dict[str, _Prime] = {}
-    for i, rec in enumerate(link_list()[1:]):
-        out[rec["name"]] = _Prime(
-            name=rec["name"],
-            crossing_number=int(rec["crossing_number"]),
-            amphichiral="amphicheiral" in rec["symmetry_type"] or rec["name"] == "0_1",
-            order=i,
-            pd=rec["pd_notation"],
-            braid=rec["braid_notation"],
-            jones=rec["jones_polynomial"],
-            alexander=rec["alexander_polynomial"],
-        )
-    return out
+
+def _primes(upto: int = 99) -> dict[str, _Prime]:
+    """KnotInfo knots with crossing number <= ``upto`` keyed by name, read lazily.
+
+    KnotInfo's CSV (shipped in ``database_knotinfo``) is ordered by crossing number, so only
+    the rows needed are parsed: the 7-crossing table reads 15 rows instead of ~3,000.
+    """
+    if upto <= _READ_UPTO[0]:
+        return _LOADED
+    import csv
+    import os
+
+    import database_knotinfo
+    from database_knotinfo import Names
+
+    path = os.path.join(
+        database_knotinfo.__path__[0], Names.csv_path.value, Names.file_knot.value + ".csv"
+    )
+    _LOADED.clear()
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = csv.DictReader(fh, delimiter=Names.delimiter.value)
+        for rec in rows:
+            if not rec["crossing_number"].isdigit():
+                continue  # the row of column descriptions
+            cn = int(rec["crossing_number"])
+            if cn > upto:
+                break
+            _LOADED[rec["name"]] = _Prime(
+                name=rec["name"],
+                crossing_number=cn,
+                amphichiral="amphicheiral" in rec["symmetry_type"] or rec["name"] == "0_1",
+                order=len(_LOADED),
+                pd=rec["pd_notation"],
+                braid=rec["braid_notation"],
+                jones=rec["jones_polynomial"],
+                alexander=rec["alexander_polynomial"],
+            )
+    _READ_UPTO[0] = upto
+    return _LOADED
+
+
+def _name_crossings(name: str) -> int:
+    """Crossing number written in a KnotInfo name (``11n_34`` -> 11), or 99 if none."""
+    digits = ""
+    for ch in name.removeprefix("m"):
+        if not ch.isdigit():
+            break
+        digits += ch
+    return int(digits) if digits else 99
 
 
 def knotinfo_record(name: str) -> _Prime:
     """KnotInfo data (PD code, braid word, Jones, Alexander strings) for a prime knot name."""
     try:
-        return _primes()[name]
+        return _primes(_name_crossings(name))[name]
     except KeyError:
         raise KnotNameError(f"unknown knot {name!r}: not a KnotInfo knot name") from None
 
 
 def prime_names(max_crossings: int) -> list[str]:
     """KnotInfo prime knot names (without 0_1) up to the given crossing number, table order."""
-    return [p.name for p in _primes().values() if 0 < p.crossing_number <= max_crossings]
+    primes = _primes(max_crossings).values()
+    return [p.name for p in primes if 0 < p.crossing_number <= max_crossings]
 
 
 _NAME = re.compile(r"^(m?)(\d+(?:[an]_|_)\d+)$")
@@ -215,7 +252,7 @@ _NAME_HINT = "expected e.g. 0_1, 3_1, m3_1, 11n_34 or 3_1#m3_1"
 
 
 def _factor_key(factor: str) -> tuple[int, int, int]:
-    p = _primes()[factor.removeprefix("m")]
+    p = _primes(_name_crossings(factor))[factor.removeprefix("m")]
     return (p.crossing_number, p.order, factor.startswith("m"))
 
 
@@ -224,7 +261,7 @@ def _make_type(factors: Iterable[str]) -> KnotType:
     fs = tuple(sorted(factors, key=_factor_key))
     if not fs:
         return KnotType("0_1", (), 0, True, "0_1")
-    primes = _primes()
+    primes = _primes(max(_name_crossings(f) for f in fs))
     mirror = tuple(
         sorted((f if primes[f.removeprefix("m")].amphichiral else
                 f[1:] if f.startswith("m") else "m" + f for f in fs), key=_factor_key))
@@ -248,7 +285,7 @@ def parse_knot_name(name: str) -> KnotType:
         if not m:
             raise KnotNameError(f"bad knot name {name!r}: factor {part!r} malformed; {_NAME_HINT}")
         base = m.group(2)
-        prime = _primes().get(base)
+        prime = _primes(_name_crossings(base)).get(base)
         if prime is None:
             raise KnotNameError(f"unknown knot {name!r}: {base!r} is not in KnotInfo")
         if base == "0_1":
@@ -284,7 +321,7 @@ def knot_table(max_crossings: int = 7) -> KnotTable:
 
     Composite polynomials are products of the factors' ones. Built once per bound, lazily.
     """
-    primes = _primes()
+    primes = _primes(max_crossings)
     chiral: list[tuple[str, int, Terms, Terms]] = []
     for name in prime_names(max_crossings):
         p = primes[name]
