@@ -51,6 +51,7 @@ __all__ = [
     "execute_plan",
     "parse_move",
     "plan_move",
+    "supported",
 ]
 
 GRASP_Z = 0.008  # TCP height when grasping a link lying on the table
@@ -383,6 +384,28 @@ def _plan_retract(points: np.ndarray, end: str) -> HandPlan:
         _carry([x, target], yaw, 0.045, 0.012),
         f"retract end {end} by moving the upper strand",
     )
+
+
+def supported(move: str, n_segments: int) -> bool:
+    """Whether a primitive exists for ``move`` on a state with ``n_segments`` segments.
+
+    R_I+ is realised only on an end segment with the end's strand on top (the I end on
+    segment 1 with ``s = eps``, the T end on the last segment with ``s = -eps``); every
+    ``C_I+``/``C_T+`` (U and L, with or without ``t``) and ``C_I-``/``C_T-`` is realised.
+    """
+    try:
+        spec = parse_move(move)
+    except PrimitiveError:
+        return False
+    if spec.kind in ("C_I+", "C_T+"):
+        return spec.vs in ("U", "L")
+    if spec.kind in ("C_I-", "C_T-"):
+        return n_segments > 1
+    if spec.kind == "R_I+":
+        eps = -1 if spec.d == "l" else 1
+        s = 1 if spec.vs == "+" else -1
+        return (spec.k == 1 and s == eps) or (spec.k == n_segments and s == -eps)
+    return False
 
 
 def plan_move(points: np.ndarray, move: MoveSpec | str) -> HandPlan:

@@ -13,6 +13,7 @@ Only moves the simulator can perform are planned (:data:`SIM_MOVES`).
 
 from __future__ import annotations
 
+import multiprocessing as mp
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,16 +24,21 @@ from knotplan.canonical import canonical_code, from_code
 from knotplan.costs import CostModel, load_costs
 from knotplan.diagram import Diagram
 from knotplan.errors import KnotplanError, NoPlanError
-from knotplan.planner import KnotGoal, knot_goal, plan
+from knotplan.planner import KnotGoal, Plan, knot_goal, plan
 from knotplan.recognize import recognize
 from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
+from knotplan.sim.primitives import supported
 from knotplan.targets import resolve_state
 
 __all__ = [
+    "K_BEST",
     "SIM_MOVES",
     "PlannedRun",
     "RunError",
     "recognize_code",
+    "feasible",
+    "initial_plan",
+    "replan",
     "resolve_goal",
     "run",
     "start_points",
@@ -40,6 +46,10 @@ __all__ = [
 
 #: Move kinds with a physical primitive (used when planning and replanning).
 SIM_MOVES: tuple[str, ...] = ("R_I+", "C_I+", "C_T+", "C_I-", "C_T-")
+#: How many of the cheapest plans are searched for one the simulator can execute.
+K_BEST = 12
+#: Time limit (s) of one replanning search.
+REPLAN_SECONDS = 20.0
 
 
 class RunError(KnotplanError):
@@ -84,11 +94,37 @@ def start_points(start: Diagram) -> np.ndarray:
     return place_chain(embed(start))
 
 
+def feasible(p: Plan) -> bool:
+    """Every step of ``p`` has a physical primitive (:func:`knotplan.sim.primitives.supported`)."""
+    before = p.start
+    for st in p.steps:
+        if not supported(str(st.move), before.nsegments):
+            return False
+        before = st.state
+    return True
+
+
 def _plan_moves(
-    start: Diagram, goal, cost: CostModel, max_crossings: int | None, kinds: Sequence[str]
+    start: Diagram,
+    goal,
+    cost: CostModel,
+    max_crossings: int | None,
+    kinds: Sequence[str],
+    k: int = K_BEST,
+    need_feasible: bool = False,
 ) -> PlannedRun:
-    plans = plan(start, goal, cost=cost, moves=tuple(kinds), max_crossings=max_crossings)
-    best = plans[0]
+    """The cheapest of the ``k`` cheapest plans that the simulator can execute.
+
+    The paper's cost model does not know which R_I+ cases have a primitive, so the planner's
+    k best plans are filtered (same target state, next-cheapest executable plan); with none
+    executable the cheapest plan is returned (or, with ``need_feasible``, NoPlanError).
+    """
+    plans = plan(start, goal, cost=cost, moves=tuple(kinds), max_crossings=max_crossings, k=k)
+    best = next((p for p in plans if feasible(p)), None)
+    if best is None:
+        if need_feasible:
+            raise NoPlanError("none of the cheapest plans is executable")
+        best = plans[0]
     return PlannedRun(
         tuple(str(s.move) for s in best.steps), tuple(canonical_code(s.state) for s in best.steps)
     )
@@ -119,19 +155,56 @@ def initial_plan(start: Diagram, goal, cost: CostModel) -> PlannedRun:
 
 
 def replan(code: str, goal, cost: CostModel) -> PlannedRun:
-    """Cheapest plan from a recognised state back to the goal (small crossing bounds first).
+    """Cheapest executable plan from a recognised state back to the goal.
 
-    Raises :class:`NoPlanError` when none is found within one crossing above the larger of
-    the recognised and the goal crossing numbers.
+    The crossing bound is the larger of the recognised and the goal crossing numbers (the
+    search with inverse moves grows fast with it); a state more than one crossing above the
+    goal is not replanned. Raises :class:`NoPlanError` when no plan is found.
     """
     d, _ = from_code(code)
+    if d.n > _goal_n(goal) + 1:
+        raise NoPlanError(f"recognised state {code} has too many crossings to replan")
     top = max(d.n, _goal_n(goal))
-    for bound in (top, top + 1):
-        try:
-            return _plan_moves(d, goal, cost, bound, SIM_MOVES)
-        except NoPlanError:
-            continue
-    raise NoPlanError(f"no plan from the recognised state {code} to the goal")
+    try:
+        return _plan_moves(d, goal, cost, top, SIM_MOVES, k=1, need_feasible=True)
+    except NoPlanError:
+        pass
+    return _plan_moves(d, goal, cost, top, SIM_MOVES, k=K_BEST)
+
+
+def _replan_child(conn, code: str, goal, cost: CostModel) -> None:
+    try:
+        conn.send(replan(code, goal, cost))
+    except KnotplanError:
+        conn.send(None)
+    finally:
+        conn.close()
+
+
+def replan_with_timeout(code: str, goal, cost: CostModel, seconds: float) -> PlannedRun | None:
+    """:func:`replan` in a forked child process, abandoned after ``seconds`` (then None).
+
+    The planner with inverse moves can take minutes on a tangled state; the closed loop
+    must not hang on it. None also when no plan exists.
+    """
+    if not code:
+        return None
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_replan_child, args=(child, code, goal, cost), daemon=True)
+    proc.start()
+    child.close()
+    try:
+        if parent.poll(seconds):
+            return parent.recv()
+        return None
+    except EOFError:
+        return None
+    finally:
+        if proc.is_alive():
+            proc.terminate()
+        proc.join(1.0)
+        parent.close()
 
 
 def run(
@@ -146,6 +219,7 @@ def run(
     max_retries: int = 3,
     planned: PlannedRun | None = None,
     images: bool = True,
+    replan_seconds: float = REPLAN_SECONDS,
 ) -> ExecutionResult:
     """Tie the rope from ``start`` (default straight) to ``goal`` (state) or ``knot`` (type).
 
@@ -157,6 +231,7 @@ def run(
         max_retries: failed steps allowed in total (each followed by a retry or a replan).
         planned: moves and expected codes to execute first (e.g. from ``knotplan plan --json``);
             default: the planner's cheapest plan.
+        replan_seconds: time limit of one replanning search (it runs in a child process).
 
     Returns the :class:`~knotplan.sim.execute.ExecutionResult` (``success`` when the
     recognised final state is the goal).
@@ -167,11 +242,8 @@ def run(
     todo = planned if planned is not None else initial_plan(s, g, cost)
 
     def replan_fn(code: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
-        try:
-            new = replan(code, g, cost)
-        except (NoPlanError, KnotplanError):
-            return (), ()
-        return new.moves, new.expected
+        new = replan_with_timeout(code, g, cost, replan_seconds)
+        return (new.moves, new.expected) if new is not None else ((), ())
 
     return execute_plan(
         start_points(s),
