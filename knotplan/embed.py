@@ -41,6 +41,7 @@ BUMP = 0.012  # m: over strand height above the under strand at a crossing
 RADIUS = 0.006  # m: rope radius: the under strand's centre height (rope resting on the table)
 MIN_CLEARANCE = 0.0  # m: guaranteed strand clearance away from crossings (checked)
 MIN_BEND_RADIUS = 0.0  # m: guaranteed least radius of curvature of the xy curve (checked)
+SAME_STRAND_ARC = 0.065  # m: points closer than this along the rope are the same strand (pi*20mm)
 CROSS_ZONE = 0.03  # m: arc length either side of a crossing excluded from the clearance check
 
 
@@ -462,6 +463,8 @@ def _candidate(
     pas = find_passages(pts)
     if len(pas.s) != 2 * d.n:
         raise _LayoutBroken(f"layout has {len(pas.s) // 2} crossings, the state {d.n}")
+    pts = _refine_near(pts, pas.arc, pas.s, _bump_widths(pas.s))
+    pas = find_passages(pts)  # the same polyline, more points: the same passages
     return Layout(pts, pas.s, _passage_xy(pas), pas.arc, (None,) * len(d.faces), name)
 
 
@@ -487,16 +490,39 @@ def _passage_xy(pas) -> np.ndarray:
 
 
 # -- 3D chain -------------------------------------------------------------------------------------
+def _bump_widths(ps: np.ndarray) -> np.ndarray:
+    """Half-width of each passage's height bump: 50 mm, less to stay clear of its neighbours."""
+    gaps = np.diff(np.r_[-np.inf, ps, np.inf])
+    return np.minimum(0.05, 0.45 * np.minimum(gaps[:-1], gaps[1:]))
+
+
+def _refine_near(pts: np.ndarray, arc: np.ndarray, ps: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Split the edges near each passage to a spacing of w/6 so that the bump is resolved.
+
+    Points are added on the polyline (its shape, hence its crossings, is unchanged).
+    """
+    if len(ps) == 0:
+        return pts
+    lo, hi = arc[:-1], arc[1:]
+    gap = np.maximum(0.0, np.maximum(lo[:, None] - ps[None], ps[None] - hi[:, None]))
+    h = np.where(gap < 1.5 * w[None], w[None] / 6.0, np.inf).min(axis=1)
+    k = np.maximum(1, np.ceil((hi - lo) / np.minimum(h, 1e9)).astype(int))
+    if (k == 1).all():
+        return pts
+    seg = np.diff(pts, axis=0)
+    t = np.concatenate([np.arange(m) / m for m in k])
+    base = np.repeat(np.arange(len(seg)), k)
+    return np.vstack([pts[base] + t[:, None] * seg[base], pts[-1:]])
+
+
 def _heights(d: Diagram, lay: Layout, bump: float) -> np.ndarray:
     """Rope centre height: ``RADIUS`` on the table, raised by a smooth bump on over passages."""
     s = lay.arc
     z = np.full(len(s), RADIUS)
     ps = lay.passage_s
-    gaps = np.diff(np.r_[-np.inf, ps, np.inf])
-    for q in range(len(ps)):
+    for q, w in enumerate(_bump_widths(ps)):
         if not d.over[q]:
             continue
-        w = min(0.05, 0.45 * gaps[q], 0.45 * gaps[q + 1])  # stay clear of neighbouring passages
         x = np.clip(np.abs(s - ps[q]) / w, 0.0, 1.0)
         z = np.maximum(z, RADIUS + bump * 0.5 * (1 + np.cos(np.pi * x)))
     return z
@@ -519,8 +545,8 @@ def chain_metrics(points: np.ndarray, passage_s: np.ndarray) -> dict[str, float]
         p = xy[idx]
         dist = np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1))
         sep = np.abs(arc[idx][:, None] - arc[idx][None, :])
-        # Pieces of the same strand: near along the string; ignore them (pi * clearance).
-        dist = np.where(sep > math.pi * MIN_CLEARANCE, dist, np.inf)
+        # Pieces of the same strand are near along the string: ignore them.
+        dist = np.where(sep > SAME_STRAND_ARC, dist, np.inf)
         clear = float(dist.min())
     return {"clearance": clear, "bend_radius": bend, "length": float(arc[-1])}
 
