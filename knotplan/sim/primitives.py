@@ -58,6 +58,12 @@ GRASP_Z = 0.008  # TCP height when grasping a link lying on the table
 LIFT = 0.05
 APPROACH = 0.06
 CLEAR_Z = 0.10
+#: Lift-other (under-crossing) geometry: carry height of the lifted strand, preferred distance
+#: from the lifted point to the lay point, how far beyond the end's tail it is laid, lay height.
+LIFT_OTHER_Z = 0.045
+LIFT_OTHER_REACH = 0.06
+LIFT_OTHER_BEYOND = 0.012
+LIFT_OTHER_LAY_Z = 0.02
 
 
 class PrimitiveError(ValueError):
@@ -325,7 +331,7 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
             dist = float(np.linalg.norm(u))
             if dist < 0.02:
                 continue
-            lay = p_xy + 0.012 * u / dist
+            lay = p_xy + LIFT_OTHER_BEYOND * u / dist
             tri = (x - 0.05 * tan, x + 0.05 * tan, lay)
             if not _in_triangle(e_xy[None, :], *tri)[0]:
                 continue
@@ -333,7 +339,7 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
             inside = _in_triangle(dense[:, :2], *tri) & ~allowed
             if np.any(inside):
                 continue
-            cost = abs(dist - 0.06)
+            cost = abs(dist - LIFT_OTHER_REACH)
             if best is None or cost < best[0]:
                 best = (cost, x, lay, float(sx))
     if best is None:
@@ -342,7 +348,10 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
     gi = _index_at(points, sx)
     yaw = _yaw_at(points, gi)
     return HandPlan(
-        gi, yaw, _carry([x, lay], yaw, 0.045, 0.02), f"lift segment {k} across end {end}"
+        gi,
+        yaw,
+        _carry([x, lay], yaw, LIFT_OTHER_Z, LIFT_OTHER_LAY_Z),
+        f"lift segment {k} across end {end}",
     )
 
 

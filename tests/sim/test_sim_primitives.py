@@ -73,3 +73,36 @@ def test_overhand_plan_realised(tmp_path) -> None:
                        log_path=tmp_path / "overhand.mcap", recognize_fn=passage_code)
     assert res.success, res.steps
     assert [s.recognized for s in res.steps] == OVERHAND_CODES
+
+
+def test_supported_moves() -> None:
+    from knotplan.sim.primitives import supported
+
+    assert supported("R_I+(1,l,-,ccw)", 1) and supported("R_I+(3,r,-)", 3)
+    assert supported("R_I+(1,l,+,ccw)", 1)  # straight: done with the T end on top
+    assert not supported("R_I+(1,l,+,ccw)", 3)  # I end under its own segment: no primitive
+    assert not supported("R_I+(2,r,+,cw)", 3)  # inner segment
+    assert supported("C_T+(3,l,L)", 5) and supported("C_I-", 3) and not supported("C_I-", 1)
+    assert not supported("R_II+(1,l,2,r,U)", 5)
+
+
+def test_run_plans_executable_figure_eight() -> None:
+    from knotplan.costs import load_costs
+    from knotplan.diagram import Diagram
+    from knotplan.sim.run import initial_plan
+    from knotplan.targets import resolve_state
+
+    p = initial_plan(Diagram.straight(), resolve_state("figure-eight"), load_costs())
+    assert p.moves[0] == "R_I+(1,r,+,cw)" and len(p.moves) == 4  # next-cheapest (23) plan
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("target", ["overhand", "figure-eight"])
+def test_closed_loop_run_seed0(tmp_path, target) -> None:
+    """Full closed-loop run with the real recogniser (seed 0); records what happened."""
+    from knotplan.sim.run import run
+
+    res = run(None, target, seed=0, log_path=tmp_path / "run.mcap", images=False)
+    assert res.steps and all(s.recognized or s.error for s in res.steps)
+    if target == "overhand":
+        assert res.success, [(s.move, s.recognized) for s in res.steps]
