@@ -10,10 +10,10 @@ from __future__ import annotations
 import re
 import tomllib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 from knotplan.errors import CostError
+from knotplan.shipped import shipped
 
 #: Every cost class a move can have (see ``docs/notation.md``).
 CLASSES: tuple[str, ...] = (
@@ -70,7 +70,7 @@ def _line_of(text: str, key: str) -> int | None:
 
 
 def _shipped(name: str) -> str:
-    path = resources.files("knotplan.catalog") / "costs" / f"{name}.toml"
+    path = shipped("costs", f"{name}.toml")
     if not path.is_file():
         raise CostError(f"no shipped cost model named {name!r}")
     return path.read_text(encoding="utf-8")

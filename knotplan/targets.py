@@ -10,12 +10,12 @@ from), ``pdata`` and ``faces`` in the paper's notation. ``#`` starts a comment.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
 
 from knotplan.canonical import canonical, from_code
 from knotplan.diagram import Diagram
 from knotplan.errors import NotationError
 from knotplan.notation import from_pdata
+from knotplan.shipped import shipped
 
 
 @dataclass(frozen=True)
@@ -28,7 +28,7 @@ class Target:
 
 
 def _dir():
-    return resources.files("knotplan.catalog") / "targets"
+    return shipped("targets")
 
 
 def target_names() -> list[str]:
