@@ -40,6 +40,19 @@ def dart_forward(d: int) -> bool:
     return d % 2 == FORWARD
 
 
+def relabel_by_first_passage(word, values) -> tuple[tuple[int, ...], tuple]:
+    """Renumber crossing labels ``0..n-1`` in order of first passage, carrying one value per
+    label along (``values[label]``); returns (new word, values in the new order)."""
+    label: dict[int, int] = {}
+    for x in word:
+        if x not in label:
+            label[x] = len(label)
+    ordered = [None] * len(label)
+    for x, c in label.items():
+        ordered[c] = values[x]
+    return tuple(label[x] for x in word), tuple(ordered)
+
+
 def _next_darts(word: tuple[int, ...], eps: tuple[int, ...]) -> list[int]:
     """Face-walk permutation: the dart that follows each dart with the face kept on the left."""
     m = len(word)  # 2n passages
@@ -140,29 +153,24 @@ class Diagram:
         """
         if len(word) != len(over):
             raise DiagramError("passage data rows have different lengths")
-        relabel: dict[int, int] = {}
         seen: dict[int, int] = {}
         for lab in word:
             seen[lab] = seen.get(lab, 0) + 1
-            if lab not in relabel:
-                relabel[lab] = len(relabel)
         bad = sorted(lab for lab, k in seen.items() if k != 2)
         if bad:
             raise DiagramError(f"crossing {bad[0]} is passed {seen[bad[0]]} time(s), not twice")
         eps_map = dict(enumerate(eps)) if not isinstance(eps, dict) else eps
-        new_eps = [0] * len(relabel)
-        for lab, c in relabel.items():
-            e = eps_map.get(lab)
-            if e not in (1, -1):
+        for lab in seen:
+            if eps_map.get(lab) not in (1, -1):
                 raise DiagramError(f"crossing {lab} has no local orientation +1/-1")
-            new_eps[c] = e
-        for lab, c in relabel.items():
-            qs = [q for q, x in enumerate(word) if x == lab]
+        new_word, new_eps = relabel_by_first_passage(word, eps_map)
+        for c in range(len(new_eps)):
+            qs = [q for q, x in enumerate(new_word) if x == c]
             if over[qs[0]] == over[qs[1]]:
                 raise DiagramError(
                     f"crossing {c + 1} is {'upper' if over[qs[0]] else 'lower'} on both passages"
                 )
-        d = cls(tuple(relabel[x] for x in word), tuple(bool(o) for o in over), tuple(new_eps), 0)
+        d = cls(new_word, tuple(bool(o) for o in over), new_eps, 0)
         if not d.is_planar:
             raise DiagramError(
                 f"not planar: {len(d.faces_raw)} faces where a planar diagram has {d.n + 1}"

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from knotplan.diagram import relabel_by_first_passage
 from knotplan.knottable import (
     KnotNameError,
     KnotType,
@@ -86,14 +87,8 @@ def _as_diagram(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) 
 
 def _relabel(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> Diagram:
     """Renumber crossings by first passage (signs follow their crossings)."""
-    label: dict[int, int] = {}
-    for c in word:
-        if c not in label:
-            label[c] = len(label)
-    new_sign = [0] * len(label)
-    for c, k in label.items():
-        new_sign[k] = sign[c]
-    return tuple(label[c] for c in word), tuple(over), tuple(new_sign)
+    new_word, new_sign = relabel_by_first_passage(word, sign)
+    return new_word, tuple(over), new_sign
 
 
 def writhe(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> int:

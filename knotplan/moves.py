@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
-from knotplan.diagram import Diagram, dart, dart_forward, dart_segment
+from knotplan.diagram import Diagram, dart, dart_forward, dart_segment, relabel_by_first_passage
 from knotplan.errors import MoveError
 
 INCREASING = ("R_I+", "C_I+", "C_T+", "R_II+")
@@ -69,14 +69,8 @@ class Step:
 # -- building blocks ------------------------------------------------------------------------------
 def _sphere(word: list[int], over: list[bool], eps: dict[int, int]) -> Diagram:
     """Relabel crossings by first passage; no planarity check (callers check what they need)."""
-    relabel: dict[int, int] = {}
-    for lab in word:
-        if lab not in relabel:
-            relabel[lab] = len(relabel)
-    new_eps = [0] * len(relabel)
-    for lab, c in relabel.items():
-        new_eps[c] = eps[lab]
-    return Diagram(tuple(relabel[x] for x in word), tuple(over), tuple(new_eps), None)
+    new_word, new_eps = relabel_by_first_passage(word, eps)
+    return Diagram(new_word, tuple(over), new_eps, None)
 
 
 def _place_outer(d: Diagram, outer_dart: int | None) -> Diagram:
