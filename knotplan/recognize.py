@@ -239,8 +239,15 @@ def find_passages(
     o_i0 = _cross2(rj[:, 0], rj[:, 1], *(P[i] - P[j]).T) >= 0
     o_i1 = _cross2(rj[:, 0], rj[:, 1], *(P[i + 1] - P[j]).T) >= 0
     hit = (o_j0 != o_j1) & (o_i0 != o_i1)
+    # Near-parallel pieces: the side tests above are at the mercy of rounding, so such a pair
+    # counts only if the pieces really meet (then it is a degenerate crossing, refused below).
+    den_all = _cross2(ri[:, 0], ri[:, 1], rj[:, 0], rj[:, 1])
+    flat = hit & (np.abs(den_all) < sin_min * seglen[i] * seglen[j])
+    if flat.any():
+        dist, _, _ = _seg_dist(P[i[flat]], ri[flat], P[j[flat]], rj[flat])
+        hit[np.flatnonzero(flat)[dist >= touch_tol]] = False
     ci, cj, ri_h, rj_h = i[hit], j[hit], ri[hit], rj[hit]
-    den = _cross2(ri_h[:, 0], ri_h[:, 1], rj_h[:, 0], rj_h[:, 1])
+    den = den_all[hit]
     qp = P[cj] - P[ci]
     lens = seglen[ci] * seglen[cj]
     bad = np.abs(den) < sin_min * lens
