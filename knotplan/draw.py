@@ -22,10 +22,10 @@ from knotplan.embed import BUMP, Layout, _heights, face_at, layout_2d
 from knotplan.errors import KnotplanError
 from knotplan.recognize import find_passages
 
-__all__ = ["DrawError", "draw", "draw_plan", "drawing_curve", "label_points"]
+__all__ = ["DrawError", "draw", "draw_plan", "drawing_curve", "label_boxes", "label_points"]
 
 GAP = 0.012  # m of arc either side of an under passage left blank
-PX_PER_M = 1400.0  # drawing scale
+PX_PER_M = 2000.0  # drawing scale
 MARGIN = 40.0  # px
 
 
@@ -43,15 +43,65 @@ class _Shape:
 
 def drawing_curve(d: Diagram) -> np.ndarray:
     """The (N,3) chain a drawing of ``d`` shows (xy as drawn, z with the over strand raised)."""
-    lay = layout_2d(d)
+    lay = layout_2d(d, rope=True)
     return np.c_[lay.points, _heights(d, lay, BUMP)]
 
 
-def label_points(d: Diagram, lay: Layout, grid: int = 40) -> list[tuple[float, float]]:
+def label_points(d: Diagram, lay: Layout, grid: int = 48) -> list[tuple[float, float]]:
     """For each face in ``d.faces`` order, the grid point inside it farthest from the curve."""
+    lo, hi = lay.points.min(axis=0), lay.points.max(axis=0)
+    cands = _face_candidates(d, lay, math.inf, grid)
+    return [c[0] if c else (float(lo[0]), float(hi[1])) for c in cands]
+
+
+def _box(c: tuple[float, float], text: str, size: float) -> tuple[float, float, float, float]:
+    """Pixel box (x0, y0, x1, y1) of ``text`` centred at ``c`` (generous for the default font)."""
+    w, h = 0.62 * size * len(text) + 4.0, size + 4.0
+    return (c[0] - w / 2, c[1] - h / 2, c[0] + w / 2, c[1] + h / 2)
+
+
+def _overlap(a, b) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def _box_clear(box, curve_px: np.ndarray) -> float:
+    """Least distance (px) from the curve's points to the box."""
+    dx = np.maximum(np.maximum(box[0] - curve_px[:, 0], curve_px[:, 0] - box[2]), 0.0)
+    dy = np.maximum(np.maximum(box[1] - curve_px[:, 1], curve_px[:, 1] - box[3]), 0.0)
+    return float(np.hypot(dx, dy).min())
+
+
+def _place(
+    cands: list[tuple[float, float]], text: str, size: float, placed: list, curve_px: np.ndarray
+) -> tuple[float, float]:
+    """The first candidate whose box is clear of the curve (4 px) and of the boxes placed so
+    far; else the one farthest from trouble. The box is appended to ``placed``."""
+    best, best_score = cands[0], -math.inf
+    for c in cands:
+        box = _box(c, text, size)
+        hit = sum(_overlap(box, p) for p in placed)
+        clear = _box_clear(box, curve_px)
+        if hit == 0 and clear >= LABEL_CLEAR:
+            best = c
+            break
+        score = min(clear, LABEL_CLEAR) - 100.0 * hit
+        if score > best_score:
+            best, best_score = c, score
+    placed.append(_box(best, text, size))
+    return best
+
+
+LABEL_CLEAR = 4.0  # px: least gap between a label's box and the curve
+ARROW = 6.0  # px: half-length of a direction arrowhead
+SEG_SIZE, FACE_SIZE = 13.0, 15.0  # px: font sizes of segment numbers and face labels
+
+
+def _face_candidates(d: Diagram, lay: Layout, cap: float, grid: int = 48) -> list[list]:
+    """Per face (``d.faces`` order), grid points inside it, best first: farthest from the curve
+    up to ``cap`` (m), then nearest the middle of the drawing (so the outer label stays close)."""
     p = lay.points
     lo, hi = p.min(axis=0), p.max(axis=0)
-    pad = 0.08 * float((hi - lo).max())
+    pad = 0.06 * float((hi - lo).max())
     xs = np.linspace(lo[0] - pad, hi[0] + pad, grid)
     ys = np.linspace(lo[1] - pad, hi[1] + pad, grid)
     cand = np.array([(x, y) for y in ys for x in xs])
@@ -59,20 +109,15 @@ def label_points(d: Diagram, lay: Layout, grid: int = 40) -> list[tuple[float, f
     for chunk in np.array_split(np.arange(len(p)), max(1, len(p) // 200)):
         dd = np.hypot(*(cand[:, None, :] - p[None, chunk, :]).transpose(2, 0, 1))
         dist = np.minimum(dist, dd.min(axis=1))
-    best: dict[int, tuple[float, tuple[float, float]]] = {}
     pas = find_passages(p)
+    mid = 0.5 * (lo + hi)
+    per: list[list] = [[] for _ in d.faces]
     for c, dc in zip(cand, dist, strict=True):
         fi = face_at(d, lay, (float(c[0]), float(c[1])), pas)
-        if fi is not None and (fi not in best or dc > best[fi][0]):
-            best[fi] = (float(dc), (float(c[0]), float(c[1])))
-    out = []
-    for i in range(len(d.faces)):
-        if i in best:
-            out.append(best[i][1])
-        else:
-            fp = lay.face_points[i]
-            out.append(fp if fp is not None else (float(lo[0]), float(hi[1])))
-    return out
+        per[fi].append(
+            (-min(float(dc), cap), float(np.hypot(*(c - mid))), (float(c[0]), float(c[1])))
+        )
+    return [[c for _, _, c in sorted(f)] for f in per]
 
 
 def _shapes(d: Diagram, lay: Layout, ox: float, oy: float, s: float) -> list[_Shape]:
@@ -93,29 +138,63 @@ def _shapes(d: Diagram, lay: Layout, ox: float, oy: float, s: float) -> list[_Sh
     for run in runs:
         if keep[run[0]] and len(run) > 1:
             shapes.append(_Shape("line", tuple(px(p[i]) for i in run)))
-    # Segment numbers and direction arrows at each segment's arc midpoint.
+    curve_px = np.array([px(q) for q in p])
+    placed: list[tuple[float, float, float, float]] = []
+    labels: list[_Shape] = []
+    for i, cands in enumerate(_face_candidates(d, lay, 22.0 / s)):
+        text = f"F{i + 1}"
+        c = _place([px(q) for q in cands] or [px(lo)], text, FACE_SIZE, placed, curve_px)
+        labels.append(_Shape("text", (c,), text, FACE_SIZE))
+    ring = [(math.cos(t), math.sin(t)) for t in np.linspace(0, 2 * math.pi, 16, endpoint=False)]
+    c0 = px(p[0])
+    cands = [(c0[0] + r * u, c0[1] + r * v) for r in (14.0, 20.0, 28.0) for u, v in ring]
+    c = _place(cands, "I", SEG_SIZE, placed, curve_px)
+    labels.append(_Shape("text", (c,), "I", SEG_SIZE))
+    # Segment numbers beside direction arrows; an arrow near each segment's arc midpoint.
     bounds = np.r_[0.0, lay.passage_s, arc[-1]]
     for k in range(d.nsegments):
-        sm = 0.5 * (bounds[k] + bounds[k + 1])
-        if k == 0:
-            sm = 0.6 * bounds[1] if d.n else 0.5 * arc[-1]
-        if k == d.nsegments - 1 and d.n:
-            sm = bounds[k] + 0.4 * (bounds[k + 1] - bounds[k])
-        i = int(np.clip(np.searchsorted(arc, sm), 1, len(p) - 2))
-        t = p[i + 1] - p[i - 1]
-        t = t / max(math.hypot(*t), 1e-12)
-        nrm = np.array([-t[1], t[0]])
-        a = 0.005
-        tip = p[i] + t * a
-        base = p[i] - t * a
-        shapes.append(_Shape("poly", (px(tip), px(base + nrm * a * 0.7), px(base - nrm * a * 0.7))))
-        shapes.append(_Shape("text", (px(p[i] + nrm * 0.018),), str(k + 1), 13.0))
+        a0, a1 = bounds[k], bounds[k + 1]
+        mid = 0.5 * (a0 + a1)
+        i = int(np.clip(np.searchsorted(arc, mid), 1, len(p) - 2))
+        tip, base, t, nrm = _frame(curve_px, i)
+        shapes.append(
+            _Shape(
+                "poly",
+                (
+                    tuple(tip),
+                    tuple(base + nrm * ARROW * 0.7),
+                    tuple(base - nrm * ARROW * 0.7),
+                ),
+            )
+        )
+        placed.append((*(np.minimum(tip, base) - ARROW), *(np.maximum(tip, base) + ARROW)))
+        cands = []
+        for f in (0.5, 0.4, 0.6, 0.3, 0.7, 0.2, 0.8):
+            j = int(np.clip(np.searchsorted(arc, a0 + f * (a1 - a0)), 1, len(p) - 2))
+            _, _, _, nj = _frame(curve_px, j)
+            for off in (14.0, 20.0, 28.0):
+                for sgn in (1.0, -1.0):
+                    q = curve_px[j] + sgn * off * nj
+                    cands.append((float(q[0]), float(q[1])))
+        text = str(k + 1)
+        c = _place(cands, text, SEG_SIZE, placed, curve_px)
+        labels.append(_Shape("text", (c,), text, SEG_SIZE))
     shapes.append(_Shape("dot", (px(p[0]),), size=5.0))
-    shapes.append(_Shape("text", (px(p[0] + np.array([0.0, 0.016])),), "I", 13.0))
     shapes.append(_Shape("ring", (px(p[-1]),), size=4.0))
-    for i, (x, y) in enumerate(label_points(d, lay)):
-        shapes.append(_Shape("text", (px((x, y)),), f"F{i + 1}", 15.0))
-    return shapes
+    return shapes + labels
+
+
+def _frame(curve_px: np.ndarray, i: int):
+    """Arrow tip and base at curve point ``i`` (pixels), unit tangent and normal there."""
+    t = curve_px[i + 1] - curve_px[i - 1]
+    t = t / max(math.hypot(*t), 1e-12)
+    nrm = np.array([-t[1], t[0]])
+    return curve_px[i] + t * ARROW, curve_px[i] - t * ARROW, t, nrm
+
+
+def label_boxes(shapes: list[_Shape]) -> list[tuple[float, float, float, float]]:
+    """Pixel boxes of the text labels of a drawing (for tests: pairwise disjoint)."""
+    return [_box(sh.pts[0], sh.text, sh.size) for sh in shapes if sh.kind == "text"]
 
 
 def _extent(lay: Layout) -> tuple[float, float]:
@@ -196,7 +275,7 @@ def _write(shapes: list[_Shape], w: float, h: float, path: str | Path) -> Path:
 
 def draw(d: Diagram, path: str | Path) -> Path:
     """Draw one state to ``path`` (``.svg`` or ``.png``)."""
-    lay = layout_2d(d)
+    lay = layout_2d(d, rope=True)
     ex, ey = _extent(lay)
     shapes = _shapes(d, lay, MARGIN, MARGIN, PX_PER_M)
     return _write(shapes, ex * PX_PER_M + 2 * MARGIN, ey * PX_PER_M + 2 * MARGIN, path)
@@ -210,7 +289,7 @@ def draw_plan(states: list[Diagram], moves: list, costs: list[float], path: str 
     shapes: list[_Shape] = []
     total = 0.0
     for i, d in enumerate(states):
-        lay = layout_2d(d)
+        lay = layout_2d(d, rope=True)
         ex, ey = _extent(lay)
         s = (cell - 2 * MARGIN) / max(ex, ey, 1e-9)
         ox = i * cell + MARGIN + (cell - 2 * MARGIN - ex * s) / 2
@@ -227,7 +306,8 @@ def draw_plan(states: list[Diagram], moves: list, costs: list[float], path: str 
             shapes.append(_Shape("text", ((i * cell + cell / 2, cell + 32),), sub, 13.0))
         if i:
             x, y = i * cell, cell / 2
-            shapes.append(_Shape("poly", ((x + 10, y), (x - 8, y - 7), (x - 8, y + 7))))
+            a = 0.02 * cell
+            shapes.append(_Shape("poly", ((x + a, y), (x - a, y - 0.6 * a), (x - a, y + 0.6 * a))))
     return _write(shapes, cell * len(states), cell + 50, path)
 
 

@@ -41,6 +41,10 @@ BUMP = 0.012  # m: over strand height above the under strand at a crossing
 RADIUS = 0.006  # m: rope radius: the under strand's centre height (rope resting on the table)
 MIN_CLEARANCE = 0.0  # m: guaranteed strand clearance away from crossings (checked)
 MIN_BEND_RADIUS = 0.0  # m: guaranteed least radius of curvature of the xy curve (checked)
+ROPE_CLEARANCE = 0.012  # m: with ``rope=True``: two rope diameters centre to centre (checked)
+ROPE_BEND_RADIUS = 0.015  # m: with ``rope=True`` (checked)
+ROPE_MAX_LENGTH = 1.0  # m: a rope layout may grow to this length ...
+ROPE_BOX = 0.6  # m: ... and this square
 SAME_STRAND_ARC = 0.065  # m: points closer than this along the rope are the same strand (pi*20mm)
 CROSS_ZONE = 0.03  # m: arc length either side of a crossing excluded from the clearance check
 
@@ -78,16 +82,18 @@ class _Mesh:
     centres: dict[int, int]  # raw face index -> centre vertex (inner faces)
 
 
-def _mesh(d: Diagram, k: int) -> _Mesh:
-    """Thickened triangulation of the diagram; positions from Tutte's embedding."""
+def _mesh(d: Diagram, k: int | list[int]) -> _Mesh:
+    """Thickened triangulation of the diagram (``k`` subdivision vertices per segment, or one
+    count per segment); positions from Tutte's embedding."""
     n, nseg = d.n, d.nsegments
+    ks = [k] * nseg if isinstance(k, int) else list(k)
     nv = n + 2
     paths: list[list[int]] = []
     for s in range(1, nseg + 1):
         a = n if s == 1 else d.word[s - 2]
         b = n + 1 if s == nseg else d.word[s - 1]
-        paths.append([a, *range(nv, nv + k), b])
-        nv += k
+        paths.append([a, *range(nv, nv + ks[s - 1]), b])
+        nv += ks[s - 1]
     string = [v for i, p in enumerate(paths) for v in (p if i == 0 else p[1:])]
     is_cross = np.array([v < n for v in string])
     edges = {tuple(sorted(e)) for p in paths for e in zip(p[:-1], p[1:], strict=True)}
@@ -183,6 +189,17 @@ class _Graph:
     occ: np.ndarray  # (n,2) polyline indices of each crossing's two passages, by crossing
 
 
+def _graph(poly: np.ndarray, pos: np.ndarray, n: int) -> _Graph:
+    """The string graph of polyline ``poly`` (crossings are vertices 0..n-1, each twice)."""
+    occ = np.zeros((n, 2), dtype=np.int64)
+    seen = np.zeros(n, dtype=np.int64)
+    for i, v in enumerate(poly):
+        if v < n:
+            occ[v, seen[v]] = i
+            seen[v] += 1
+    return _Graph(poly, np.c_[poly[:-1], poly[1:]], pos, occ)
+
+
 def _string_graph(mesh: _Mesh, n: int) -> _Graph:
     """Compact ids for the string vertices of the mesh (crossings are vertices 0..n-1)."""
     ids: dict[int, int] = {c: c for c in range(n)}
@@ -192,13 +209,7 @@ def _string_graph(mesh: _Mesh, n: int) -> _Graph:
     pos = np.zeros((len(ids), 2))
     for v, i in ids.items():
         pos[i] = mesh.pos[v]
-    occ = np.zeros((n, 2), dtype=np.int64)
-    seen = np.zeros(n, dtype=np.int64)
-    for i, v in enumerate(poly):
-        if v < n:
-            occ[v, seen[v]] = i
-            seen[v] += 1
-    return _Graph(poly, np.c_[poly[:-1], poly[1:]], pos, occ)
+    return _graph(poly, pos, n)
 
 
 def _cross_force(pos: np.ndarray, occ: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -228,7 +239,19 @@ def _cross_force(pos: np.ndarray, occ: np.ndarray, poly: np.ndarray) -> np.ndarr
     return f
 
 
-def _relax(g: _Graph, pos: np.ndarray, iters: int) -> np.ndarray:
+@dataclass(frozen=True)
+class Weights:
+    """Relaxation weights (edge lengths normalised to mean 1)."""
+
+    bend: float = BEND_W
+    repulse: float = REPULSE_W
+    radius: float = REPULSE_R
+    cross: float = CROSS_W
+    skip: int = 0  # no repulsion between a vertex and edges this close along the string
+    quiet: float = QUIET  # stop when no vertex moved more than this for 3 steps
+
+
+def _relax(g: _Graph, pos: np.ndarray, iters: int, w: Weights = Weights()) -> np.ndarray:
     """Planarity-keeping force layout (PrEd) of the string graph; returns vertex positions.
 
     Forces (edge lengths normalised to mean 1 every step): springs, bending along the string,
@@ -243,11 +266,18 @@ def _relax(g: _Graph, pos: np.ndarray, iters: int) -> np.ndarray:
     ar = np.arange(ne)
     inc = np.zeros((nv, ne), dtype=bool)
     inc[a, ar] = inc[b, ar] = True
+    quiet_pair = inc
+    if w.skip:
+        sep = np.full((nv, ne), np.iinfo(np.int64).max)
+        for i, v in enumerate(poly):
+            sep[v] = np.minimum(sep[v], np.abs(ar - i))
+            sep[v] = np.minimum(sep[v], np.abs(ar + 1 - i))
+        quiet_pair = sep <= w.skip
     # Bending: each interior point pulled to its neighbours' midpoint, the reaction split
     # between the neighbours so that the forces sum to zero.
     prev, mid, nxt = poly[:-2], poly[1:-1], poly[2:]
     tgt = np.r_[mid, prev, nxt]
-    wgt = np.r_[np.ones(len(mid)), np.full(2 * len(mid), -0.5)] * BEND_W
+    wgt = np.r_[np.ones(len(mid)), np.full(2 * len(mid), -0.5)] * w.bend
 
     def scatter(idx: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Sum rows of ``v`` into vertex rows ``idx`` (bincount: no BLAS threads)."""
@@ -266,17 +296,17 @@ def _relax(g: _Graph, pos: np.ndarray, iters: int) -> np.ndarray:
         de, t, vec = _seg_point_dist(pos, pos[a], pos[b])
         de = np.where(inc, np.inf, de)
         dsafe = np.maximum(de, 1e-12)
-        w = np.where(de < REPULSE_R, (REPULSE_R / dsafe - 1.0) ** 2 / dsafe, 0.0)
-        wv = w[..., None] * vec  # (V,E,2): push on the vertex, away from the edge
+        rw = np.where((de < w.radius) & ~quiet_pair, (w.radius / dsafe - 1.0) ** 2 / dsafe, 0.0)
+        wv = rw[..., None] * vec  # (V,E,2): push on the vertex, away from the edge
         on_b = (t[..., None] * wv).sum(axis=0)
-        f += REPULSE_W * (wv.sum(axis=1) - scatter(a, wv.sum(axis=0) - on_b) - scatter(b, on_b))
-        f += CROSS_W * _cross_force(pos, g.occ, poly)
+        f += w.repulse * (wv.sum(axis=1) - scatter(a, wv.sum(axis=0) - on_b) - scatter(b, on_b))
+        f += w.cross * _cross_force(pos, g.occ, poly)
         lim_e = de.min(axis=0)
         lim = np.minimum(de.min(axis=1), np.where(inc, lim_e, np.inf).min(axis=1))
         fn = np.maximum(np.hypot(f[:, 0], f[:, 1]), 1e-300)
         step = np.minimum(np.minimum(STEP * fn, 0.98 * lim / 3.0), 0.2)
         pos = _normalise(pos + f * (step / fn)[:, None], a, b)
-        quiet = quiet + 1 if step.max() < QUIET else 0
+        quiet = quiet + 1 if step.max() < w.quiet else 0
         if quiet >= 3:
             break
     return pos
@@ -355,8 +385,12 @@ class _LayoutBroken(Exception):
 
 # -- smoothing and scaling ------------------------------------------------------------------------
 def _bspline(poly: np.ndarray, per: int) -> np.ndarray:
-    """Uniform cubic B-spline with the polyline as control polygon, clamped at both ends."""
-    ctrl = np.vstack([poly[:1], poly[:1], poly, poly[-1:], poly[-1:]])
+    """Uniform cubic B-spline with the polyline as control polygon, through both end points.
+
+    Reflected ghost points (``2 P0 - P1``) make it start at ``P0`` with zero curvature (a tripled
+    end point would put a curvature spike there).
+    """
+    ctrl = np.vstack([2 * poly[:1] - poly[1:2], poly, 2 * poly[-1:] - poly[-2:-1]])
     u = np.linspace(0, 1, per, endpoint=False)
     basis = (
         np.stack(
@@ -391,7 +425,9 @@ def _straight_curve(length: float, box: float) -> np.ndarray:
     return _fit(curve, length, box)[0]
 
 
-def layout_2d(d: Diagram, *, spacing: float = SPACING, length: float = ROPE_LENGTH) -> Layout:
+def layout_2d(
+    d: Diagram, *, spacing: float = SPACING, length: float = ROPE_LENGTH, rope: bool = False
+) -> Layout:
     """A smooth planar curve realising ``d``'s shadow (a sphere state gets face 0 as outer).
 
     Candidates, best first, each checked by recognition (the first that reads back as ``d``'s
@@ -401,13 +437,15 @@ def layout_2d(d: Diagram, *, spacing: float = SPACING, length: float = ROPE_LENG
     two are correct by construction (see :func:`_crossing_x`).
     """
     outer = d.outer if d.outer is not None else min(d.faces_raw[0])
-    return _layout_cached(d.word, d.eps, outer, spacing, length)
+    return _layout_cached(d.word, d.eps, outer, spacing, length, rope)
 
 
 @lru_cache(maxsize=8192)
-def _layout_cached(word, eps, outer, spacing: float, length: float) -> Layout:
+def _layout_cached(word, eps, outer, spacing: float, length: float, rope: bool = False) -> Layout:
     over = tuple(q == d_first for q, d_first in _first_passages(word))
     d = Diagram(word, over, eps, outer)
+    if rope:
+        return _rope_layout(d, _layout_cached(word, eps, outer, spacing, length), spacing, length)
     if d.n == 0:
         pts = _resample(_straight_curve(length, BOX), spacing)
         pas = find_passages(pts)
@@ -458,7 +496,14 @@ def _candidate(
     else:
         curve = _crossing_x(g, pos)
     exact = name.endswith("-x") and not name.startswith("smooth")
-    curve, _ = _fit(curve, length, BOX)
+    return _finish(d, curve, name, spacing, length, BOX, exact)
+
+
+def _finish(
+    d: Diagram, curve: np.ndarray, name: str, spacing: float, length: float, box: float, exact: bool
+) -> Layout:
+    """Scale ``curve`` to ``length`` within ``box``, resample, locate the passages."""
+    curve, _ = _fit(curve, length, box)
     pts = _densify(curve, spacing) if exact else _resample(curve, spacing)
     pas = find_passages(pts)
     if len(pas.s) != 2 * d.n:
@@ -466,6 +511,98 @@ def _candidate(
     pts = _refine_near(pts, pas.arc, pas.s, _bump_widths(pas.s))
     pas = find_passages(pts)  # the same polyline, more points: the same passages
     return Layout(pts, pas.s, _passage_xy(pas), pas.arc, (None,) * len(d.faces), name)
+
+
+ROPE_PITCH = 0.01  # m: vertex spacing of the rope fairing graph
+ROPE_WEIGHTS = Weights(bend=20.0, repulse=0.3, radius=3.0, cross=0.1, skip=4)
+ROPE_STEPS = (150, 300)  # fairing steps before each rope candidate
+ROPE_KINK = 2 * math.pi * 0.02  # m: least length of a kink loop in a rope layout
+ROPE_INNER = 0.06  # m: least length of any other segment between two crossings
+
+
+def _fine_graph(d: Diagram, lay: Layout, pitch: float) -> _Graph:
+    """The curve of ``lay`` as a string graph: crossings shared, ``pitch`` between vertices."""
+    n, ps, arc, pts = d.n, lay.passage_s, lay.arc, lay.points
+    cross = np.zeros((n, 2))
+    np.add.at(cross, np.array(d.word), 0.5 * lay.passage_xy)
+    bounds = np.r_[0.0, ps, arc[-1]]
+    ids = [n]  # I gets id n
+    xy = [cross, pts[:1]]
+    nv = n + 1
+    for j in range(len(bounds) - 1):
+        need = _segment_need(d, j) / pitch
+        m = max(3, int(round(max(need, (bounds[j + 1] - bounds[j]) / pitch))))
+        s = np.linspace(bounds[j], bounds[j + 1], m + 1)[1:-1]
+        xy.append(np.c_[np.interp(s, arc, pts[:, 0]), np.interp(s, arc, pts[:, 1])])
+        ids += list(range(nv, nv + len(s)))
+        nv += len(s)
+        if j < n * 2:
+            ids.append(d.word[j])
+    ids.append(nv)
+    xy.append(pts[-1:])
+    pos = np.vstack(xy)
+    poly = np.array(ids)
+    return _graph(poly, pos, n)
+
+
+def _segment_need(d: Diagram, j: int) -> float:
+    """Least length (m) allotted to segment ``j`` (0-based) in a rope layout.
+
+    A kink loop (both ends at one crossing) turns by about 3/2 pi besides its corner: 2 pi x 20 mm
+    leaves room for a 15 mm bend radius and the strands' clearance; other segments between two
+    crossings get 60 mm (a bigon's two sides then turn by pi within 120 mm).
+    """
+    if j == 0 or j == 2 * d.n:
+        return 0.0
+    return ROPE_KINK if d.word[j - 1] == d.word[j] else ROPE_INNER
+
+
+def _rope_candidates(d: Diagram, lay: Layout, spacing: float, length: float):
+    """Rope-quality layouts: ``lay`` faired at rope scale, grown up to ``ROPE_MAX_LENGTH``."""
+    g = _fine_graph(d, lay, ROPE_PITCH * lay.arc[-1] / length)
+    pos = g.pos
+    for steps in ROPE_STEPS:
+        pos = _relax(g, pos, steps, ROPE_WEIGHTS)
+        curve = _bspline(pos[g.poly], 4)
+        yield curve
+
+
+def _reads_back(d: Diagram, lay: Layout) -> bool:
+    try:
+        return recognize(np.c_[lay.points, _heights(d, lay, BUMP)]) == d
+    except RecognitionError:
+        return False
+
+
+def _rope_layout(d: Diagram, base: Layout, spacing: float, length: float) -> Layout:
+    """The first rope candidate that reads back and meets ``ROPE_CLEARANCE``/``ROPE_BEND_RADIUS``
+    (grown up to ``ROPE_MAX_LENGTH`` within ``ROPE_BOX`` if that is what it takes), else the best
+    one that reads back, else ``base``."""
+    if d.n == 0:
+        return base
+    best, best_q = base, _quality(d, base)
+    for curve in _rope_candidates(d, base, spacing, length):
+        grow = length
+        for _ in range(2):
+            try:
+                lay = _finish(d, curve, "rope", spacing, grow, ROPE_BOX, False)
+            except (_LayoutBroken, RecognitionError):
+                break
+            if not _reads_back(d, lay):
+                break
+            q = _quality(d, lay)
+            if q >= 1.0:
+                return lay
+            if q > best_q:
+                best, best_q = lay, q
+            grow = min(ROPE_MAX_LENGTH, grow / q * 1.01)
+    return best
+
+
+def _quality(d: Diagram, lay: Layout) -> float:
+    """min(clearance / ROPE_CLEARANCE, bend radius / ROPE_BEND_RADIUS): >= 1 is rope-like."""
+    m = chain_metrics(np.c_[lay.points, _heights(d, lay, BUMP)], lay.passage_s)
+    return min(m["clearance"] / ROPE_CLEARANCE, m["bend_radius"] / ROPE_BEND_RADIUS)
 
 
 def _densify(curve: np.ndarray, spacing: float) -> np.ndarray:
@@ -558,13 +695,17 @@ def embed(
     length: float = ROPE_LENGTH,
     bump: float = BUMP,
     check: bool = True,
+    rope: bool = False,
 ) -> np.ndarray:
     """An (N,3) chain (metres, from I) realising ``d``; z is the rope centre height.
 
     With ``check`` the chain must recognise back to ``d`` and meet ``MIN_CLEARANCE`` and
-    ``MIN_BEND_RADIUS``; otherwise :class:`EmbedError` is raised.
+    ``MIN_BEND_RADIUS`` (with ``rope``: ``ROPE_CLEARANCE`` and ``ROPE_BEND_RADIUS``, the layout
+    faired at rope scale and possibly grown to ``ROPE_MAX_LENGTH``); otherwise
+    :class:`EmbedError` is raised.
     """
-    lay = layout_2d(d, spacing=spacing, length=length)
+    lay = layout_2d(d, spacing=spacing, length=length, rope=rope)
+    min_c, min_b = (ROPE_CLEARANCE, ROPE_BEND_RADIUS) if rope else (MIN_CLEARANCE, MIN_BEND_RADIUS)
     z = _heights(d, lay, bump)
     chain = np.c_[lay.points, z]
     if check:
@@ -575,7 +716,7 @@ def embed(
         if back != d:
             raise EmbedError("embedded chain recognises as a different state")
         m = chain_metrics(chain, lay.passage_s)
-        if m["clearance"] < MIN_CLEARANCE or m["bend_radius"] < MIN_BEND_RADIUS:
+        if m["clearance"] < min_c or m["bend_radius"] < min_b:
             raise EmbedError(
                 f"layout too tight: clearance {m['clearance']:.4f} m, "
                 f"bend radius {m['bend_radius']:.4f} m"

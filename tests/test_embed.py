@@ -13,6 +13,10 @@ from knotplan.embed import (
     BOX,
     MIN_BEND_RADIUS,
     MIN_CLEARANCE,
+    ROPE_BEND_RADIUS,
+    ROPE_BOX,
+    ROPE_CLEARANCE,
+    ROPE_MAX_LENGTH,
     _crossing_x,
     _mesh,
     _relax,
@@ -23,6 +27,7 @@ from knotplan.embed import (
 )
 from knotplan.moves import legal_steps
 from knotplan.recognize import find_passages, recognize
+from knotplan.targets import load_target
 
 LEVELS = levels(4)
 
@@ -98,6 +103,20 @@ def test_rope_size_and_shape():
     assert m["clearance"] > 0.004 and m["bend_radius"] > 0.006
 
 
+@pytest.mark.parametrize("name", ["overhand", "figure-eight"])
+def test_rope_quality_targets(name):
+    """``rope=True``: faired at rope scale, >= 12 mm clearance and >= 15 mm bend radius."""
+    d = state(*OVERHAND) if name == "overhand" else load_target(name)
+    chain = embed(d, rope=True)  # raises EmbedError below ROPE_CLEARANCE / ROPE_BEND_RADIUS
+    assert recognize(chain) == d
+    lay = layout_2d(d, rope=True)
+    assert lay.kind == "rope"
+    m = chain_metrics(chain, lay.passage_s)
+    assert m["clearance"] >= ROPE_CLEARANCE and m["bend_radius"] >= ROPE_BEND_RADIUS, m
+    assert m["length"] <= ROPE_MAX_LENGTH + 0.01
+    assert np.ptp(chain[:, :2], axis=0).max() <= ROPE_BOX
+
+
 def test_sphere_state():
     d = state(*OVERHAND).on_sphere()
     assert recognize(embed(d), surface="sphere") == d
@@ -126,3 +145,22 @@ def test_random_larger(n):
         while x.n < n:
             x = rng.choice(legal_steps(x, ["C_I+"])).state
         _check(x)
+
+
+@pytest.mark.slow
+def test_rope_layouts_through_three_crossings():
+    """Every shadow through 3 crossings: the rope layout reads back; prints the distribution."""
+    cs, bs = [], []
+    for n in range(1, 4):
+        for d in shadows(LEVELS[n]):
+            lay = layout_2d(d, rope=True)
+            chain = embed(d, rope=True, check=False)
+            assert recognize(chain) == d, d
+            m = chain_metrics(chain, lay.passage_s)
+            cs.append(m["clearance"] * 1e3)
+            bs.append(m["bend_radius"] * 1e3)
+    ok = np.mean((np.array(cs) >= ROPE_CLEARANCE * 1e3) & (np.array(bs) >= ROPE_BEND_RADIUS * 1e3))
+    print(
+        f"rope through 3: clearance min {min(cs):.1f} median {np.median(cs):.1f} mm, "
+        f"bend min {min(bs):.1f} median {np.median(bs):.1f} mm, {ok:.0%} meet both"
+    )
