@@ -349,8 +349,13 @@ def _batches(prev: _Level, size: int) -> Iterator[tuple[int, list[ShadowInfo]]]:
             batch = []
 
 
-def _produce(prev: _Level, size: int, conn) -> None:
-    """Producer process: send every batch, then None."""
+def _produce(prev: _Level, size: int, conn, parent_end) -> None:
+    """Producer process: send every batch, then None.
+
+    The fork also copied the parent's read end; closing it here means a parent that dies
+    (even by SIGKILL) leaves no reader, so the next send fails and this process ends.
+    """
+    parent_end.close()
     for item in _batches(prev, size):
         conn.send(item)
     conn.send(None)
@@ -362,7 +367,7 @@ def _forked_batches(prev: _Level, size: int) -> Iterator[tuple[int, list[ShadowI
     work of the main process (two cores)."""
     ctx = multiprocessing.get_context("fork")
     recv, send = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_produce, args=(prev, size, send), daemon=True)
+    proc = ctx.Process(target=_produce, args=(prev, size, send, recv), daemon=True)
     proc.start()
     send.close()
     try:

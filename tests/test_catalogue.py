@@ -171,9 +171,12 @@ def test_interrupted_build_leaves_previous_catalogue(tmp_path, sig):
     build_catalogue(BuildSettings(1), path)
     before = digest(path)
     env = {**os.environ, "KNOTPLAN_CATALOG": str(path)}
+    # A shell that starts jobs in the background hands them SIGINT ignored; the test needs the
+    # default disposition (what a terminal's Ctrl-C meets).
     proc = subprocess.Popen([sys.executable, "-m", "knotplan.cli", "build", "--max-crossings", "6",
                              "--json"], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                            stderr=subprocess.DEVNULL,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     part = partial_path(path)
     deadline = time.time() + 60
     while time.time() < deadline and not (part.exists() and part.stat().st_size > 0):
@@ -187,6 +190,17 @@ def test_interrupted_build_leaves_previous_catalogue(tmp_path, sig):
     build_catalogue(BuildSettings(2), path)  # a stale .partial does not get in the way
     assert stats(open_catalogue(path))["total"] == 129
     assert not part.exists()
+    deadline = time.time() + 20  # a producer notices its parent is gone at its next send
+    while _producers_of(proc.pid) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not _producers_of(proc.pid), "the forked shadow producer outlived its parent"
+
+
+def _producers_of(pid: int) -> list[str]:
+    """Processes whose parent is ``pid`` or that were re-parented from it (same command line)."""
+    out = subprocess.run(["ps", "-eo", "pid,ppid,args"], capture_output=True, text=True).stdout
+    return [line for line in out.splitlines()[1:]
+            if "knotplan.cli build --max-crossings 6" in line and line.split()[0] != str(pid)]
 
 
 def test_damaged_and_foreign_files(tmp_path, cat4):
