@@ -19,8 +19,15 @@ Physical parameters (:class:`RopeParams`, defaults):
 * constraint max force 200 N: far above the rope's weight, so the chain does not stretch
   visibly under gripper motion.
 
-The rope has no bending stiffness apart from the caps of links ``i`` and ``i+2`` touching,
-which limits the tightest bend to a radius of about one link pitch.
+By default the rope has no bending stiffness apart from the caps of links ``i`` and ``i+2``
+touching, which limits the tightest bend to a radius of about one link pitch. With
+``bend_max_force > 0`` every neighbour pair also gets a weak fixed constraint holding their
+relative orientation at its built value (straight for a straight rope), error reduction
+``bend_erp``, impulse capped at ``bend_max_force`` per step: a bending (and twist) spring.
+Measured with the R_I+ primitive (seed 3): 0 or 0.005 -> the kink loop is a 2-3 cm wide
+hairpin; 0.02 -> 9-10 cm round loop; 0.05-0.3 -> 10-11 cm, but the released end springs
+back 7-12 cm. It is off by default because the other primitives are tuned for the limp rope
+(see docs/simulation.md).
 """
 
 from __future__ import annotations
@@ -53,6 +60,8 @@ class RopeParams:
     linear_damping: float = 0.2
     angular_damping: float = 0.6
     max_constraint_force: float = 200.0
+    bend_max_force: float = 0.0
+    bend_erp: float = 0.05
 
     @property
     def length(self) -> float:
@@ -173,7 +182,46 @@ def create_rope(
         p.changeConstraint(c, maxForce=params.max_constraint_force, physicsClientId=client)
         p.setCollisionFilterPair(a, b, -1, -1, 0, physicsClientId=client)
         constraints.append(c)
+    if params.bend_max_force > 0:
+        constraints.extend(_bending_constraints(client, bodies, params))
     return Rope(client, tuple(bodies), tuple(constraints), params)
+
+
+def _bending_constraints(client: int, bodies: list[int], params: RopeParams) -> list[int]:
+    """Weak fixed constraints between neighbouring links: a bending (and twist) spring.
+
+    Each holds the relative orientation of links ``i`` and ``i+1`` at its value when built
+    (straight for a straight rope) with a low error-reduction parameter (``bend_erp``) and an
+    impulse capped at ``bend_max_force`` per step, so it bends under the gripper but a laid
+    loop does not fold into a hairpin.
+    """
+    out = []
+    for a, b in zip(bodies, bodies[1:], strict=False):
+        pa, oa = p.getBasePositionAndOrientation(a, physicsClientId=client)
+        pb, ob = p.getBasePositionAndOrientation(b, physicsClientId=client)
+        mid = ((np.array(pa) + np.array(pb)) / 2).tolist()
+        inv_a = p.invertTransform(pa, oa)
+        inv_b = p.invertTransform(pb, ob)
+        la, qa = p.multiplyTransforms(*inv_a, mid, [0, 0, 0, 1])
+        lb, qb = p.multiplyTransforms(*inv_b, mid, [0, 0, 0, 1])
+        c = p.createConstraint(
+            a,
+            -1,
+            b,
+            -1,
+            p.JOINT_FIXED,
+            [0, 0, 0],
+            la,
+            lb,
+            parentFrameOrientation=qa,
+            childFrameOrientation=qb,
+            physicsClientId=client,
+        )
+        p.changeConstraint(
+            c, maxForce=params.bend_max_force, erp=params.bend_erp, physicsClientId=client
+        )
+        out.append(c)
+    return out
 
 
 def _to_local(client: int, body: int, world_point: np.ndarray) -> list[float]:

@@ -92,3 +92,14 @@ def test_grasp_lift_holds_and_release_drops(client: int) -> None:
     dropped = rope_points(sim.rope)
     assert dropped[grasp.link_index, 2] < 0.01
     assert dropped[:, 2].min() > 0.005  # nothing sank into the table
+
+
+def test_bending_springs_are_optional_and_keep_a_straight_rope(client: int) -> None:
+    params = RopeParams(bend_max_force=0.02)
+    rope = create_rope(client, straight(), params)
+    assert len(rope.constraints) == 2 * (params.n_links - 1)
+    assert len(create_rope(client, straight(x=0.3)).constraints) == params.n_links - 1
+    for _ in range(240):
+        p.stepSimulation(physicsClientId=client)
+    pts = rope_points(rope)
+    assert np.all(np.abs(pts[:, 0] - 0.55) < 2e-3)  # no sideways bowing from the springs
