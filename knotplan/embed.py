@@ -514,8 +514,8 @@ def _finish(
 
 
 ROPE_PITCH = 0.01  # m: vertex spacing of the rope fairing graph
-ROPE_WEIGHTS = Weights(bend=20.0, repulse=0.3, radius=3.0, cross=0.1, skip=4)
-ROPE_STEPS = (150, 300)  # fairing steps before each rope candidate
+ROPE_WEIGHTS = Weights(bend=1.8, repulse=0.02, radius=3.0, cross=0.02, skip=4)
+ROPE_STEPS = (300, 600)  # fairing steps before each rope candidate
 ROPE_KINK = 2 * math.pi * 0.02  # m: least length of a kink loop in a rope layout
 ROPE_INNER = 0.06  # m: least length of any other segment between two crossings
 
