@@ -58,12 +58,23 @@ GRASP_Z = 0.008  # TCP height when grasping a link lying on the table
 LIFT = 0.05
 APPROACH = 0.06
 CLEAR_Z = 0.10
+#: How far beyond the crossed segment an endpoint carried over is laid (at most half the free
+#: width of the face there).
+OVER_DEPTH = 0.05
+#: How far beyond its own segment the end is laid by R_I+ (the kink's tail; a long tail is
+#: not pulled out of the crossing by later moves of that end).
+SELF_CROSS_TAIL = 0.09
+#: Rope next to the carried end that it does not cross (its own free part).
+OWN_CLEAR = 0.1
 #: Lift-other (under-crossing) geometry: carry height of the lifted strand, preferred distance
 #: from the lifted point to the lay point, how far beyond the end's tail it is laid, lay height.
-LIFT_OTHER_Z = 0.045
-LIFT_OTHER_REACH = 0.06
+LIFT_OTHER_Z = 0.03
+LIFT_OTHER_REACH = 0.04
 LIFT_OTHER_BEYOND = 0.012
-LIFT_OTHER_LAY_Z = 0.02
+LIFT_OTHER_LAY_Z = 0.015
+#: Where on the end's tail (distance from the end) the lifted strand is laid, in order of
+#: preference: near the tip, so the sweep is short and the tail is not dragged.
+LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
 
 
 class PrimitiveError(ValueError):
@@ -241,8 +252,16 @@ def _plan_endpoint_over(points: np.ndarray, end: str, k: int, d: str, t: str) ->
     xy = points[:, :2]
     s0, s1 = bounds[k - 1]
     # the end's own free part may not be used as the target
-    own = (0.0, 0.1) if end == "I" else (s[-1] - 0.1, s[-1])
-    others = xy[(s < own[0]) | (s > own[1])]
+    near = (0.0, 0.1) if end == "I" else (s[-1] - 0.1, s[-1])
+    others = xy[(s < near[0]) | (s > near[1])]
+    own = (0.0, OWN_CLEAR) if end == "I" else (s[-1] - OWN_CLEAR, s[-1])
+    tail = bounds[0] if end == "I" else bounds[-1]
+    s_anchor = tail[1] if end == "I" else tail[0]
+    anchor = point_at(points, s_anchor)[0][:2]
+    # rope the dragged strand must not cross: all but the end's own segment and 3 cm round
+    # the anchor crossing (the segment k piece at x is crossed on purpose, after A)
+    keep = (s < tail[0] - 0.03) | (s > tail[1] + 0.03)
+    rest = xy[keep]
     best: tuple[float, list[np.ndarray]] | None = None
     for frac in np.linspace(0.15, 0.85, 15):
         sx = s0 + frac * (s1 - s0)
@@ -254,15 +273,31 @@ def _plan_endpoint_over(points: np.ndarray, end: str, k: int, d: str, t: str) ->
         start = -n if d == "r" else n
         a = x + APPROACH * start
         w = _free_width(x, -start, xy, 0.03, s, sx)
-        b = x - start * min(0.05, 0.5 * w)
+        b = x - start * min(OVER_DEPTH, 0.4 * w)
         path = [e_xy, a]
-        if _segments_cross(e_xy + 0.02 * (a - e_xy) / (np.linalg.norm(a - e_xy) + 1e-9), a, others):
+        # with a crossing behind the end, go round the hull even when the direct line is free:
+        # the dragged strand then bends in a wide U instead of landing on its own lying part
+        if t and len(bounds) > 1:
+            path = [e_xy, *_hull_path(e_xy, a, others, t), a]
+            if any(_segments_cross(p, q, others) for p, q in zip(path[1:], path[2:], strict=False)):
+                continue
+        elif _segments_cross(
+            e_xy + 0.02 * (a - e_xy) / (np.linalg.norm(a - e_xy) + 1e-9), a, others
+        ):
             if not t:
                 continue
             path = [e_xy, *_hull_path(e_xy, a, others, t), a]
             if any(_segments_cross(p, q, others) for p, q in zip(path[1:], path[2:], strict=False)):
                 continue
-        cost = _path_len(path)
+        # prefer crossing where the face beyond is wide (the laid end keeps clear of its edge)
+        cost = _path_len(path) - 2.0 * min(w, 0.12)
+        # the dragged strand lies roughly along anchor -> via points -> A: penalise every
+        # other piece of rope it would cross (the crossing at x is the only one wanted)
+        strand = [anchor, *path[1:]]
+        extra = sum(
+            _segments_cross(q0, q1, rest) for q0, q1 in zip(strand, strand[1:], strict=False)
+        )
+        cost += 1.0 * extra
         if best is None or cost < best[0]:
             best = (cost, [*path[1:], x, b])
     if best is None:
@@ -285,7 +320,7 @@ def _plan_self_cross(points: np.ndarray, end: str, d: str) -> HandPlan:
     x = x3[:2]
     side = _left(tan) * (1 if d == "l" else -1)
     a = x + 0.10 * side
-    b = x - 0.05 * side
+    b = x - SELF_CROSS_TAIL * side
     yaw = _yaw_at(points, gi)
     mid = e_xy + 0.5 * (a - e_xy) + 0.05 * side
     return HandPlan(gi, yaw, _carry([mid, a, x, b], yaw, LIFT, 0.012), f"self-cross end {end}")
@@ -322,8 +357,8 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
     for sx in np.linspace(s0 + 0.1 * (s1 - s0), s1 - 0.1 * (s1 - s0), 40):
         x3, tan = point_at(points, float(sx))
         x = x3[:2]
-        for delta in (0.5 * tail_len, 0.35 * tail_len, 0.65 * tail_len):
-            if delta < 0.012 or delta > 0.06:
+        for delta in LIFT_OTHER_DELTAS:
+            if delta > tail_len - 0.008:
                 continue
             p_s = e_s + delta if end == "I" else e_s - delta
             p_xy = point_at(points, p_s)[0][:2]
@@ -339,7 +374,7 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
             inside = _in_triangle(dense[:, :2], *tri) & ~allowed
             if np.any(inside):
                 continue
-            cost = abs(dist - LIFT_OTHER_REACH)
+            cost = abs(dist - LIFT_OTHER_REACH) + 0.5 * delta
             if best is None or cost < best[0]:
                 best = (cost, x, lay, float(sx))
     if best is None:
@@ -455,7 +490,7 @@ def execute_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None
         knotplan.sim.gripper.GraspError, knotplan.sim.rv6sl.IKError,
         knotplan.sim.motion.MotionError: the physical execution failed.
     """
-    from knotplan.sim.rope import rope_points
+    from knotplan.sim.rope import relax_bending, rope_points
 
     g = rope_points(sim.rope)[plan.grasp_index]
     open_fingers(sim, 0.015)
@@ -473,6 +508,8 @@ def execute_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None
         move_hand(sim, [HandPose(g[0], g[1], plan.carry[0].z, plan.yaw)], speed_scale=speed_scale)
         move_hand(sim, list(plan.carry), speed_scale=speed_scale)
     finally:
+        if sim.rope.params.bend_max_force > 0:
+            relax_bending(sim.rope)  # the laid shape is kept, not sprung back
         release(sim, grasp)  # never leave the weld behind, also when a motion fails
     last = plan.carry[-1]
     move_hand(sim, [HandPose(last.x, last.y, CLEAR_Z, last.yaw)], speed_scale=speed_scale)

@@ -19,15 +19,14 @@ Physical parameters (:class:`RopeParams`, defaults):
 * constraint max force 200 N: far above the rope's weight, so the chain does not stretch
   visibly under gripper motion.
 
-By default the rope has no bending stiffness apart from the caps of links ``i`` and ``i+2``
-touching, which limits the tightest bend to a radius of about one link pitch. With
-``bend_max_force > 0`` every neighbour pair also gets a weak fixed constraint holding their
-relative orientation at its built value (straight for a straight rope), error reduction
-``bend_erp``, impulse capped at ``bend_max_force`` per step: a bending (and twist) spring.
-Measured with the R_I+ primitive (seed 3): 0 or 0.005 -> the kink loop is a 2-3 cm wide
-hairpin; 0.02 -> 9-10 cm round loop; 0.05-0.3 -> 10-11 cm, but the released end springs
-back 7-12 cm. It is off by default because the other primitives are tuned for the limp rope
-(see docs/simulation.md).
+Bending stiffness: every neighbour pair also has a weak fixed constraint holding their
+relative orientation at its rest value (straight for a straight rope), error reduction
+``bend_erp`` 0.05, impulse capped at ``bend_max_force`` (0.02) per step: a constant-force
+straightener. :func:`relax_bending` makes the current shape the rest shape (called at every
+release: the rope keeps the shape it is laid in, like a cotton cord, instead of springing
+back). Measured kink-loop widths after R_I+ (minor axis): limp (0 or 0.005) 1.8-2.8 cm
+hairpin; 0.02 about 8-10 cm round loop. ``bend_max_force = 0`` gives the old limp rope (the
+tightest bend is then a radius of about one link pitch, where caps ``i`` and ``i+2`` touch).
 """
 
 from __future__ import annotations
@@ -39,7 +38,15 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-__all__ = ["Rope", "RopeParams", "RopeError", "create_rope", "rope_points", "resample_chain"]
+__all__ = [
+    "Rope",
+    "RopeParams",
+    "RopeError",
+    "create_rope",
+    "relax_bending",
+    "rope_points",
+    "resample_chain",
+]
 
 
 class RopeError(ValueError):
@@ -60,7 +67,7 @@ class RopeParams:
     linear_damping: float = 0.2
     angular_damping: float = 0.6
     max_constraint_force: float = 200.0
-    bend_max_force: float = 0.0
+    bend_max_force: float = 0.02
     bend_erp: float = 0.05
 
     @property
@@ -222,6 +229,32 @@ def _bending_constraints(client: int, bodies: list[int], params: RopeParams) -> 
         )
         out.append(c)
     return out
+
+
+def relax_bending(rope: Rope) -> None:
+    """Make the rope's current shape the rest shape of its bending springs (plastic memory).
+
+    Called when the gripper releases the rope: the bend given to it while carried is kept
+    instead of springing back (a cotton cord keeps the shape it is laid in). Nothing moves.
+    """
+    n = rope.params.n_links
+    bend = rope.constraints[n - 1 :]
+    c = rope.client
+    for cid, a, b in zip(bend, rope.bodies, rope.bodies[1:], strict=False):
+        info = p.getConstraintInfo(cid, physicsClientId=c)
+        la, qa = info[6], info[8]
+        pa, oa = p.getBasePositionAndOrientation(a, physicsClientId=c)
+        pb, ob = p.getBasePositionAndOrientation(b, physicsClientId=c)
+        world_p, world_q = p.multiplyTransforms(pa, oa, la, qa)
+        inv_p, inv_q = p.invertTransform(pb, ob)
+        lb, qb = p.multiplyTransforms(inv_p, inv_q, world_p, world_q)
+        p.changeConstraint(
+            cid,
+            jointChildPivot=lb,
+            jointChildFrameOrientation=qb,
+            maxForce=rope.params.bend_max_force,
+            physicsClientId=c,
+        )
 
 
 def _to_local(client: int, body: int, world_point: np.ndarray) -> list[float]:

@@ -10,8 +10,8 @@ from knotplan.sim.execute import execute_plan, straight_rope
 from knotplan.sim.geometry import find_crossings, passage_code, segment_bounds
 from knotplan.sim.primitives import PrimitiveError, parse_move, plan_move
 from knotplan.sim.primitives import execute_plan as run_hand_plan
-from knotplan.sim.rope import rope_points
-from knotplan.sim.world import connect, create_world
+from knotplan.sim.rope import RopeParams, rope_points
+from knotplan.sim.world import SimConfig, connect, create_world
 
 OVERHAND = ["R_I+(1,l,-,ccw)", "C_T+(2,r,U,ccw)", "C_T+(3,l,L)"]
 OVERHAND_CODES = ["1U- 1L-", "1U- 2L- 1L- 2U-", "1U- 2L- 3U- 1L- 2U- 3L-"]
@@ -37,7 +37,10 @@ def test_geometry_of_a_drawn_crossing() -> None:
 def test_cross_endpoint_over_straight_segment_gives_one_crossing() -> None:
     cid = connect()
     try:
-        sim = create_world(cid, straight_rope())
+        # limp rope: the stiff default cannot close the 14 cm loop this short crossing makes
+        # (it gives 2 crossings; docs/simulation.md)
+        limp = SimConfig(rope=RopeParams(bend_max_force=0.0))
+        sim = create_world(cid, straight_rope(), limp)
         sim.settle(0.5)
         plan = plan_move(rope_points(sim.rope), "C_T+(1,r,U,ccw)")
         run_hand_plan(sim, plan)
@@ -56,21 +59,35 @@ def test_execute_one_move_logs_steps(tmp_path) -> None:
     from knotplan.mcaplog import read_log
 
     log = tmp_path / "one.mcap"
-    res = execute_plan("straight", ["C_T+(1,r,U,ccw)"], ["1L- 1U-"], seed=1, log_path=log,
-                       recognize_fn=passage_code)
-    assert res.success and res.steps[0].recognized == "1L- 1U-"
+    res = execute_plan(
+        "straight",
+        ["C_T+(1,r,U,ccw)"],
+        ["1L- 1U-"],
+        seed=1,
+        log_path=log,
+        recognize_fn=passage_code,
+    )
+    # the stiff rope may need a retry for this short loop: every attempt is logged
+    assert res.success and res.steps[-1].recognized == "1L- 1U-"
+    n = len(res.steps)
     back = read_log(log)
-    assert back.complete and [s.move for s in back.steps] == ["C_T+(1,r,U,ccw)"]
-    assert back.steps[0].ok and back.steps[0].points.shape == (60, 3)
-    assert len(back.images) == 2 and back.images[0][1][:2] == b"\xff\xd8"
-    assert [k for k, _ in back.rope_points] == [-1, 0]
+    assert back.complete and [s.move for s in back.steps] == ["C_T+(1,r,U,ccw)"] * n
+    assert back.steps[-1].ok and back.steps[-1].points.shape == (60, 3)
+    assert len(back.images) == n + 1 and back.images[0][1][:2] == b"\xff\xd8"
+    assert [k for k, _ in back.rope_points] == list(range(-1, n))
     assert passage_code(back.rope_points[-1][1]) == "1L- 1U-"  # a replay re-recognises
 
 
 @pytest.mark.slow
 def test_overhand_plan_realised(tmp_path) -> None:
-    res = execute_plan("straight", OVERHAND, OVERHAND_CODES, seed=0,
-                       log_path=tmp_path / "overhand.mcap", recognize_fn=passage_code)
+    res = execute_plan(
+        "straight",
+        OVERHAND,
+        OVERHAND_CODES,
+        seed=0,
+        log_path=tmp_path / "overhand.mcap",
+        recognize_fn=passage_code,
+    )
     assert res.success, res.steps
     assert [s.recognized for s in res.steps] == OVERHAND_CODES
 

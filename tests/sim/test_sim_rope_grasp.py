@@ -98,7 +98,10 @@ def test_bending_springs_are_optional_and_keep_a_straight_rope(client: int) -> N
     params = RopeParams(bend_max_force=0.02)
     rope = create_rope(client, straight(), params)
     assert len(rope.constraints) == 2 * (params.n_links - 1)
-    assert len(create_rope(client, straight(x=0.3)).constraints) == params.n_links - 1
+    assert (
+        len(create_rope(client, straight(x=0.3), RopeParams(bend_max_force=0.0)).constraints)
+        == params.n_links - 1
+    )
     for _ in range(240):
         p.stepSimulation(physicsClientId=client)
     pts = rope_points(rope)
