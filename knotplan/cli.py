@@ -583,15 +583,20 @@ def recognize(file, tol, surface, ends, as_json) -> None:
     type=click.Path(dir_okay=False),
     help="Output chain: .csv, .npy or .json.",
 )
+@click.option(
+    "--rope",
+    is_flag=True,
+    help="Insist on rope quality (clearance >= 12 mm, bend radius >= 15 mm) or fail.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 @domain_errors
-def embed(state, pdata, faces, surface, ends, output, as_json) -> None:
-    """Lay STATE out as a smooth 3D rope (point chain) that recognises back to it."""
+def embed(state, pdata, faces, surface, ends, output, rope, as_json) -> None:
+    """Lay STATE out as a smooth 3D chain that recognises back to it (see docs/geometry.md)."""
     from knotplan.chainfile import save_points
     from knotplan.embed import embed as embed_state
 
     d = resolve_state(state, pdata, faces, surface, ends)
-    points = embed_state(d)
+    points = embed_state(d, rope=rope)
     save_points(points, output)
     rec = {"output": output, "points": len(points), "state": describe(d, ends)}
     if as_json:
