@@ -67,10 +67,12 @@ SELF_CROSS_TAIL = 0.09
 #: Rope next to the carried end that it does not cross (its own free part).
 OWN_CLEAR = 0.1
 #: Lift-other (under-crossing) geometry: carry height of the lifted strand, preferred distance
-#: from the lifted point to the lay point, how far beyond the end's tail it is laid, lay height.
+#: from the lifted point to the lay point, how far beyond the end's tail it may be laid (the
+#: farthest clean one is preferred: the laid strand must overlap the tail, not just touch it),
+#: lay height.
 LIFT_OTHER_Z = 0.03
 LIFT_OTHER_REACH = 0.04
-LIFT_OTHER_BEYOND = 0.012
+LIFT_OTHER_BEYOND = (0.03, 0.02, 0.012)
 LIFT_OTHER_LAY_Z = 0.015
 #: Where on the end's tail (distance from the end) the lifted strand is laid, in order of
 #: preference: near the tip, so the sweep is short and the tail is not dragged.
@@ -366,17 +368,18 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
             dist = float(np.linalg.norm(u))
             if dist < 0.02:
                 continue
-            lay = p_xy + LIFT_OTHER_BEYOND * u / dist
-            tri = (x - 0.05 * tan, x + 0.05 * tan, lay)
-            if not _in_triangle(e_xy[None, :], *tri)[0]:
-                continue
-            allowed = (np.abs(sd - sx) < 0.06) | (np.abs(sd - e_s) < delta + 0.02)
-            inside = _in_triangle(dense[:, :2], *tri) & ~allowed
-            if np.any(inside):
-                continue
-            cost = abs(dist - LIFT_OTHER_REACH) + 0.5 * delta
-            if best is None or cost < best[0]:
-                best = (cost, x, lay, float(sx))
+            for beyond in LIFT_OTHER_BEYOND:
+                lay = p_xy + beyond * u / dist
+                tri = (x - 0.05 * tan, x + 0.05 * tan, lay)
+                if not _in_triangle(e_xy[None, :], *tri)[0]:
+                    continue
+                allowed = (np.abs(sd - sx) < 0.06) | (np.abs(sd - e_s) < delta + 0.02)
+                inside = _in_triangle(dense[:, :2], *tri) & ~allowed
+                if np.any(inside):
+                    continue
+                cost = abs(dist - LIFT_OTHER_REACH) + 0.5 * delta - 0.5 * beyond
+                if best is None or cost < best[0]:
+                    best = (cost, x, lay, float(sx))
     if best is None:
         raise PrimitiveError(f"no clean sweep of segment {k} across end {end}")
     _, x, lay, sx = best
