@@ -27,6 +27,7 @@ import numpy as np
 
 from knotplan.catalogue import BuildSettings, CatalogueWriter, Progress, shadow_row
 from knotplan.diagram import Diagram, dart
+from knotplan.errors import CatalogueError
 from knotplan.moves import Move, apply_move, candidate_moves
 from knotplan.notation import format_code, pdata_text
 
@@ -375,7 +376,7 @@ def _forked_batches(prev: _Level, size: int) -> Iterator[tuple[int, list[ShadowI
             try:
                 item = recv.recv()
             except EOFError:
-                raise RuntimeError("shadow producer process died") from None
+                raise CatalogueError("catalogue build failed: the shadow producer process died") from None
             if item is None:
                 break
             yield item
