@@ -376,7 +376,7 @@ def _forked_batches(prev: _Level, size: int) -> Iterator[tuple[int, list[ShadowI
             try:
                 item = recv.recv()
             except EOFError:
-                raise CatalogueError("catalogue build failed: the shadow producer process died") from None
+                raise CatalogueError("catalogue build failed: the producer process died") from None
             if item is None:
                 break
             yield item
