@@ -22,8 +22,7 @@ from knotplan.mcaplog import LOG_ERROR, LOG_WARNING, McapLogger
 from knotplan.sim.camera import render_jpeg
 from knotplan.sim.gripper import GraspError
 from knotplan.sim.motion import HandPose, MotionError, move_hand
-from knotplan.sim.primitives import PrimitiveError, plan_move
-from knotplan.sim.primitives import execute_plan as run_hand_plan
+from knotplan.sim.primitives import PrimitiveError, perform_move
 from knotplan.sim.rope import RopeParams, rope_points
 from knotplan.sim.rv6sl import IKError
 from knotplan.sim.world import Sim, connect, create_world
@@ -230,7 +229,7 @@ def execute_plan(
             move, exp = plan[i], expected[i]
             error = ""
             try:
-                run_hand_plan(sim, plan_move(rope_points(sim.rope), move))
+                perform_move(sim, move)
                 move_hand(sim, [PARK])
             except (PrimitiveError, GraspError, IKError, MotionError) as exc:
                 error = f"{type(exc).__name__}: {exc}"

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,7 +51,10 @@ __all__ = [
     "PrimitiveError",
     "execute_plan",
     "parse_move",
+    "perform_move",
+    "plan_is_executable",
     "plan_move",
+    "self_crossing_end",
     "supported",
 ]
 
@@ -58,6 +62,8 @@ GRASP_Z = 0.008  # TCP height when grasping a link lying on the table
 LIFT = 0.05
 APPROACH = 0.06
 CLEAR_Z = 0.10
+#: How far past the tip the open hand slides before lifting, after holding an end link.
+SLIDE_OFF = 0.04
 #: How far beyond the crossed segment an endpoint carried over is laid (at most half the free
 #: width of the face there).
 OVER_DEPTH = 0.05
@@ -77,6 +83,10 @@ LIFT_OTHER_LAY_Z = 0.015
 #: Where on the end's tail (distance from the end) the lifted strand is laid, in order of
 #: preference: near the tip, so the sweep is short and the tail is not dragged.
 LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
+#: How far short of segment k an end too far for lift-other is laid first.
+LIFT_OTHER_APPROACH = 0.035
+#: Least distance from that lay point to rope other than segment k there and the end's own.
+APPROACH_ROOM = 0.05
 
 
 class PrimitiveError(ValueError):
@@ -245,7 +255,11 @@ def _end_info(points: np.ndarray, end: str) -> tuple[int, float, np.ndarray]:
     return n - 2, float(s[-1]), points[-1, :2]
 
 
-def _plan_endpoint_over(points: np.ndarray, end: str, k: int, d: str, t: str) -> HandPlan:
+def _plan_endpoint_over(
+    points: np.ndarray, end: str, k: int, d: str, t: str, stop: float | None = None
+) -> HandPlan:
+    """Carry the end over segment ``k`` from side ``d``; with ``stop``, lay it that far short
+    of the segment instead (the approach of an under-crossing, no crossing made)."""
     bounds = segment_bounds(points)
     if not 1 <= k <= len(bounds):
         raise PrimitiveError(f"segment {k} does not exist (rope has {len(bounds)} segments)")
@@ -300,16 +314,23 @@ def _plan_endpoint_over(points: np.ndarray, end: str, k: int, d: str, t: str) ->
             _segments_cross(q0, q1, rest) for q0, q1 in zip(strand, strand[1:], strict=False)
         )
         cost += 1.0 * extra
+        if stop is None:
+            finish = [x, b]
+        else:
+            # the strand will be lifted across the laid end: keep other rope out of the way
+            lay = x + stop * start
+            far = (np.abs(s - sx) > 0.06) & ((s < own[0]) | (s > own[1]))
+            room = float(np.min(np.linalg.norm(xy[far] - lay, axis=1)))
+            if room < APPROACH_ROOM:
+                continue
+            finish = [lay]
         if best is None or cost < best[0]:
-            best = (cost, [*path[1:], x, b])
+            best = (cost, [*path[1:], *finish])
     if best is None:
         raise PrimitiveError(f"no collision-free approach to segment {k} from end {end}")
-    return HandPlan(
-        gi,
-        _yaw_at(points, gi),
-        _carry(best[1], _yaw_at(points, gi), LIFT, 0.012),
-        f"carry end {end} over segment {k}",
-    )
+    yaw = _yaw_at(points, gi)
+    what = f"over segment {k}" if stop is None else f"next to segment {k}"
+    return HandPlan(gi, yaw, _carry(best[1], yaw, LIFT, 0.012), f"carry end {end} {what}")
 
 
 def _plan_self_cross(points: np.ndarray, end: str, d: str) -> HandPlan:
@@ -455,6 +476,40 @@ def supported(move: str, n_segments: int) -> bool:
     return False
 
 
+def self_crossing_end(move: str, n_segments: int) -> str | None:
+    """The end (``"I"``/``"T"``) that ``move`` lays across its own end segment, if any.
+
+    That end is left with a short tail (:data:`SELF_CROSS_TAIL`) anchored by a kink; carrying
+    it over another strand afterwards pulls the kink apart (0 of 6 attempts in the
+    figure-eight benchmark), see :func:`plan_is_executable`.
+    """
+    spec = parse_move(move)
+    if spec.kind == "R_I+" and supported(move, n_segments):
+        eps = -1 if spec.d == "l" else 1
+        return "I" if spec.k == 1 and (1 if spec.vs == "+" else -1) == eps else "T"
+    if spec.kind in ("C_I+", "C_T+"):
+        end = spec.kind[2]
+        if spec.k == (1 if end == "I" else n_segments):
+            return end
+    return None
+
+
+def plan_is_executable(moves: Sequence[str], n_segments: Sequence[int]) -> bool:
+    """Whether every move has a primitive (:func:`supported`) and no end that crossed its
+    own segment is carried over a strand later (``n_segments``: before each move)."""
+    kinked: set[str] = set()
+    for move, n in zip(moves, n_segments, strict=True):
+        if not supported(move, n):
+            return False
+        spec = parse_move(move)
+        if spec.kind in ("C_I+", "C_T+") and spec.vs == "U" and spec.kind[2] in kinked:
+            return False
+        end = self_crossing_end(move, n)
+        if end:
+            kinked.add(end)
+    return True
+
+
 def plan_move(points: np.ndarray, move: MoveSpec | str) -> HandPlan:
     """The hand plan realising ``move`` on the rope whose link centres are ``points``."""
     spec = parse_move(move) if isinstance(move, str) else move
@@ -486,6 +541,35 @@ def plan_move(points: np.ndarray, move: MoveSpec | str) -> HandPlan:
 # execution
 
 
+def perform_move(sim: Sim, move: MoveSpec | str, *, speed_scale: float = 0.15) -> list[HandPlan]:
+    """Plan and execute ``move`` on the simulated rope, in one or two hand motions.
+
+    An under-crossing (``v = L``) whose end is too far from segment ``k`` for the lifted
+    strand to reach it is done in two: the end is first carried, by the route an over-
+    crossing would take, to :data:`LIFT_OTHER_APPROACH` short of the segment (no crossing
+    made), then the strand is lifted across it. Returns the hand plans executed.
+    """
+    from knotplan.sim.rope import rope_points
+
+    spec = parse_move(move) if isinstance(move, str) else move
+    done = []
+    if spec.kind in ("C_I+", "C_T+") and spec.vs == "L":
+        try:
+            first = plan_move(rope_points(sim.rope), spec)
+        except PrimitiveError:
+            end = spec.kind[2]
+            approach = _plan_endpoint_over(
+                rope_points(sim.rope), end, spec.k, spec.d, spec.t, stop=LIFT_OTHER_APPROACH
+            )
+            execute_plan(sim, approach, speed_scale=speed_scale)
+            done.append(approach)
+            first = plan_move(rope_points(sim.rope), spec)
+    else:
+        first = plan_move(rope_points(sim.rope), spec)
+    execute_plan(sim, first, speed_scale=speed_scale)
+    return [*done, first]
+
+
 def execute_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None:
     """Approach, grasp, carry, lay, release, retreat; then let the rope settle.
 
@@ -514,6 +598,26 @@ def execute_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None
         if sim.rope.params.bend_max_force > 0:
             relax_bending(sim.rope)  # the laid shape is kept, not sprung back
         release(sim, grasp)  # never leave the weld behind, also when a motion fails
-    last = plan.carry[-1]
-    move_hand(sim, [HandPose(last.x, last.y, CLEAR_Z, last.yaw)], speed_scale=speed_scale)
+    move_hand(sim, _retreat(rope_points(sim.rope), plan), speed_scale=speed_scale)
     sim.settle(3.0)
+
+
+def _retreat(points: np.ndarray, plan: HandPlan) -> list[HandPose]:
+    """Hand path after the fingers open: up to :data:`CLEAR_Z`, sliding off the tip first.
+
+    A rope end trailing at an angle through the open fingers can wedge between them and be
+    lifted with the hand; when an end link was held, the hand first slides
+    :data:`SLIDE_OFF` past the tip along the end's direction, so the tip leaves the gap.
+    """
+    last = plan.carry[-1]
+    path = []
+    n = len(points)
+    if plan.grasp_index in (1, n - 2):
+        tip = points[0 if plan.grasp_index == 1 else n - 1, :2]
+        u = tip - points[plan.grasp_index, :2]
+        u = u / (np.linalg.norm(u) + 1e-9)
+        x, y = tip + SLIDE_OFF * u
+        path.append(HandPose(float(x), float(y), last.z + 0.004, last.yaw))
+        last = path[-1]
+    path.append(HandPose(last.x, last.y, CLEAR_Z, last.yaw))
+    return path

@@ -27,7 +27,7 @@ from knotplan.errors import KnotplanError, NoPlanError
 from knotplan.planner import KnotGoal, Plan, knot_goal, plan
 from knotplan.recognize import recognize
 from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
-from knotplan.sim.primitives import supported
+from knotplan.sim.primitives import plan_is_executable
 from knotplan.targets import resolve_state
 
 __all__ = [
@@ -95,13 +95,9 @@ def start_points(start: Diagram) -> np.ndarray:
 
 
 def feasible(p: Plan) -> bool:
-    """Every step of ``p`` has a physical primitive (:func:`knotplan.sim.primitives.supported`)."""
-    before = p.start
-    for st in p.steps:
-        if not supported(str(st.move), before.nsegments):
-            return False
-        before = st.state
-    return True
+    """The simulator can execute ``p`` (:func:`knotplan.sim.primitives.plan_is_executable`)."""
+    states = [p.start, *(st.state for st in p.steps)]
+    return plan_is_executable([str(st.move) for st in p.steps], [d.nsegments for d in states[:-1]])
 
 
 def _plan_moves(

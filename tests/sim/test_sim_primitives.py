@@ -110,7 +110,34 @@ def test_run_plans_executable_figure_eight() -> None:
     from knotplan.targets import resolve_state
 
     p = initial_plan(Diagram.straight(), resolve_state("figure-eight"), load_costs())
-    assert p.moves[0] == "R_I+(1,r,+,cw)" and len(p.moves) == 4  # next-cheapest (23) plan
+    # the cost-18 plan needs R_I+ on an inner segment; the cost-23/25 plans carry the I end
+    # over a strand after it made the kink; the cheapest executable plan costs 30
+    assert p.moves == ("R_I+(1,l,-,ccw)", "C_T+(2,r,L,cw)", "C_I+(4,r,L)", "C_T+(3,l,U)")
+
+
+def test_a_kinked_end_is_not_carried_over_again() -> None:
+    from knotplan.sim.primitives import plan_is_executable, self_crossing_end
+
+    assert self_crossing_end("R_I+(1,r,+,cw)", 1) == "I"
+    assert self_crossing_end("R_I+(1,l,+,ccw)", 1) == "T"  # T end on top on a straight rope
+    assert (
+        self_crossing_end("C_T+(5,l,U)", 5) == "T" and self_crossing_end("C_T+(2,l,U)", 5) is None
+    )
+    assert not plan_is_executable(["R_I+(1,r,+,cw)", "C_I+(2,l,U,cw)"], [1, 3])
+    assert plan_is_executable(["R_I+(1,r,+,cw)", "C_I+(2,l,L,cw)"], [1, 3])  # lift-other: fine
+    assert plan_is_executable(["R_I+(1,l,-,ccw)", "C_T+(2,r,U,ccw)", "C_T+(3,l,L)"], [1, 3, 5])
+    assert not plan_is_executable(["R_I+(2,r,+,cw)"], [3])
+
+
+def test_retreat_slides_off_the_tip_after_an_end_grasp() -> None:
+    from knotplan.sim.motion import HandPose
+    from knotplan.sim.primitives import SLIDE_OFF, HandPlan, _retreat
+
+    pts = np.stack([np.linspace(0.0, 0.5, 30), np.zeros(30), np.full(30, 0.006)], axis=1)
+    lay = (HandPose(0.5, 0.0, 0.012, 0.0),)
+    path = _retreat(pts, HandPlan(28, 0.0, lay, "end"))
+    assert path[0].x == pytest.approx(0.5 + SLIDE_OFF) and path[-1].z > 0.05
+    assert len(_retreat(pts, HandPlan(14, 0.0, lay, "middle"))) == 1  # straight up
 
 
 @pytest.mark.slow
