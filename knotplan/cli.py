@@ -586,23 +586,43 @@ def recognize(file, tol, surface, ends, as_json) -> None:
 @click.option(
     "--rope",
     is_flag=True,
-    help="Insist on rope quality (clearance >= 12 mm, bend radius >= 15 mm) or fail.",
+    help="Insist on the rope bounds (clearance >= 12 mm, bend radius >= 15 mm) or fail.",
+)
+@click.option(
+    "--plain", is_flag=True, help="The fast plain layout (correct, not faired at rope scale)."
 )
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 @domain_errors
-def embed(state, pdata, faces, surface, ends, output, rope, as_json) -> None:
-    """Lay STATE out as a smooth 3D chain that recognises back to it (see docs/geometry.md)."""
-    from knotplan.chainfile import save_points
-    from knotplan.embed import embed as embed_state
+def embed(state, pdata, faces, surface, ends, output, rope, plain, as_json) -> None:
+    """Lay STATE out as a smooth 3D chain that recognises back to it (see docs/geometry.md).
 
+    Prints the achieved clearance and bend radius; a warning line when the rope bounds are not
+    met (the chain is still correct; --rope makes that an error).
+    """
+    from knotplan.chainfile import save_points
+    from knotplan.embed import embed_with_quality
+
+    if rope and plain:
+        raise click.UsageError("--rope and --plain exclude each other")
     d = resolve_state(state, pdata, faces, surface, ends)
-    points = embed_state(d, rope=rope)
+    points, quality = embed_with_quality(d, rope=True if rope else (False if plain else None))
     save_points(points, output)
-    rec = {"output": output, "points": len(points), "state": describe(d, ends)}
+    rec = {
+        "output": output,
+        "points": len(points),
+        "state": describe(d, ends),
+        "clearance_mm": round(quality.clearance * 1e3, 1),
+        "bend_radius_mm": round(quality.bend_radius * 1e3, 1),
+        "length_m": round(quality.length, 3),
+        "rope_bounds_met": quality.rope_like,
+    }
     if as_json:
         emit_json(rec)
-    else:
-        console.print(f"wrote {len(points)} points to {output} ({rec['state']['code']})")
+        return
+    console.print(f"wrote {len(points)} points to {output} ({rec['state']['code']})")
+    console.print(str(quality))
+    if not quality.rope_like:
+        console.print("warning: rope bounds not met (the chain is correct; see docs/geometry.md)")
 
 
 @main.command()

@@ -15,6 +15,7 @@ over strand is raised by a smooth bump at every crossing. The result is checked 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -24,7 +25,16 @@ from knotplan.diagram import Diagram, dart_forward, dart_segment
 from knotplan.errors import KnotplanError
 from knotplan.recognize import RecognitionError, face_dart_at, find_passages, recognize
 
-__all__ = ["EmbedError", "Layout", "embed", "layout_2d", "chain_metrics"]
+__all__ = [
+    "EmbedError",
+    "EmbedWarning",
+    "Layout",
+    "RopeQuality",
+    "chain_metrics",
+    "embed",
+    "embed_with_quality",
+    "layout_2d",
+]
 
 SUBDIV = 5  # subdivision vertices per segment in the combinatorial layout
 BEND_W = 0.5  # relaxation weights (edge lengths normalised to 1): bending along the string,
@@ -39,10 +49,8 @@ BOX = 0.5  # m: the chain lies within a BOX x BOX square
 SPACING = 0.005  # m: point spacing of the output chain
 BUMP = 0.012  # m: over strand height above the under strand at a crossing
 RADIUS = 0.006  # m: rope radius: the under strand's centre height (rope resting on the table)
-MIN_CLEARANCE = 0.0  # m: guaranteed strand clearance away from crossings (checked)
-MIN_BEND_RADIUS = 0.0  # m: guaranteed least radius of curvature of the xy curve (checked)
-ROPE_CLEARANCE = 0.012  # m: with ``rope=True``: two rope diameters centre to centre (checked)
-ROPE_BEND_RADIUS = 0.015  # m: with ``rope=True`` (checked)
+ROPE_CLEARANCE = 0.012  # m: rope bound: two rope radii centre to centre (``rope=True`` checks)
+ROPE_BEND_RADIUS = 0.015  # m: rope bound on the least bend radius (``rope=True`` checks)
 ROPE_MAX_LENGTH = 1.0  # m: a rope layout may grow to this length ...
 ROPE_BOX = 0.6  # m: ... and this square
 SAME_STRAND_ARC = 0.065  # m: points closer than this along the rope are the same strand (pi*20mm)
@@ -187,6 +195,7 @@ class _Graph:
     edges: np.ndarray  # (E,2)
     pos: np.ndarray  # (V,2)
     occ: np.ndarray  # (n,2) polyline indices of each crossing's two passages, by crossing
+    rest_min: np.ndarray | None = None  # (E,) least rest length of each edge when sliding
 
 
 def _graph(poly: np.ndarray, pos: np.ndarray, n: int) -> _Graph:
@@ -249,9 +258,15 @@ class Weights:
     cross: float = CROSS_W
     skip: int = 0  # no repulsion between a vertex and edges this close along the string
     quiet: float = QUIET  # stop when no vertex moved more than this for 3 steps
+    slide: float = 0.0  # rate at which rope slides through crossings towards equal tension
+    turn: float = 0.0  # turning-angle energy (theta^2 per vertex: scale-invariant),
+    hinge: float = 0.0  # extra energy on turning beyond ``radius_min`` (edge lengths 1),
+    radius_min: float = 1.0  # least bend radius wanted, in mean edge lengths
 
 
-def _relax(g: _Graph, pos: np.ndarray, iters: int, w: Weights = Weights()) -> np.ndarray:
+def _relax(
+    g: _Graph, pos: np.ndarray, iters: int, w: Weights = Weights(), rest: np.ndarray | None = None
+) -> np.ndarray:
     """Planarity-keeping force layout (PrEd) of the string graph; returns vertex positions.
 
     Forces (edge lengths normalised to mean 1 every step): springs, bending along the string,
@@ -281,16 +296,20 @@ def _relax(g: _Graph, pos: np.ndarray, iters: int, w: Weights = Weights()) -> np
 
     def scatter(idx: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Sum rows of ``v`` into vertex rows ``idx`` (bincount: no BLAS threads)."""
-        return np.c_[
-            np.bincount(idx, v[:, 0], minlength=nv), np.bincount(idx, v[:, 1], minlength=nv)
-        ]
+        return np.stack(
+            [np.bincount(idx, v[:, 0], minlength=nv), np.bincount(idx, v[:, 1], minlength=nv)], 1
+        )
 
     pos = _normalise(pos, a, b)
+    rest = np.ones(ne) if rest is None else rest
+    seg = np.cumsum(poly[:-1] < len(g.occ))
     quiet = 0
     for _ in range(iters):
         ev = pos[b] - pos[a]
         ln = np.maximum(np.hypot(ev[:, 0], ev[:, 1]), 1e-12)
-        g_s = ((ln - 1.0) / ln)[:, None] * ev
+        if w.slide:
+            rest = _slide(rest, ln, seg, w.slide, g.rest_min)
+        g_s = ((ln - rest) / ln)[:, None] * ev
         bend = 0.5 * (pos[prev] + pos[nxt]) - pos[mid]
         f = scatter(a, g_s) - scatter(b, g_s) + scatter(tgt, wgt[:, None] * np.tile(bend, (3, 1)))
         de, t, vec = _seg_point_dist(pos, pos[a], pos[b])
@@ -301,6 +320,8 @@ def _relax(g: _Graph, pos: np.ndarray, iters: int, w: Weights = Weights()) -> np
         on_b = (t[..., None] * wv).sum(axis=0)
         f += w.repulse * (wv.sum(axis=1) - scatter(a, wv.sum(axis=0) - on_b) - scatter(b, on_b))
         f += w.cross * _cross_force(pos, g.occ, poly)
+        if w.turn or w.hinge:
+            f += _turn_force(pos, poly, w, scatter)
         lim_e = de.min(axis=0)
         lim = np.minimum(de.min(axis=1), np.where(inc, lim_e, np.inf).min(axis=1))
         fn = np.maximum(np.hypot(f[:, 0], f[:, 1]), 1e-300)
@@ -310,6 +331,43 @@ def _relax(g: _Graph, pos: np.ndarray, iters: int, w: Weights = Weights()) -> np
         if quiet >= 3:
             break
     return pos
+
+
+def _slide(
+    rest: np.ndarray, ln: np.ndarray, seg: np.ndarray, rate: float, floor: np.ndarray | None
+) -> np.ndarray:
+    """Rest lengths after rope slid a little from slack segments to taut ones (mean kept 1).
+
+    A rope free to slide through its crossings has one tension; this moves towards that.
+    """
+    cnt = np.bincount(seg)
+    tension = np.bincount(seg, ln / rest - 1.0) / np.maximum(cnt, 1)
+    grow = np.clip(1.0 + rate * (tension - np.average(tension, weights=cnt)), 0.95, 1.05)
+    rest = rest * grow[seg]
+    if floor is not None:
+        rest = np.maximum(rest, floor)
+    return rest / rest.mean()
+
+
+def _turn_force(pos: np.ndarray, poly: np.ndarray, w: Weights, scatter) -> np.ndarray:
+    """Minus the gradient of sum(turn * t^2 + hinge * max(0, |t| - l / radius_min)^2) over the
+    turning angles ``t`` of the string (``l`` the mean length of the two edges at a vertex),
+    each vertex's share scaled by its shortest edge squared (a preconditioner: the same
+    equilibria, and stable where edges are short)."""
+    p0, p1, p2 = pos[poly[:-2]], pos[poly[1:-1]], pos[poly[2:]]
+    e1, e2 = p1 - p0, p2 - p1
+    q1 = np.maximum(np.einsum("ij,ij->i", e1, e1), 1e-12)
+    q2 = np.maximum(np.einsum("ij,ij->i", e2, e2), 1e-12)
+    t = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0], np.einsum("ij,ij->i", e1, e2))
+    lim = 0.5 * (np.sqrt(q1) + np.sqrt(q2)) / w.radius_min
+    g = 2 * w.turn * t + 2 * w.hinge * np.sign(t) * np.maximum(0.0, np.abs(t) - lim)
+    j1 = np.stack([-e1[:, 1], e1[:, 0]], 1) * (g / q1)[:, None]  # g times d t / d p0
+    j2 = np.stack([-e2[:, 1], e2[:, 0]], 1) * (g / q2)[:, None]  # g times d t / d p2
+    f = scatter(poly[:-2], -j1) + scatter(poly[1:-1], j1 + j2) + scatter(poly[2:], -j2)
+    shortest = np.full(len(pos), np.inf)
+    np.minimum.at(shortest, poly[:-1], q1[:1].tolist() + q2.tolist())
+    np.minimum.at(shortest, poly[1:], q1.tolist() + q2[-1:].tolist())
+    return f * np.minimum(shortest, 1.0)[:, None]
 
 
 def _normalise(pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -426,15 +484,15 @@ def _straight_curve(length: float, box: float) -> np.ndarray:
 
 
 def layout_2d(
-    d: Diagram, *, spacing: float = SPACING, length: float = ROPE_LENGTH, rope: bool = False
+    d: Diagram, *, spacing: float = SPACING, length: float = ROPE_LENGTH, rope: bool = True
 ) -> Layout:
     """A smooth planar curve realising ``d``'s shadow (a sphere state gets face 0 as outer).
 
-    Candidates, best first, each checked by recognition (the first that reads back as ``d``'s
-    shadow and meets the clearance/bend thresholds wins, else the first that reads back): the
-    relaxed layout smoothed by a B-spline; the same with right-angled crossings built in; the
-    relaxed polyline with built-in crossings; Tutte's polyline with built-in crossings. The last
-    two are correct by construction (see :func:`_crossing_x`).
+    ``rope`` (default): the plain layout faired at rope scale (:func:`_rope_layout`). Plain:
+    candidates, best first, the first that reads back as ``d``'s shadow wins: the relaxed layout
+    smoothed by a B-spline; the same with right-angled crossings built in; the relaxed polyline
+    with built-in crossings; Tutte's polyline with built-in crossings. The last two are correct
+    by construction (see :func:`_crossing_x`).
     """
     outer = d.outer if d.outer is not None else min(d.faces_raw[0])
     return _layout_cached(d.word, d.eps, outer, spacing, length, rope)
@@ -451,7 +509,6 @@ def _layout_cached(word, eps, outer, spacing: float, length: float, rope: bool =
         pas = find_passages(pts)
         return Layout(pts, pas.s, np.zeros((0, 2)), pas.arc, (None,), "straight")
     g = _string_graph(_mesh(d, SUBDIV), d.n)
-    fallback: Layout | None = None
     why = ""
     pos = g.pos
     for steps in RELAX_STAGES:
@@ -459,19 +516,11 @@ def _layout_cached(word, eps, outer, spacing: float, length: float, rope: bool =
         for name in CANDIDATES:
             try:
                 lay = _candidate(d, g, pos, name, spacing, length)
-                chain = np.c_[lay.points, _heights(d, lay, BUMP)]
-                if recognize(chain) != d:
-                    why = f"{name}: curve reads back as a different shadow"
-                    continue
+                if recognize(np.c_[lay.points, _heights(d, lay, BUMP)]) == d:
+                    return lay
+                why = f"{name}: curve reads back as a different shadow"
             except (RecognitionError, _LayoutBroken) as exc:
                 why = f"{name}: {exc}"
-                continue
-            m = chain_metrics(chain, lay.passage_s)
-            if m["clearance"] >= MIN_CLEARANCE and m["bend_radius"] >= MIN_BEND_RADIUS:
-                return lay
-            fallback = fallback or lay
-        if fallback is not None:
-            return fallback
     try:  # last resort: Tutte's drawing itself (exact, but often with tiny features)
         lay = _candidate(d, g, g.pos, "tutte-x", spacing, length)
         if recognize(np.c_[lay.points, _heights(d, lay, BUMP)]) == d:
@@ -514,24 +563,39 @@ def _finish(
 
 
 ROPE_PITCH = 0.01  # m: vertex spacing of the rope fairing graph
-ROPE_WEIGHTS = Weights(bend=1.8, repulse=0.02, radius=3.0, cross=0.02, skip=4)
+ROPE_WEIGHTS = Weights(
+    bend=0.0,
+    repulse=0.02,
+    radius=2.2,
+    cross=0.05,
+    skip=4,
+    quiet=0.002,
+    slide=0.2,
+    turn=0.03,
+    hinge=0.28,
+    radius_min=2.2,
+)
 ROPE_STEPS = (300, 600)  # fairing steps before each rope candidate
 ROPE_KINK = 2 * math.pi * 0.02  # m: least length of a kink loop in a rope layout
 ROPE_INNER = 0.06  # m: least length of any other segment between two crossings
+ROPE_SPLINE_STEP = 1.0  # B-spline control points this far apart (mean edge lengths)
+ROPE_TAIL = 0.08  # m: least length of each tail
 
 
-def _fine_graph(d: Diagram, lay: Layout, pitch: float) -> _Graph:
-    """The curve of ``lay`` as a string graph: crossings shared, ``pitch`` between vertices."""
+def _fine_graph(d: Diagram, lay: Layout, pitch: float, length: float) -> _Graph:
+    """The curve of ``lay`` as a string graph: crossings shared, segment ``j`` re-sampled with
+    about ``allot[j] / pitch`` edges (see :func:`_allot`); ``rest_min`` from ``_segment_need``."""
     n, ps, arc, pts = d.n, lay.passage_s, lay.arc, lay.points
     cross = np.zeros((n, 2))
     np.add.at(cross, np.array(d.word), 0.5 * lay.passage_xy)
     bounds = np.r_[0.0, ps, arc[-1]]
     ids = [n]  # I gets id n
     xy = [cross, pts[:1]]
+    counts = []
     nv = n + 1
-    for j in range(len(bounds) - 1):
-        need = _segment_need(d, j) / pitch
-        m = max(3, int(round(max(need, (bounds[j + 1] - bounds[j]) / pitch))))
+    for j, share in enumerate(_allot(d, np.diff(bounds) * length / arc[-1], length)):
+        m = max(3, int(round(share / pitch)))
+        counts.append(m)
         s = np.linspace(bounds[j], bounds[j + 1], m + 1)[1:-1]
         xy.append(np.c_[np.interp(s, arc, pts[:, 0]), np.interp(s, arc, pts[:, 1])])
         ids += list(range(nv, nv + len(s)))
@@ -540,31 +604,45 @@ def _fine_graph(d: Diagram, lay: Layout, pitch: float) -> _Graph:
             ids.append(d.word[j])
     ids.append(nv)
     xy.append(pts[-1:])
-    pos = np.vstack(xy)
-    poly = np.array(ids)
-    return _graph(poly, pos, n)
+    g = _graph(np.array(ids), np.vstack(xy), n)
+    need = np.array([_segment_need(d, j) for j in range(len(counts))])
+    unit = length / sum(counts)  # metres per mean edge length
+    g.rest_min = np.repeat(need / np.array(counts) / unit, counts)
+    return g
+
+
+def _allot(d: Diagram, cur: np.ndarray, length: float) -> np.ndarray:
+    """Rope length (m) per segment, summing to ``length``: each its least share
+    (:func:`_segment_need`), the rest in proportion to how far ``cur`` exceeds that."""
+    need = np.array([_segment_need(d, j) for j in range(len(cur))])
+    if need.sum() >= length:
+        return need * length / need.sum()
+    spare = np.maximum(cur - need, 0.0)
+    return need + spare * (length - need.sum()) / max(spare.sum(), 1e-12)
 
 
 def _segment_need(d: Diagram, j: int) -> float:
-    """Least length (m) allotted to segment ``j`` (0-based) in a rope layout.
-
-    A kink loop (both ends at one crossing) turns by about 3/2 pi besides its corner: 2 pi x 20 mm
-    leaves room for a 15 mm bend radius and the strands' clearance; other segments between two
-    crossings get 60 mm (a bigon's two sides then turn by pi within 120 mm).
-    """
+    """Least length (m) of segment ``j`` (0-based) in a rope layout: ``ROPE_TAIL`` for the two
+    tails, ``ROPE_KINK`` for a kink loop (both ends at one crossing), else ``ROPE_INNER``."""
     if j == 0 or j == 2 * d.n:
-        return 0.0
+        return ROPE_TAIL
     return ROPE_KINK if d.word[j - 1] == d.word[j] else ROPE_INNER
 
 
 def _rope_candidates(d: Diagram, lay: Layout, spacing: float, length: float):
-    """Rope-quality layouts: ``lay`` faired at rope scale, grown up to ``ROPE_MAX_LENGTH``."""
-    g = _fine_graph(d, lay, ROPE_PITCH * lay.arc[-1] / length)
-    pos = g.pos
+    """Rope-quality curves: ``lay`` faired at rope scale (``ROPE_STEPS``), one per stage."""
+    g = _fine_graph(d, lay, ROPE_PITCH, length)
+    pos, rest = g.pos, None
     for steps in ROPE_STEPS:
-        pos = _relax(g, pos, steps, ROPE_WEIGHTS)
-        curve = _bspline(pos[g.poly], 4)
-        yield curve
+        pos = _relax(g, pos, steps, ROPE_WEIGHTS, rest)
+        rest = _edge_lengths(g, pos)
+        yield _bspline(_resample(pos[g.poly], ROPE_SPLINE_STEP), 4)
+
+
+def _edge_lengths(g: _Graph, pos: np.ndarray) -> np.ndarray:
+    """Edge lengths normalised to mean 1 (the rest lengths a later fairing stage starts from)."""
+    ln = np.hypot(*(pos[g.edges[:, 1]] - pos[g.edges[:, 0]]).T)
+    return ln / ln.mean()
 
 
 def _reads_back(d: Diagram, lay: Layout) -> bool:
@@ -688,26 +766,50 @@ def chain_metrics(points: np.ndarray, passage_s: np.ndarray) -> dict[str, float]
     return {"clearance": clear, "bend_radius": bend, "length": float(arc[-1])}
 
 
-def embed(
+@dataclass(frozen=True)
+class RopeQuality:
+    """What an embedded chain achieves (metres): see :func:`chain_metrics`."""
+
+    clearance: float
+    bend_radius: float
+    length: float
+
+    @property
+    def rope_like(self) -> bool:
+        """Whether the rope bounds ``ROPE_CLEARANCE`` and ``ROPE_BEND_RADIUS`` hold."""
+        return self.clearance >= ROPE_CLEARANCE and self.bend_radius >= ROPE_BEND_RADIUS
+
+    def __str__(self) -> str:
+        met = "met" if self.rope_like else "NOT met"
+        return (
+            f"clearance {self.clearance * 1e3:.1f} mm, bend radius {self.bend_radius * 1e3:.1f} mm,"
+            f" length {self.length:.3f} m (rope bounds {ROPE_CLEARANCE * 1e3:.0f} mm /"
+            f" {ROPE_BEND_RADIUS * 1e3:.0f} mm {met})"
+        )
+
+
+class EmbedWarning(UserWarning):
+    """The default embedding of a state is correct but misses the rope bounds."""
+
+
+def embed_with_quality(
     d: Diagram,
     *,
     spacing: float = SPACING,
     length: float = ROPE_LENGTH,
     bump: float = BUMP,
     check: bool = True,
-    rope: bool = False,
-) -> np.ndarray:
-    """An (N,3) chain (metres, from I) realising ``d``; z is the rope centre height.
+    rope: bool | None = None,
+) -> tuple[np.ndarray, RopeQuality]:
+    """An (N,3) chain (metres, from I) realising ``d`` (z the rope centre height), and its quality.
 
-    With ``check`` the chain must recognise back to ``d`` and meet ``MIN_CLEARANCE`` and
-    ``MIN_BEND_RADIUS`` (with ``rope``: ``ROPE_CLEARANCE`` and ``ROPE_BEND_RADIUS``, the layout
-    faired at rope scale and possibly grown to ``ROPE_MAX_LENGTH``); otherwise
-    :class:`EmbedError` is raised.
+    ``rope=None`` (default): the rope layout (:func:`layout_2d`), the bounds reported, not
+    enforced; ``rope=True``: the same, but :class:`EmbedError` unless ``RopeQuality.rope_like``;
+    ``rope=False``: the plain layout (recognition only, faster). With ``check`` the chain must
+    recognise back to ``d``, else :class:`EmbedError`.
     """
-    lay = layout_2d(d, spacing=spacing, length=length, rope=rope)
-    min_c, min_b = (ROPE_CLEARANCE, ROPE_BEND_RADIUS) if rope else (MIN_CLEARANCE, MIN_BEND_RADIUS)
-    z = _heights(d, lay, bump)
-    chain = np.c_[lay.points, z]
+    lay = layout_2d(d, spacing=spacing, length=length, rope=rope is not False)
+    chain = np.c_[lay.points, _heights(d, lay, bump)]
     if check:
         try:
             back = recognize(chain, surface=d.surface)
@@ -715,12 +817,18 @@ def embed(
             raise EmbedError(f"embedded chain does not recognise: {exc}") from None
         if back != d:
             raise EmbedError("embedded chain recognises as a different state")
-        m = chain_metrics(chain, lay.passage_s)
-        if m["clearance"] < min_c or m["bend_radius"] < min_b:
-            raise EmbedError(
-                f"layout too tight: clearance {m['clearance']:.4f} m, "
-                f"bend radius {m['bend_radius']:.4f} m"
-            )
+    quality = RopeQuality(**chain_metrics(chain, lay.passage_s))
+    if rope and not quality.rope_like:
+        raise EmbedError(f"layout too tight: {quality}")
+    return chain, quality
+
+
+def embed(d: Diagram, **kw) -> np.ndarray:
+    """The chain of :func:`embed_with_quality`; by default an :class:`EmbedWarning` says the
+    achieved clearance and bend radius when the rope bounds are not met."""
+    chain, quality = embed_with_quality(d, **kw)
+    if kw.get("rope") is None and not quality.rope_like:
+        warnings.warn(f"embed {d.word}: {quality}", EmbedWarning, stacklevel=2)
     return chain
 
 

@@ -138,3 +138,12 @@ def test_bad_cost_file_names_the_line(tmp_path):
     f.write_text('[costs]\n"RM_I+(in)" = 1\n"CR+(U,in)" = -3\n')
     result = run("plan", "--to", "overhand", "--costs", str(f))
     assert result.exit_code != 0 and "line 3" in result.output and "non-negative" in result.output
+
+
+def test_embed_reports_rope_quality(tmp_path):
+    out = str(tmp_path / "o.csv")
+    rec = run_json("embed", "figure-eight", "-o", out)
+    assert rec["rope_bounds_met"] and rec["clearance_mm"] >= 12 and rec["bend_radius_mm"] >= 15
+    plain = run("embed", "figure-eight", "-o", out, "--plain")
+    assert plain.exit_code == 0 and "NOT met" in plain.output and "warning:" in plain.output
+    assert run("embed", "figure-eight", "-o", out, "--plain", "--rope").exit_code != 0

@@ -11,18 +11,19 @@ from geom_states import OVERHAND, levels, sample, shadows, state
 
 from knotplan.embed import (
     BOX,
-    MIN_BEND_RADIUS,
-    MIN_CLEARANCE,
     ROPE_BEND_RADIUS,
     ROPE_BOX,
     ROPE_CLEARANCE,
     ROPE_MAX_LENGTH,
+    EmbedError,
+    EmbedWarning,
     _crossing_x,
     _mesh,
     _relax,
     _string_graph,
     chain_metrics,
     embed,
+    embed_with_quality,
     layout_2d,
 )
 from knotplan.moves import legal_steps
@@ -32,13 +33,11 @@ from knotplan.targets import load_target
 LEVELS = levels(4)
 
 
-def _check(d) -> dict[str, float]:
-    """Embed, read back independently, and return the chain's metrics."""
-    chain = embed(d, check=False)
+def _check(d, rope: bool | None = False) -> dict[str, float]:
+    """Embed (the plain layout unless ``rope``), read back independently, return the metrics."""
+    chain, _ = embed_with_quality(d, check=False, rope=rope)
     assert recognize(chain, surface=d.surface) == d, d
-    m = chain_metrics(chain, layout_2d(d).passage_s)
-    assert m["clearance"] >= MIN_CLEARANCE and m["bend_radius"] >= MIN_BEND_RADIUS, (d, m)
-    return m
+    return chain_metrics(chain, layout_2d(d, rope=rope is not False).passage_s)
 
 
 def _masks(shadow_states, k: int, seed: int):
@@ -95,12 +94,34 @@ def test_over_under_variants_share_the_layout():
 
 def test_rope_size_and_shape():
     d = state(*OVERHAND)
-    chain = embed(d)
-    m = chain_metrics(chain, layout_2d(d).passage_s)
+    chain = embed(d, rope=False)
+    m = chain_metrics(chain, layout_2d(d, rope=False).passage_s)
     assert 0.85 <= m["length"] <= 0.95
     assert np.ptp(chain[:, :2], axis=0).max() <= BOX
     assert chain[:, 2].min() > 0.0  # the rope rests on the table
     assert m["clearance"] > 0.004 and m["bend_radius"] > 0.006
+
+
+def test_rope_bounds_through_two_crossings():
+    """Every shadow through 2 crossings meets the rope bounds (``rope=True`` is strict)."""
+    for n in (1, 2):
+        for d in shadows(LEVELS[n]):
+            _, q = embed_with_quality(d, rope=True)  # raises EmbedError below the bounds
+            assert q.rope_like and q.length <= ROPE_MAX_LENGTH + 0.01, (d, q)
+
+
+def test_default_reports_unmet_bounds():
+    """Where the rope bounds are missed the default is still correct and says so; --rope fails."""
+    d = next(
+        x for x in sample(shadows(LEVELS[4]), 10, seed=11) if x.word == (0, 1, 2, 2, 1, 3, 3, 0)
+    )
+    with pytest.warns(EmbedWarning, match="NOT met"):
+        chain = embed(d)
+    assert recognize(chain) == d
+    _, q = embed_with_quality(d)
+    assert not q.rope_like and q.clearance > 0.005 and q.bend_radius > 0.005
+    with pytest.raises(EmbedError, match="too tight"):
+        embed(d, rope=True)
 
 
 @pytest.mark.parametrize("name", ["overhand", "figure-eight"])
@@ -122,18 +143,46 @@ def test_sphere_state():
     assert recognize(embed(d), surface="sphere") == d
 
 
+def _rope_summary(n: int, qs: list) -> str:
+    """One line: how many of ``qs`` (RopeQuality) meet the bounds, their minima and medians."""
+    c = np.array([q.clearance for q in qs]) * 1e3
+    b = np.array([q.bend_radius for q in qs]) * 1e3
+    ok = sum(q.rope_like for q in qs)
+    return (
+        f"{n} crossings: {ok}/{len(qs)} shadows meet both (clearance {(c >= 12).sum()}, bend "
+        f"{(b >= 15).sum()}); clearance min {c.min():.1f} median {np.median(c):.1f} mm, "
+        f"bend min {b.min():.1f} median {np.median(b):.1f} mm"
+    )
+
+
 @pytest.mark.slow
 def test_full_sweep_through_four_crossings():
-    """Every shadow through 4 crossings, every over/under mask: recognize(embed(S)) == S."""
+    """Every state through 4 crossings, every over/under mask, the default (rope) layout:
+    recognize(embed(S)) == S; prints how many shadows meet the rope bounds."""
     t0 = time.perf_counter()
-    worst = {"clearance": np.inf, "bend_radius": np.inf}
+    floor = {1: 4, 2: 30, 3: 120, 4: 500}  # regression guard, below the measured counts
+    for n in range(5):
+        seen: dict[tuple, object] = {}
+        took: list[float] = []
+        for d in LEVELS[n]:
+            t1 = time.perf_counter()
+            chain, q = embed_with_quality(d, check=False)
+            assert recognize(chain, surface=d.surface) == d, d
+            if (d.word, d.eps, d.outer) not in seen:
+                seen[(d.word, d.eps, d.outer)] = q
+                took.append(time.perf_counter() - t1)  # the first state of a shadow lays it out
+        if n:
+            print(_rope_summary(n, list(seen.values())), f"; median {np.median(took):.2f} s/shadow")
+            assert sum(q.rope_like for q in seen.values()) >= floor[n]
+    print(f"sweep: {sum(map(len, LEVELS))} states, {time.perf_counter() - t0:.0f} s")
+
+
+@pytest.mark.slow
+def test_plain_sweep_through_four_crossings():
+    """The plain layout (``rope=False``) of every state through 4 crossings reads back."""
     for n in range(5):
         for d in LEVELS[n]:
-            m = _check(d)
-            worst = {k: min(v, m[k]) for k, v in worst.items()}
-    c, b = worst["clearance"] * 1e3, worst["bend_radius"] * 1e3
-    took = time.perf_counter() - t0
-    print(f"sweep: {sum(map(len, LEVELS))} states, {took:.0f} s, worst {c:.1f} mm, bend {b:.1f} mm")
+            _check(d)
 
 
 @pytest.mark.slow
@@ -145,22 +194,4 @@ def test_random_larger(n):
         while x.n < n:
             x = rng.choice(legal_steps(x, ["C_I+"])).state
         _check(x)
-
-
-@pytest.mark.slow
-def test_rope_layouts_through_three_crossings():
-    """Every shadow through 3 crossings: the rope layout reads back; prints the distribution."""
-    cs, bs = [], []
-    for n in range(1, 4):
-        for d in shadows(LEVELS[n]):
-            lay = layout_2d(d, rope=True)
-            chain = embed(d, rope=True, check=False)
-            assert recognize(chain) == d, d
-            m = chain_metrics(chain, lay.passage_s)
-            cs.append(m["clearance"] * 1e3)
-            bs.append(m["bend_radius"] * 1e3)
-    ok = np.mean((np.array(cs) >= ROPE_CLEARANCE * 1e3) & (np.array(bs) >= ROPE_BEND_RADIUS * 1e3))
-    print(
-        f"rope through 3: clearance min {min(cs):.1f} median {np.median(cs):.1f} mm, "
-        f"bend min {min(bs):.1f} median {np.median(bs):.1f} mm, {ok:.0%} meet both"
-    )
+        _check(x, rope=None)
