@@ -350,20 +350,29 @@ def _slide(
 
 
 def _turn_force(pos: np.ndarray, poly: np.ndarray, w: Weights, scatter) -> np.ndarray:
-    """Minus the gradient of sum(turn * t^2 + hinge * max(0, |t| - l / radius_min)^2) over the
-    turning angles ``t`` of the string (``l`` the mean length of the two edges at a vertex),
-    each vertex's share scaled by its shortest edge squared (a preconditioner: the same
-    equilibria, and stable where edges are short)."""
+    """Minus the gradient of sum(turn * t^2 / l + hinge * max(0, |t| - l / radius_min)^2) over
+    the turning angles ``t`` of the string, ``l`` the mean length of the two edges at a vertex
+    (discrete integral of curvature squared: favours long gentle bends); each vertex's share
+    scaled by its shortest edge squared (a preconditioner: same equilibria, stable steps)."""
     p0, p1, p2 = pos[poly[:-2]], pos[poly[1:-1]], pos[poly[2:]]
     e1, e2 = p1 - p0, p2 - p1
     q1 = np.maximum(np.einsum("ij,ij->i", e1, e1), 1e-12)
     q2 = np.maximum(np.einsum("ij,ij->i", e2, e2), 1e-12)
+    r1, r2 = np.sqrt(q1), np.sqrt(q2)
     t = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0], np.einsum("ij,ij->i", e1, e2))
-    lim = 0.5 * (np.sqrt(q1) + np.sqrt(q2)) / w.radius_min
-    g = 2 * w.turn * t + 2 * w.hinge * np.sign(t) * np.maximum(0.0, np.abs(t) - lim)
-    j1 = np.stack([-e1[:, 1], e1[:, 0]], 1) * (g / q1)[:, None]  # g times d t / d p0
-    j2 = np.stack([-e2[:, 1], e2[:, 0]], 1) * (g / q2)[:, None]  # g times d t / d p2
-    f = scatter(poly[:-2], -j1) + scatter(poly[1:-1], j1 + j2) + scatter(poly[2:], -j2)
+    ell = 0.5 * (r1 + r2)
+    over = np.maximum(0.0, np.abs(t) - ell / w.radius_min)
+    g = 2 * w.turn * t / ell + 2 * w.hinge * np.sign(t) * over  # dE/dt
+    h = -w.turn * (t / ell) ** 2 - 2 * w.hinge * over / w.radius_min  # dE/dl
+    j1 = np.stack([-e1[:, 1], e1[:, 0]], 1) * (g / q1)[:, None]  # g times dt/dp0
+    j2 = np.stack([-e2[:, 1], e2[:, 0]], 1) * (g / q2)[:, None]  # g times dt/dp2
+    u1 = e1 * (0.5 * h / r1)[:, None]  # h times -dl/dp0
+    u2 = e2 * (0.5 * h / r2)[:, None]  # h times dl/dp2
+    f = (
+        scatter(poly[:-2], u1 - j1)
+        + scatter(poly[1:-1], j1 + j2 - u1 + u2)
+        - scatter(poly[2:], j2 + u2)
+    )
     shortest = np.full(len(pos), np.inf)
     np.minimum.at(shortest, poly[:-1], q1[:1].tolist() + q2.tolist())
     np.minimum.at(shortest, poly[1:], q1.tolist() + q2[-1:].tolist())
@@ -563,7 +572,7 @@ def _finish(
 
 
 ROPE_PITCH = 0.01  # m: vertex spacing of the rope fairing graph
-ROPE_WEIGHTS = Weights(
+ROPE_WEIGHTS = Weights(  # measured best of the variants tried (docs/geometry.md)
     bend=0.0,
     repulse=0.02,
     radius=2.2,
@@ -571,7 +580,7 @@ ROPE_WEIGHTS = Weights(
     skip=4,
     quiet=0.002,
     slide=0.2,
-    turn=0.03,
+    turn=0.1,
     hinge=0.28,
     radius_min=2.2,
 )
