@@ -85,6 +85,8 @@ LIFT_OTHER_LAY_Z = 0.015
 LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
 #: How far short of segment k an end too far for lift-other is laid first.
 LIFT_OTHER_APPROACH = 0.035
+#: An end this close to its approach point is moved there directly, whatever the route ``t``.
+NUDGE = 0.15
 #: Least distance from that lay point to rope other than segment k there and the end's own.
 APPROACH_ROOM = 0.05
 
@@ -291,15 +293,18 @@ def _plan_endpoint_over(
         w = _free_width(x, -start, xy, 0.03, s, sx)
         b = x - start * min(OVER_DEPTH, 0.4 * w)
         path = [e_xy, a]
+        direct_free = not _segments_cross(
+            e_xy + 0.02 * (a - e_xy) / (np.linalg.norm(a - e_xy) + 1e-9), a, others
+        )
+        nudge = stop is not None and direct_free and np.linalg.norm(a - e_xy) < NUDGE
         # with a crossing behind the end, go round the hull even when the direct line is free:
-        # the dragged strand then bends in a wide U instead of landing on its own lying part
-        if t and len(bounds) > 1:
+        # the dragged strand then bends in a wide U instead of landing on its own lying part;
+        # an end already next to the segment (a retried approach) is only nudged
+        if t and len(bounds) > 1 and not nudge:
             path = [e_xy, *_hull_path(e_xy, a, others, t), a]
             if any(_segments_cross(p, q, others) for p, q in zip(path[1:], path[2:], strict=False)):
                 continue
-        elif _segments_cross(
-            e_xy + 0.02 * (a - e_xy) / (np.linalg.norm(a - e_xy) + 1e-9), a, others
-        ):
+        elif not direct_free:
             if not t:
                 continue
             path = [e_xy, *_hull_path(e_xy, a, others, t), a]

@@ -31,6 +31,7 @@ from knotplan.sim.primitives import plan_is_executable
 from knotplan.targets import resolve_state
 
 __all__ = [
+    "INCREASING",
     "K_BEST",
     "SIM_MOVES",
     "PlannedRun",
@@ -46,6 +47,8 @@ __all__ = [
 
 #: Move kinds with a physical primitive (used when planning and replanning).
 SIM_MOVES: tuple[str, ...] = ("R_I+", "C_I+", "C_T+", "C_I-", "C_T-")
+#: The paper's moves, which only add crossings (tried first when planning and replanning).
+INCREASING: tuple[str, ...] = ("R_I+", "C_I+", "C_T+")
 #: How many of the cheapest plans are searched for one the simulator can execute.
 K_BEST = 12
 #: Time limit (s) of one replanning search.
@@ -142,7 +145,7 @@ def _is_goal(goal):
 
 def initial_plan(start: Diagram, goal, cost: CostModel) -> PlannedRun:
     """The cheapest plan under the paper's increasing moves (falling back to :data:`SIM_MOVES`)."""
-    for kinds, bound in ((("R_I+", "C_I+", "C_T+"), None), (SIM_MOVES, None)):
+    for kinds, bound in ((INCREASING, None), (SIM_MOVES, None)):
         try:
             return _plan_moves(start, goal, cost, bound, kinds)
         except NoPlanError:
@@ -153,6 +156,7 @@ def initial_plan(start: Diagram, goal, cost: CostModel) -> PlannedRun:
 def replan(code: str, goal, cost: CostModel) -> PlannedRun:
     """Cheapest executable plan from a recognised state back to the goal.
 
+    Below the goal's crossing number the paper's increasing moves are tried first.
     The crossing bound is the larger of the recognised and the goal crossing numbers (the
     search with inverse moves grows fast with it); a state more than one crossing above the
     goal is not replanned. Raises :class:`NoPlanError` when no plan is found.
@@ -160,6 +164,12 @@ def replan(code: str, goal, cost: CostModel) -> PlannedRun:
     d, _ = from_code(code)
     if d.n > _goal_n(goal) + 1:
         raise NoPlanError(f"recognised state {code} has too many crossings to replan")
+    if d.n < _goal_n(goal):
+        # the paper's increasing moves alone: milliseconds, where inverse moves take minutes
+        try:
+            return _plan_moves(d, goal, cost, None, INCREASING, need_feasible=True)
+        except NoPlanError:
+            pass
     top = max(d.n, _goal_n(goal))
     try:
         return _plan_moves(d, goal, cost, top, SIM_MOVES, k=1, need_feasible=True)

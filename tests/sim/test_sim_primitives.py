@@ -150,3 +150,14 @@ def test_closed_loop_run_seed0(tmp_path, target) -> None:
     assert res.steps and all(s.recognized or s.error for s in res.steps)
     if target == "overhand":
         assert res.success, [(s.move, s.recognized) for s in res.steps]
+
+
+def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
+    """From a state on the way (a retried step) the remaining plan comes back at once."""
+    from knotplan.costs import load_costs
+    from knotplan.sim.run import replan
+    from knotplan.targets import resolve_state
+
+    r = replan("po:1U1L:-:1", resolve_state("figure-eight"), load_costs())
+    assert r.moves == ("C_T+(2,r,L,cw)", "C_I+(4,r,L)", "C_T+(3,l,U)")
+    assert r.expected[-1] == "po:1L2U3L4U2L1U4L3U:--++:1"
