@@ -27,7 +27,7 @@ def main() -> None:
     ap.add_argument("--target", action="append", help="target state (repeatable)")
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--max-retries", type=int, default=3)
+    ap.add_argument("--max-retries", type=int, default=5)
     ap.add_argument("--log-dir", type=Path, help="write one MCAP per run here")
     args = ap.parse_args()
     targets = args.target or ["overhand", "figure-eight"]
@@ -38,22 +38,40 @@ def main() -> None:
         tried: Counter[str] = Counter()
         passed: Counter[str] = Counter()
         walls = []
+        within: Counter[int] = Counter()
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             log = args.log_dir / f"{target}-{seed}.mcap" if args.log_dir else None
             t0 = time.perf_counter()
-            res = run(None, target, seed=seed, log_path=log, max_retries=args.max_retries,
-                      images=log is not None)
+            res = run(
+                None,
+                target,
+                seed=seed,
+                log_path=log,
+                max_retries=args.max_retries,
+                images=log is not None,
+            )
             walls.append(time.perf_counter() - t0)
             ok += res.success
             for st in res.steps:
                 tried[st.move] += 1
                 passed[st.move] += st.ok
             trace = " ".join(f"{st.move}{'+' if st.ok else 'x'}" for st in res.steps)
-            print(f"{target} seed {seed}: {'ok  ' if res.success else 'FAIL'} "
-                  f"sim {res.sim_time:5.1f} s wall {walls[-1]:5.1f} s  {trace}", flush=True)
+            failed = sum(not st.ok for st in res.steps)
+            # the simulation is deterministic, so a run with at most R failed steps is also
+            # what --max-retries R would have given
+            within[failed] += res.success
+            print(
+                f"{target} seed {seed}: {'ok  ' if res.success else 'FAIL'} "
+                f"sim {res.sim_time:5.1f} s wall {walls[-1]:5.1f} s failed {failed}  {trace}",
+                flush=True,
+            )
         n = args.seeds
-        print(f"{target}: success {ok}/{n} = {ok / n:.0%}, mean wall {sum(walls) / n:.1f} s/run, "
-              f"max {max(walls):.1f} s")
+        print(
+            f"{target}: success {ok}/{n} = {ok / n:.0%}, mean wall {sum(walls) / n:.1f} s/run, "
+            f"max {max(walls):.1f} s"
+        )
+        for r in range(args.max_retries):
+            print(f"  with --max-retries {r}: {sum(within[f] for f in range(r + 1))}/{n}")
         for move in tried:
             print(f"  step {move}: {passed[move]}/{tried[move]} attempts recognised as expected")
 

@@ -676,7 +676,7 @@ def _planned_from_json(path: str, start):
 @click.option("--seed", type=int, default=0, show_default=True, help="Simulation variation seed.")
 @click.option("--gui", is_flag=True, help="Show the pybullet GUI (default headless).")
 @click.option("--costs", "costs_path", type=click.Path(dir_okay=False), help="Cost model TOML.")
-@click.option("--max-retries", type=click.IntRange(0, 20), default=3, show_default=True,
+@click.option("--max-retries", type=click.IntRange(0, 20), default=5, show_default=True,
               help="Failed steps allowed (each followed by a retry or a replan).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 @domain_errors

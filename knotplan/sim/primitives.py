@@ -62,8 +62,6 @@ GRASP_Z = 0.008  # TCP height when grasping a link lying on the table
 LIFT = 0.05
 APPROACH = 0.06
 CLEAR_Z = 0.10
-#: How far past the tip the open hand slides before lifting, after holding an end link.
-SLIDE_OFF = 0.04
 #: How far beyond the crossed segment an endpoint carried over is laid (at most half the free
 #: width of the face there).
 OVER_DEPTH = 0.05
@@ -85,6 +83,8 @@ LIFT_OTHER_LAY_Z = 0.015
 LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
 #: How far short of segment k an end too far for lift-other is laid first.
 LIFT_OTHER_APPROACH = 0.035
+#: How far past the tip the open hand slides after laying an end there (see _retreat).
+SLIDE_OFF = 0.04
 #: An end this close to its approach point is moved there directly, whatever the route ``t``.
 NUDGE = 0.15
 #: Least distance from that lay point to rope other than segment k there and the end's own.
@@ -130,12 +130,15 @@ def parse_move(text: str) -> MoveSpec:
 @dataclass(frozen=True)
 class HandPlan:
     """Grasp rope link ``grasp_index`` with tool yaw ``yaw``; move through ``carry`` while
-    holding; release at the last carry pose. ``strategy`` names the method used."""
+    holding; release at the last carry pose. ``strategy`` names the method used;
+    ``slide_off`` (m) is how far past the held end's tip the open hand slides before it
+    lifts (see :func:`execute_plan`)."""
 
     grasp_index: int
     yaw: float
     carry: tuple[HandPose, ...]
     strategy: str
+    slide_off: float = 0.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -334,8 +337,10 @@ def _plan_endpoint_over(
     if best is None:
         raise PrimitiveError(f"no collision-free approach to segment {k} from end {end}")
     yaw = _yaw_at(points, gi)
-    what = f"over segment {k}" if stop is None else f"next to segment {k}"
-    return HandPlan(gi, yaw, _carry(best[1], yaw, LIFT, 0.012), f"carry end {end} {what}")
+    carry = _carry(best[1], yaw, LIFT, 0.012)
+    if stop is None:
+        return HandPlan(gi, yaw, carry, f"carry end {end} over segment {k}")
+    return HandPlan(gi, yaw, carry, f"carry end {end} next to segment {k}", SLIDE_OFF)
 
 
 def _plan_self_cross(points: np.ndarray, end: str, d: str) -> HandPlan:
@@ -351,7 +356,8 @@ def _plan_self_cross(points: np.ndarray, end: str, d: str) -> HandPlan:
     b = x - SELF_CROSS_TAIL * side
     yaw = _yaw_at(points, gi)
     mid = e_xy + 0.5 * (a - e_xy) + 0.05 * side
-    return HandPlan(gi, yaw, _carry([mid, a, x, b], yaw, LIFT, 0.012), f"self-cross end {end}")
+    carry = _carry([mid, a, x, b], yaw, LIFT, 0.012)
+    return HandPlan(gi, yaw, carry, f"self-cross end {end}", SLIDE_OFF)
 
 
 def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -608,21 +614,21 @@ def execute_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None
 
 
 def _retreat(points: np.ndarray, plan: HandPlan) -> list[HandPose]:
-    """Hand path after the fingers open: up to :data:`CLEAR_Z`, sliding off the tip first.
+    """Hand path after the fingers open: up to :data:`CLEAR_Z`, sliding off the tip first
+    when ``plan.slide_off`` is set (an end laid in open space: self-cross, approach).
 
     A rope end trailing at an angle through the open fingers can wedge between them and be
-    lifted with the hand; when an end link was held, the hand first slides
-    :data:`SLIDE_OFF` past the tip along the end's direction, so the tip leaves the gap.
+    lifted with the hand (it was, in the figure-eight runs); sliding past the tip frees it
+    and leaves the end's tail straight. Not after an over-crossing: there the slide pushed
+    the end on across the narrow face beyond (overhand benchmark 2/10 with it).
     """
     last = plan.carry[-1]
     path = []
-    n = len(points)
-    if plan.grasp_index in (1, n - 2):
-        tip = points[0 if plan.grasp_index == 1 else n - 1, :2]
+    if plan.slide_off > 0:
+        tip = points[0 if plan.grasp_index == 1 else len(points) - 1, :2]
         u = tip - points[plan.grasp_index, :2]
-        u = u / (np.linalg.norm(u) + 1e-9)
-        x, y = tip + SLIDE_OFF * u
-        path.append(HandPose(float(x), float(y), last.z + 0.004, last.yaw))
+        x, y = (float(v) for v in tip + plan.slide_off * u / (np.linalg.norm(u) + 1e-9))
+        path.append(HandPose(x, y, last.z + 0.004, last.yaw))
         last = path[-1]
     path.append(HandPose(last.x, last.y, CLEAR_Z, last.yaw))
     return path

@@ -222,7 +222,7 @@ def run(
     log_path: str | Path | None = None,
     costs: CostModel | str | Path | None = None,
     gui: bool = False,
-    max_retries: int = 3,
+    max_retries: int = 5,
     planned: PlannedRun | None = None,
     images: bool = True,
     replan_seconds: float = REPLAN_SECONDS,

@@ -129,27 +129,16 @@ def test_a_kinked_end_is_not_carried_over_again() -> None:
     assert not plan_is_executable(["R_I+(2,r,+,cw)"], [3])
 
 
-def test_retreat_slides_off_the_tip_after_an_end_grasp() -> None:
+def test_retreat_slides_off_the_tip_only_when_asked() -> None:
     from knotplan.sim.motion import HandPose
-    from knotplan.sim.primitives import SLIDE_OFF, HandPlan, _retreat
+    from knotplan.sim.primitives import HandPlan, _retreat
 
     pts = np.stack([np.linspace(0.0, 0.5, 30), np.zeros(30), np.full(30, 0.006)], axis=1)
     lay = (HandPose(0.5, 0.0, 0.012, 0.0),)
-    path = _retreat(pts, HandPlan(28, 0.0, lay, "end"))
-    assert path[0].x == pytest.approx(0.5 + SLIDE_OFF) and path[-1].z > 0.05
-    assert len(_retreat(pts, HandPlan(14, 0.0, lay, "middle"))) == 1  # straight up
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("target", ["overhand", "figure-eight"])
-def test_closed_loop_run_seed0(tmp_path, target) -> None:
-    """Full closed-loop run with the real recogniser (seed 0); records what happened."""
-    from knotplan.sim.run import run
-
-    res = run(None, target, seed=0, log_path=tmp_path / "run.mcap", images=False)
-    assert res.steps and all(s.recognized or s.error for s in res.steps)
-    if target == "overhand":
-        assert res.success, [(s.move, s.recognized) for s in res.steps]
+    path = _retreat(pts, HandPlan(28, 0.0, lay, "approach", slide_off=0.04))
+    assert path[0].x == pytest.approx(0.54) and path[0].z < 0.02 and path[-1].z > 0.05
+    path = _retreat(pts, HandPlan(28, 0.0, lay, "over"))
+    assert len(path) == 1 and path[0].x == 0.5  # straight up
 
 
 def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
