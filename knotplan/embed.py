@@ -8,8 +8,11 @@ that ring on a circle is planar (Floater's theorem) with the rotation given by `
 marked outer face unbounded. A relaxation (springs, strand repulsion, straightening at crossings)
 then moves vertices only by steps that keep every triangle positively oriented, so planarity is
 kept. The string polyline is smoothed (cubic B-spline), scaled to rope size, resampled, and the
-over strand is raised by a smooth bump at every crossing. The result is checked by
-:func:`knotplan.recognize.recognize`; a chain that does not read back raises :class:`EmbedError`.
+over strand is raised by a smooth bump at every crossing. By default that layout is then faired
+at rope scale (rope sliding through crossings, a curvature-squared energy and a bend-radius
+hinge) for clearance and bend radius; ``embed_with_quality`` reports what was achieved. The
+result is checked by :func:`knotplan.recognize.recognize`; a chain that does not read back raises
+:class:`EmbedError`.
 """
 
 from __future__ import annotations
@@ -259,7 +262,7 @@ class Weights:
     skip: int = 0  # no repulsion between a vertex and edges this close along the string
     quiet: float = QUIET  # stop when no vertex moved more than this for 3 steps
     slide: float = 0.0  # rate at which rope slides through crossings towards equal tension
-    turn: float = 0.0  # turning-angle energy (theta^2 per vertex: scale-invariant),
+    turn: float = 0.0  # bending energy t^2 / l per vertex (t turning angle: integral of k^2),
     hinge: float = 0.0  # extra energy on turning beyond ``radius_min`` (edge lengths 1),
     radius_min: float = 1.0  # least bend radius wanted, in mean edge lengths
 
@@ -269,11 +272,13 @@ def _relax(
 ) -> np.ndarray:
     """Planarity-keeping force layout (PrEd) of the string graph; returns vertex positions.
 
-    Forces (edge lengths normalised to mean 1 every step): springs, bending along the string,
-    vertex-edge repulsion between pieces that are not neighbours, right-angled crossings. Every
-    vertex moves less than a third of its distance to any edge it is not on, and edge ends less
-    than a third of any vertex's distance to that edge, so no vertex ever meets an edge and the
-    embedding (rotation system, faces, outer face) is kept. Stops early when nothing moves.
+    Forces (edge lengths normalised to mean 1 every step): springs (rest lengths ``rest``, which
+    slide between segments if ``w.slide``), bending along the string (midpoint pull; turning
+    energy and bend-radius hinge, :func:`_turn_force`), vertex-edge repulsion between pieces that
+    are not neighbours, right-angled crossings. Every vertex moves less than a third of its
+    distance to any edge it is not on, and edge ends less than a third of any vertex's distance
+    to that edge, so no vertex ever meets an edge and the embedding (rotation system, faces,
+    outer face) is kept. Stops early when nothing moves.
     """
     poly, edges = g.poly, g.edges
     nv, ne = len(pos), len(edges)
@@ -638,7 +643,7 @@ def _segment_need(d: Diagram, j: int) -> float:
     return ROPE_KINK if d.word[j - 1] == d.word[j] else ROPE_INNER
 
 
-def _rope_candidates(d: Diagram, lay: Layout, spacing: float, length: float):
+def _rope_candidates(d: Diagram, lay: Layout, length: float):
     """Rope-quality curves: ``lay`` faired at rope scale (``ROPE_STEPS``), one per stage."""
     g = _fine_graph(d, lay, ROPE_PITCH, length)
     pos, rest = g.pos, None
@@ -668,7 +673,7 @@ def _rope_layout(d: Diagram, base: Layout, spacing: float, length: float) -> Lay
     if d.n == 0:
         return base
     best, best_q = base, _quality(d, base)
-    for curve in _rope_candidates(d, base, spacing, length):
+    for curve in _rope_candidates(d, base, length):
         grow = length
         for _ in range(2):
             try:
@@ -832,11 +837,21 @@ def embed_with_quality(
     return chain, quality
 
 
-def embed(d: Diagram, **kw) -> np.ndarray:
+def embed(
+    d: Diagram,
+    *,
+    spacing: float = SPACING,
+    length: float = ROPE_LENGTH,
+    bump: float = BUMP,
+    check: bool = True,
+    rope: bool | None = None,
+) -> np.ndarray:
     """The chain of :func:`embed_with_quality`; by default an :class:`EmbedWarning` says the
     achieved clearance and bend radius when the rope bounds are not met."""
-    chain, quality = embed_with_quality(d, **kw)
-    if kw.get("rope") is None and not quality.rope_like:
+    chain, quality = embed_with_quality(
+        d, spacing=spacing, length=length, bump=bump, check=check, rope=rope
+    )
+    if rope is None and not quality.rope_like:
         warnings.warn(f"embed {d.word}: {quality}", EmbedWarning, stacklevel=2)
     return chain
 
