@@ -160,7 +160,7 @@ def test_full_sweep_through_four_crossings():
     """Every state through 4 crossings, every over/under mask, the default (rope) layout:
     recognize(embed(S)) == S; prints how many shadows meet the rope bounds."""
     t0 = time.perf_counter()
-    floor = {1: 4, 2: 30, 3: 120, 4: 500}  # regression guard, below the measured counts
+    floor = {1: 4, 2: 30, 3: 165, 4: 850}  # regression guard: measured 176 and 897 (geometry.md)
     for n in range(5):
         seen: dict[tuple, object] = {}
         took: list[float] = []
