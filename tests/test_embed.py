@@ -143,37 +143,50 @@ def test_sphere_state():
     assert recognize(embed(d), surface="sphere") == d
 
 
-def _rope_summary(n: int, qs: list) -> str:
-    """One line: how many of ``qs`` (RopeQuality) meet the bounds, their minima and medians."""
-    c = np.array([q.clearance for q in qs]) * 1e3
-    b = np.array([q.bend_radius for q in qs]) * 1e3
-    ok = sum(q.rope_like for q in qs)
-    return (
-        f"{n} crossings: {ok}/{len(qs)} shadows meet both (clearance {(c >= 12).sum()}, bend "
-        f"{(b >= 15).sum()}); clearance min {c.min():.1f} median {np.median(c):.1f} mm, "
-        f"bend min {b.min():.1f} median {np.median(b):.1f} mm"
-    )
+def _sweep_shadows(groups: list[list]) -> list[tuple[bool, float, list[str]]]:
+    """For each shadow's states: (rope bounds met, layout seconds, states not read back)."""
+    out = []
+    for states in groups:
+        t1 = time.perf_counter()
+        bad, quality = [], None
+        for d in states:
+            chain, q = embed_with_quality(d, check=False)
+            quality = quality or q
+            if recognize(chain, surface=d.surface) != d:
+                bad.append(str(d))
+        out.append((quality.rope_like, time.perf_counter() - t1, bad))
+    return out
 
 
 @pytest.mark.slow
 def test_full_sweep_through_four_crossings():
     """Every state through 4 crossings, every over/under mask, the default (rope) layout:
-    recognize(embed(S)) == S; prints how many shadows meet the rope bounds."""
+    recognize(embed(S)) == S; prints how many shadows meet the rope bounds. Shadows are
+    spread over the machine's cores (forked workers; the layout is per shadow)."""
+    import multiprocessing as mp
+    import os
+
     t0 = time.perf_counter()
     floor = {1: 4, 2: 30, 3: 165, 4: 850}  # regression guard: measured 176 and 897 (geometry.md)
-    for n in range(5):
-        seen: dict[tuple, object] = {}
-        took: list[float] = []
-        for d in LEVELS[n]:
-            t1 = time.perf_counter()
-            chain, q = embed_with_quality(d, check=False)
-            assert recognize(chain, surface=d.surface) == d, d
-            if (d.word, d.eps, d.outer) not in seen:
-                seen[(d.word, d.eps, d.outer)] = q
-                took.append(time.perf_counter() - t1)  # the first state of a shadow lays it out
-        if n:
-            print(_rope_summary(n, list(seen.values())), f"; median {np.median(took):.2f} s/shadow")
-            assert sum(q.rope_like for q in seen.values()) >= floor[n]
+    workers = max(1, min(4, os.cpu_count() or 1))
+    with mp.get_context("fork").Pool(workers) as pool:
+        for n in range(5):
+            by: dict[tuple, list] = {}
+            for d in LEVELS[n]:
+                by.setdefault((d.word, d.eps, d.outer), []).append(d)
+            groups = list(by.values())
+            chunks = [groups[i::workers] for i in range(workers)]
+            results = [r for part in pool.map(_sweep_shadows, chunks) for r in part]
+            bad = [s for _, _, b in results for s in b]
+            assert not bad, bad[:5]
+            met = sum(ok for ok, _, _ in results)
+            took = np.median([t for _, t, _ in results])
+            print(
+                f"{n} crossings: {met}/{len(groups)} shadows meet both bounds; "
+                f"median {took:.2f} s/shadow"
+            )
+            if n:
+                assert met >= floor[n]
     print(f"sweep: {sum(map(len, LEVELS))} states, {time.perf_counter() - t0:.0f} s")
 
 
