@@ -229,7 +229,7 @@ def execute_plan(
             move, exp = plan[i], expected[i]
             error = ""
             try:
-                perform_move(sim, move)
+                perform_move(sim, move, plan[i + 1 :])
                 move_hand(sim, [PARK])
             except (PrimitiveError, GraspError, IKError, MotionError) as exc:
                 error = f"{type(exc).__name__}: {exc}"

@@ -343,7 +343,7 @@ def _plan_endpoint_over(
     return HandPlan(gi, yaw, carry, f"carry end {end} next to segment {k}", SLIDE_OFF)
 
 
-def _plan_self_cross(points: np.ndarray, end: str, d: str) -> HandPlan:
+def _plan_self_cross(points: np.ndarray, end: str, d: str, slide: bool) -> HandPlan:
     gi, s_end, e_xy = _end_info(points, end)
     bounds = segment_bounds(points)
     s0, s1 = bounds[0] if end == "I" else bounds[-1]
@@ -357,7 +357,7 @@ def _plan_self_cross(points: np.ndarray, end: str, d: str) -> HandPlan:
     yaw = _yaw_at(points, gi)
     mid = e_xy + 0.5 * (a - e_xy) + 0.05 * side
     carry = _carry([mid, a, x, b], yaw, LIFT, 0.012)
-    return HandPlan(gi, yaw, carry, f"self-cross end {end}", SLIDE_OFF)
+    return HandPlan(gi, yaw, carry, f"self-cross end {end}", SLIDE_OFF if slide else 0.0)
 
 
 def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -521,8 +521,14 @@ def plan_is_executable(moves: Sequence[str], n_segments: Sequence[int]) -> bool:
     return True
 
 
-def plan_move(points: np.ndarray, move: MoveSpec | str) -> HandPlan:
-    """The hand plan realising ``move`` on the rope whose link centres are ``points``."""
+def plan_move(points: np.ndarray, move: MoveSpec | str, later: Sequence[str] = ()) -> HandPlan:
+    """The hand plan realising ``move`` on the rope whose link centres are ``points``.
+
+    ``later``: the plan's moves after this one. A self-cross whose end crosses again later
+    (always by lifting another strand across it, see :func:`plan_is_executable`) ends with
+    the open hand sliding off the tip, which straightens and lengthens that end's tail;
+    otherwise the hand lifts straight off (the longer tail only gets in the way: overhand
+    seed 0 then needed five failed steps, figure-eight 0 of 5 seeds without it)."""
     spec = parse_move(move) if isinstance(move, str) else move
     pts = np.asarray(points, dtype=float)
     n_seg = len(segment_bounds(pts))
@@ -536,10 +542,10 @@ def plan_move(points: np.ndarray, move: MoveSpec | str) -> HandPlan:
     if spec.kind == "R_I+":
         eps = -1 if spec.d == "l" else 1
         s = 1 if spec.vs == "+" else -1
-        if spec.k == 1 and s == eps:
-            return _plan_self_cross(pts, "I", spec.d)
-        if spec.k == n_seg and s == -eps:
-            return _plan_self_cross(pts, "T", spec.d)
+        end = "I" if spec.k == 1 and s == eps else "T" if spec.k == n_seg and s == -eps else ""
+        if end:
+            again = any(m.strip().startswith(f"C_{end}+") for m in later)
+            return _plan_self_cross(pts, end, spec.d, slide=again)
         raise PrimitiveError(
             f"{spec.text}: R_I+ is only realised on an end segment with the end's strand on top"
         )
@@ -552,13 +558,16 @@ def plan_move(points: np.ndarray, move: MoveSpec | str) -> HandPlan:
 # execution
 
 
-def perform_move(sim: Sim, move: MoveSpec | str, *, speed_scale: float = 0.15) -> list[HandPlan]:
+def perform_move(
+    sim: Sim, move: MoveSpec | str, later: Sequence[str] = (), *, speed_scale: float = 0.15
+) -> list[HandPlan]:
     """Plan and execute ``move`` on the simulated rope, in one or two hand motions.
 
     An under-crossing (``v = L``) whose end is too far from segment ``k`` for the lifted
     strand to reach it is done in two: the end is first carried, by the route an over-
     crossing would take, to :data:`LIFT_OTHER_APPROACH` short of the segment (no crossing
-    made), then the strand is lifted across it. Returns the hand plans executed.
+    made), then the strand is lifted across it. ``later`` as in :func:`plan_move`.
+    Returns the hand plans executed.
     """
     from knotplan.sim.rope import rope_points
 
@@ -576,7 +585,7 @@ def perform_move(sim: Sim, move: MoveSpec | str, *, speed_scale: float = 0.15) -
             done.append(approach)
             first = plan_move(rope_points(sim.rope), spec)
     else:
-        first = plan_move(rope_points(sim.rope), spec)
+        first = plan_move(rope_points(sim.rope), spec, later)
     execute_plan(sim, first, speed_scale=speed_scale)
     return [*done, first]
 

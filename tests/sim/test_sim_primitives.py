@@ -141,6 +141,28 @@ def test_retreat_slides_off_the_tip_only_when_asked() -> None:
     assert len(path) == 1 and path[0].x == 0.5  # straight up
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("target", ["overhand", "figure-eight"])
+def test_closed_loop_run_seed0(tmp_path, target) -> None:
+    """Full closed-loop run with the real recogniser (seed 0), as `knotplan execute` does."""
+    from knotplan.sim.run import run
+
+    res = run(None, target, seed=0, log_path=tmp_path / "run.mcap", images=False)
+    trace = [(s.move, s.recognized, s.ok) for s in res.steps]
+    assert res.success, trace
+    if target == "overhand":  # the issue's headline run: every step recognised as expected
+        assert all(s.ok for s in res.steps), trace
+
+
+def test_self_cross_slides_off_only_when_its_end_crosses_again() -> None:
+    from knotplan.sim.primitives import plan_move
+
+    pts = straight_rope()
+    assert plan_move(pts, "R_I+(1,l,-,ccw)", ["C_T+(2,r,U,ccw)", "C_T+(3,l,L)"]).slide_off == 0
+    later = ["C_T+(2,r,L,cw)", "C_I+(4,r,L)", "C_T+(3,l,U)"]
+    assert plan_move(pts, "R_I+(1,l,-,ccw)", later).slide_off > 0
+
+
 def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
     """From a state on the way (a retried step) the remaining plan comes back at once."""
     from knotplan.costs import load_costs
