@@ -491,7 +491,7 @@ def self_crossing_end(move: str, n_segments: int) -> str | None:
     """The end (``"I"``/``"T"``) that ``move`` lays across its own end segment, if any.
 
     That end is left with a short tail (:data:`SELF_CROSS_TAIL`) anchored by a kink; carrying
-    it over another strand afterwards pulls the kink apart (0 of 6 attempts in the
+    it over another strand afterwards pulls the kink apart (0 of 11 attempts in the
     figure-eight benchmark), see :func:`plan_is_executable`.
     """
     spec = parse_move(move)
