@@ -481,9 +481,7 @@ def supported(move: str, n_segments: int) -> bool:
     if spec.kind in ("C_I-", "C_T-"):
         return n_segments > 1
     if spec.kind == "R_I+":
-        eps = -1 if spec.d == "l" else 1
-        s = 1 if spec.vs == "+" else -1
-        return (spec.k == 1 and s == eps) or (spec.k == n_segments and s == -eps)
+        return _kink_end(spec, n_segments) is not None
     return False
 
 
@@ -495,13 +493,23 @@ def self_crossing_end(move: str, n_segments: int) -> str | None:
     figure-eight benchmark), see :func:`plan_is_executable`.
     """
     spec = parse_move(move)
-    if spec.kind == "R_I+" and supported(move, n_segments):
-        eps = -1 if spec.d == "l" else 1
-        return "I" if spec.k == 1 and (1 if spec.vs == "+" else -1) == eps else "T"
+    if spec.kind == "R_I+":
+        return _kink_end(spec, n_segments)
     if spec.kind in ("C_I+", "C_T+"):
         end = spec.kind[2]
         if spec.k == (1 if end == "I" else n_segments):
             return end
+    return None
+
+
+def _kink_end(spec: MoveSpec, n_segments: int) -> str | None:
+    """The end whose self-cross realises the ``R_I+`` move ``spec`` (None: no primitive)."""
+    eps = -1 if spec.d == "l" else 1
+    s = 1 if spec.vs == "+" else -1
+    if spec.k == 1 and s == eps:
+        return "I"
+    if spec.k == n_segments and s == -eps:
+        return "T"
     return None
 
 
@@ -540,9 +548,7 @@ def plan_move(points: np.ndarray, move: MoveSpec | str, later: Sequence[str] = (
             return _plan_lift_other(pts, end, spec.k)
         raise PrimitiveError(f"{spec.text}: v must be U or L")
     if spec.kind == "R_I+":
-        eps = -1 if spec.d == "l" else 1
-        s = 1 if spec.vs == "+" else -1
-        end = "I" if spec.k == 1 and s == eps else "T" if spec.k == n_seg and s == -eps else ""
+        end = _kink_end(spec, n_seg)
         if end:
             again = any(m.strip().startswith(f"C_{end}+") for m in later)
             return _plan_self_cross(pts, end, spec.d, slide=again)
