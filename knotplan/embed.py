@@ -17,6 +17,7 @@ result is checked by :func:`knotplan.recognize.recognize`; a chain that does not
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -514,14 +515,24 @@ def layout_2d(
 
 @lru_cache(maxsize=8192)
 def _layout_cached(word, eps, outer, spacing: float, length: float, rope: bool = False) -> Layout:
+    if not rope:
+        return _plain_cached(word, eps, outer, spacing, length)[0]
+    lay, g, pos = _plain_cached(word, eps, outer, spacing, length)
+    over = tuple(q == d_first for q, d_first in _first_passages(word))
+    return _rope_layout(Diagram(word, over, eps, outer), lay, g, pos, spacing, length)
+
+
+@lru_cache(maxsize=8192)
+def _plain_cached(
+    word, eps, outer, spacing: float, length: float
+) -> tuple[Layout, _Graph | None, np.ndarray | None]:
+    """The plain layout, with the string graph and the positions it was drawn from."""
     over = tuple(q == d_first for q, d_first in _first_passages(word))
     d = Diagram(word, over, eps, outer)
-    if rope:
-        return _rope_layout(d, _layout_cached(word, eps, outer, spacing, length), spacing, length)
     if d.n == 0:
         pts = _resample(_straight_curve(length, BOX), spacing)
         pas = find_passages(pts)
-        return Layout(pts, pas.s, np.zeros((0, 2)), pas.arc, (None,), "straight")
+        return Layout(pts, pas.s, np.zeros((0, 2)), pas.arc, (None,), "straight"), None, None
     g = _string_graph(_mesh(d, SUBDIV), d.n)
     why = ""
     pos = g.pos
@@ -531,14 +542,14 @@ def _layout_cached(word, eps, outer, spacing: float, length: float, rope: bool =
             try:
                 lay = _candidate(d, g, pos, name, spacing, length)
                 if recognize(np.c_[lay.points, _heights(d, lay, BUMP)]) == d:
-                    return lay
+                    return lay, g, pos
                 why = f"{name}: curve reads back as a different shadow"
             except (RecognitionError, _LayoutBroken) as exc:
                 why = f"{name}: {exc}"
     try:  # last resort: Tutte's drawing itself (exact, but often with tiny features)
         lay = _candidate(d, g, g.pos, "tutte-x", spacing, length)
         if recognize(np.c_[lay.points, _heights(d, lay, BUMP)]) == d:
-            return lay
+            return lay, g, g.pos
     except (RecognitionError, _LayoutBroken) as exc:
         why = f"tutte-x: {exc}"
     raise EmbedError(f"no layout found for this state ({why})")
@@ -589,39 +600,45 @@ ROPE_WEIGHTS = Weights(  # measured best of the variants tried (docs/geometry.md
     hinge=0.28,
     radius_min=2.2,
 )
-ROPE_STEPS = (300, 600)  # fairing steps before each rope candidate
+ROPE_POLISH = dataclasses.replace(  # then at the bounds' own scales: the measured best
+    ROPE_WEIGHTS, repulse=0.1, radius=1.5, turn=0.0, radius_min=1.8
+)
+ROPE_STAGES = ((300, ROPE_WEIGHTS), (600, ROPE_WEIGHTS), (300, ROPE_POLISH))  # steps per candidate
 ROPE_KINK = 2 * math.pi * 0.02  # m: least length of a kink loop in a rope layout
 ROPE_INNER = 0.06  # m: least length of any other segment between two crossings
 ROPE_SPLINE_STEP = 1.0  # B-spline control points this far apart (mean edge lengths)
+ROPE_SPLINE_FALLBACK = (0.5, 0.25)  # closer ones, tried only if no rope candidate reads back
 ROPE_TAIL = 0.08  # m: least length of each tail
 
 
-def _fine_graph(d: Diagram, lay: Layout, pitch: float, length: float) -> _Graph:
-    """The curve of ``lay`` as a string graph: crossings shared, segment ``j`` re-sampled with
-    about ``allot[j] / pitch`` edges (see :func:`_allot`); ``rest_min`` from ``_segment_need``."""
-    n, ps, arc, pts = d.n, lay.passage_s, lay.arc, lay.points
-    cross = np.zeros((n, 2))
-    np.add.at(cross, np.array(d.word), 0.5 * lay.passage_xy)
-    bounds = np.r_[0.0, ps, arc[-1]]
-    ids = [n]  # I gets id n
-    xy = [cross, pts[:1]]
-    counts = []
-    nv = n + 1
-    for j, share in enumerate(_allot(d, np.diff(bounds) * length / arc[-1], length)):
-        m = max(3, int(round(share / pitch)))
-        counts.append(m)
-        s = np.linspace(bounds[j], bounds[j + 1], m + 1)[1:-1]
-        xy.append(np.c_[np.interp(s, arc, pts[:, 0]), np.interp(s, arc, pts[:, 1])])
-        ids += list(range(nv, nv + len(s)))
-        nv += len(s)
-        if j < n * 2:
-            ids.append(d.word[j])
-    ids.append(nv)
-    xy.append(pts[-1:])
-    g = _graph(np.array(ids), np.vstack(xy), n)
+def _fine_graph(d: Diagram, g0: _Graph, pos0: np.ndarray, pitch: float, length: float) -> _Graph:
+    """The drawing ``pos0`` of string graph ``g0`` with its edges subdivided (so exactly the same
+    plane drawing): segment ``j`` gets about ``allot[j] / pitch`` edges (see :func:`_allot`),
+    spread over its edges by length; ``rest_min`` from ``_segment_need``."""
+    n, poly = d.n, g0.poly
+    ev = np.diff(pos0[poly], axis=0)
+    el = np.hypot(ev[:, 0], ev[:, 1])
+    seg = np.cumsum(np.r_[0, poly[1:-1] < n])  # segment of each polyline edge
+    cur = np.bincount(seg, el)
+    shares = _allot(d, cur * length / cur.sum(), length)
+    ids, xy = [int(poly[0])], [pos0[poly[0]]]
+    nv = len(pos0)
+    counts = np.zeros(len(shares), dtype=int)
+    for i, (j, e) in enumerate(zip(seg, el, strict=True)):
+        m = max(1, int(round(max(3, shares[j] / pitch) * e / cur[j])))
+        counts[j] += m
+        t = np.arange(1, m)[:, None] / m
+        xy += list(pos0[poly[i]] + t * ev[i])
+        ids += list(range(nv, nv + m - 1))
+        nv += m - 1
+        ids.append(int(poly[i + 1]))
+        xy.append(pos0[poly[i + 1]])
+    pos = np.zeros((nv, 2))
+    pos[ids] = np.array(xy)
+    g = _graph(np.array(ids), pos, n)
     need = np.array([_segment_need(d, j) for j in range(len(counts))])
-    unit = length / sum(counts)  # metres per mean edge length
-    g.rest_min = np.repeat(need / np.array(counts) / unit, counts)
+    unit = length / counts.sum()  # metres per mean edge length
+    g.rest_min = np.repeat(need / counts / unit, counts)
     return g
 
 
@@ -643,14 +660,15 @@ def _segment_need(d: Diagram, j: int) -> float:
     return ROPE_KINK if d.word[j - 1] == d.word[j] else ROPE_INNER
 
 
-def _rope_candidates(d: Diagram, lay: Layout, length: float):
-    """Rope-quality curves: ``lay`` faired at rope scale (``ROPE_STEPS``), one per stage."""
-    g = _fine_graph(d, lay, ROPE_PITCH, length)
+def _rope_polylines(d: Diagram, g0: _Graph, pos0: np.ndarray, length: float):
+    """The drawing ``pos0`` of ``g0`` faired at rope scale, then polished at the bounds' own
+    scales (``ROPE_STAGES``): yields the string polyline after each stage."""
+    g = _fine_graph(d, g0, pos0, ROPE_PITCH, length)
     pos, rest = g.pos, None
-    for steps in ROPE_STEPS:
-        pos = _relax(g, pos, steps, ROPE_WEIGHTS, rest)
+    for steps, w in ROPE_STAGES:
+        pos = _relax(g, pos, steps, w, rest)
         rest = _edge_lengths(g, pos)
-        yield _bspline(_resample(pos[g.poly], ROPE_SPLINE_STEP), 4)
+        yield pos[g.poly]
 
 
 def _edge_lengths(g: _Graph, pos: np.ndarray) -> np.ndarray:
@@ -666,29 +684,54 @@ def _reads_back(d: Diagram, lay: Layout) -> bool:
         return False
 
 
-def _rope_layout(d: Diagram, base: Layout, spacing: float, length: float) -> Layout:
+def _rope_layout(
+    d: Diagram,
+    base: Layout,
+    g0: _Graph | None,
+    pos0: np.ndarray | None,
+    spacing: float,
+    length: float,
+) -> Layout:
     """The first rope candidate that reads back and meets ``ROPE_CLEARANCE``/``ROPE_BEND_RADIUS``
     (grown up to ``ROPE_MAX_LENGTH`` within ``ROPE_BOX`` if that is what it takes), else the best
-    one that reads back, else ``base``."""
-    if d.n == 0:
+    one that reads back; if none does, B-splines of the last faired polyline with closer control
+    points (``ROPE_SPLINE_FALLBACK``); ``base`` only if none of those reads back either."""
+    if g0 is None or pos0 is None:
         return base
-    best, best_q = base, _quality(d, base)
-    for curve in _rope_candidates(d, base, length):
-        grow = length
-        for _ in range(2):
-            try:
-                lay = _finish(d, curve, "rope", spacing, grow, ROPE_BOX, False)
-            except (_LayoutBroken, RecognitionError):
-                break
-            if not _reads_back(d, lay):
-                break
-            q = _quality(d, lay)
-            if q >= 1.0:
-                return lay
-            if q > best_q:
-                best, best_q = lay, q
-            grow = min(ROPE_MAX_LENGTH, grow / q * 1.01)
-    return best
+    best, best_q, poly = None, -math.inf, pos0[g0.poly]
+    for poly in _rope_polylines(d, g0, pos0, length):
+        lay, q = _rope_fit(d, _bspline(_resample(poly, ROPE_SPLINE_STEP), 4), spacing, length)
+        if q >= 1.0:
+            return lay
+        if q > best_q:
+            best, best_q = lay, q
+    for step in ROPE_SPLINE_FALLBACK if best is None else ():
+        best, _ = _rope_fit(d, _bspline(_resample(poly, step), 4), spacing, length)
+        if best is not None:
+            break
+    return base if best is None else best
+
+
+def _rope_fit(
+    d: Diagram, curve: np.ndarray, spacing: float, length: float
+) -> tuple[Layout | None, float]:
+    """``curve`` as a rope layout of ``length``, grown once towards ``ROPE_MAX_LENGTH`` if a
+    bound is missed; the better of the two that read back and its :func:`_quality`."""
+    best, best_q = None, -math.inf
+    for _ in range(2):
+        try:
+            lay = _finish(d, curve, "rope", spacing, length, ROPE_BOX, False)
+        except (_LayoutBroken, RecognitionError):
+            break
+        if not _reads_back(d, lay):
+            break
+        q = _quality(d, lay)
+        if q > best_q:
+            best, best_q = lay, q
+        if q >= 1.0 or length >= ROPE_MAX_LENGTH:
+            break
+        length = min(ROPE_MAX_LENGTH, length / q * 1.01)
+    return best, best_q
 
 
 def _quality(d: Diagram, lay: Layout) -> float:

@@ -31,6 +31,7 @@ from knotplan.recognize import find_passages, recognize
 from knotplan.targets import load_target
 
 LEVELS = levels(4)
+SMOOTH_FLOOR = 0.005  # m: least bend radius and clearance of the default path (measured >= 5.9)
 
 
 def _check(d, rope: bool | None = False) -> dict[str, float]:
@@ -124,6 +125,29 @@ def test_default_reports_unmet_bounds():
         embed(d, rope=True)
 
 
+# Shadows whose plain layout is the relaxed polyline with built-in crossings (corners): the
+# rope layout used to fall back to it (bend radius 0.07-0.12 mm).
+CORNER_SHADOWS = (
+    ((0, 0, 1, 2, 2, 1, 3, 3), (-1, 1, -1, 1), 8),
+    ((0, 0, 1, 2, 2, 1, 3, 3), (1, 1, -1, 1), 8),
+    ((0, 0, 1, 2, 2, 1, 3, 3), (-1, 1, 1, 1), 9),
+)
+
+
+def test_default_is_smooth():
+    """The default path is a rope layout with a real bend radius, also where the plain layout
+    has polyline corners (``relaxed-x``), on those shadows and a sample at 3 and 4 crossings."""
+    corner = [d for d in shadows(LEVELS[4]) if (d.word, d.eps, d.outer) in CORNER_SHADOWS]
+    assert len(corner) == len(CORNER_SHADOWS)
+    assert all(layout_2d(d, rope=False).kind == "relaxed-x" for d in corner)
+    picked = sample(shadows(LEVELS[3]), 3, seed=5) + sample(shadows(LEVELS[4]), 3, seed=5)
+    for d in corner + picked:
+        chain, q = embed_with_quality(d, check=False)
+        assert recognize(chain) == d
+        assert layout_2d(d).kind == "rope"
+        assert q.bend_radius >= SMOOTH_FLOOR and q.clearance >= SMOOTH_FLOOR, (d, q)
+
+
 @pytest.mark.parametrize("name", ["overhand", "figure-eight"])
 def test_rope_quality_targets(name):
     """``rope=True``: faired at rope scale, >= 12 mm clearance and >= 15 mm bend radius."""
@@ -143,8 +167,8 @@ def test_sphere_state():
     assert recognize(embed(d), surface="sphere") == d
 
 
-def _sweep_shadows(groups: list[list]) -> list[tuple[bool, float, list[str]]]:
-    """For each shadow's states: (rope bounds met, layout seconds, states not read back)."""
+def _sweep_shadows(groups: list[list]) -> list[tuple[object, float, list[str]]]:
+    """For each shadow's states: (rope quality, layout seconds, states not read back)."""
     out = []
     for states in groups:
         t1 = time.perf_counter()
@@ -154,21 +178,25 @@ def _sweep_shadows(groups: list[list]) -> list[tuple[bool, float, list[str]]]:
             quality = quality or q
             if recognize(chain, surface=d.surface) != d:
                 bad.append(str(d))
-        out.append((quality.rope_like, time.perf_counter() - t1, bad))
+        out.append((quality, time.perf_counter() - t1, bad))
     return out
 
 
 @pytest.mark.slow
 def test_full_sweep_through_four_crossings():
     """Every state through 4 crossings, every over/under mask, the default (rope) layout:
-    recognize(embed(S)) == S; prints how many shadows meet the rope bounds. Shadows are
-    spread over the machine's cores (forked workers; the layout is per shadow)."""
+    recognize(embed(S)) == S; prints how many shadows meet the rope bounds and the worst
+    clearance and bend radius. Shadows are spread over the machine's cores (forked workers;
+    the layout is per shadow); ``KNOTPLAN_SWEEP_WORKERS`` overrides the number of workers."""
     import multiprocessing as mp
     import os
 
     t0 = time.perf_counter()
     floor = {1: 4, 2: 30, 3: 165, 4: 850}  # regression guard: measured 176 and 897 (geometry.md)
-    workers = max(1, min(4, os.cpu_count() or 1))
+    workers = int(os.environ.get("KNOTPLAN_SWEEP_WORKERS", 0)) or max(
+        1, min(4, os.cpu_count() or 1)
+    )
+    short: list[str] = []  # levels below a floor
     with mp.get_context("fork").Pool(workers) as pool:
         for n in range(5):
             by: dict[tuple, list] = {}
@@ -179,15 +207,25 @@ def test_full_sweep_through_four_crossings():
             results = [r for part in pool.map(_sweep_shadows, chunks) for r in part]
             bad = [s for _, _, b in results for s in b]
             assert not bad, bad[:5]
-            met = sum(ok for ok, _, _ in results)
-            took = np.median([t for _, t, _ in results])
+            met = sum(q.rope_like for q, _, _ in results)
+            took = [t for _, t, _ in results]
+            clear = [q.clearance * 1e3 for q, _, _ in results]
+            bend = [q.bend_radius * 1e3 for q, _, _ in results]
             print(
-                f"{n} crossings: {met}/{len(groups)} shadows meet both bounds; "
-                f"median {took:.2f} s/shadow"
+                f"{n} crossings: {met}/{len(groups)} shadows meet both bounds "
+                f"(clearance >= 12 mm: {sum(c >= 12 for c in clear)}, bend >= 15 mm: "
+                f"{sum(b >= 15 for b in bend)}); clearance min/median {min(clear):.1f}/"
+                f"{np.median(clear):.1f} mm, bend radius min/median {min(bend):.1f}/"
+                f"{np.median(bend):.1f} mm; s/shadow median {np.median(took):.2f}, "
+                f"max {max(took):.2f}, total {sum(took):.0f}"
             )
-            if n:
-                assert met >= floor[n]
+            # Checked after the whole sweep, so that every level is measured.
+            if n and met < floor[n]:
+                short.append(f"{n} crossings: {met} meet the bounds, floor {floor[n]}")
+            if n and min(bend + clear) < SMOOTH_FLOOR * 1e3:
+                short.append(f"{n} crossings: bend {min(bend):.1f}, clearance {min(clear):.1f} mm")
     print(f"sweep: {sum(map(len, LEVELS))} states, {time.perf_counter() - t0:.0f} s")
+    assert not short, short
 
 
 @pytest.mark.slow
