@@ -609,6 +609,7 @@ ROPE_INNER = 0.06  # m: least length of any other segment between two crossings
 ROPE_SPLINE_STEP = 1.0  # B-spline control points this far apart (mean edge lengths)
 ROPE_SPLINE_FALLBACK = (0.5, 0.25)  # closer ones, tried only if no rope candidate reads back
 ROPE_TAIL = 0.08  # m: least length of each tail
+ROPE_ALLOT_POWER = 2.0  # spare length per segment ~ (plain length - least share) ** this
 
 
 def _fine_graph(d: Diagram, g0: _Graph, pos0: np.ndarray, pitch: float, length: float) -> _Graph:
@@ -644,11 +645,12 @@ def _fine_graph(d: Diagram, g0: _Graph, pos0: np.ndarray, pitch: float, length: 
 
 def _allot(d: Diagram, cur: np.ndarray, length: float) -> np.ndarray:
     """Rope length (m) per segment, summing to ``length``: each its least share
-    (:func:`_segment_need`), the rest in proportion to how far ``cur`` exceeds that."""
+    (:func:`_segment_need`), the rest in proportion to the square (``ROPE_ALLOT_POWER``) of how far
+    ``cur`` exceeds that (most of it to the segments that are long in the plain drawing)."""
     need = np.array([_segment_need(d, j) for j in range(len(cur))])
     if need.sum() >= length:
         return need * length / need.sum()
-    spare = np.maximum(cur - need, 0.0)
+    spare = np.maximum(cur - need, 0.0) ** ROPE_ALLOT_POWER
     return need + spare * (length - need.sum()) / max(spare.sum(), 1e-12)
 
 
