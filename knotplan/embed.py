@@ -8,9 +8,10 @@ that ring on a circle is planar (Floater's theorem) with the rotation given by `
 marked outer face unbounded. A relaxation (springs, strand repulsion, straightening at crossings)
 then moves vertices only by steps that keep every triangle positively oriented, so planarity is
 kept. The string polyline is smoothed (cubic B-spline), scaled to rope size, resampled, and the
-over strand is raised by a smooth bump at every crossing. By default that layout is then faired
-at rope scale (rope sliding through crossings, a curvature-squared energy and a bend-radius
-hinge) for clearance and bend radius; ``embed_with_quality`` reports what was achieved. The
+over strand is raised by a smooth bump at every crossing. By default the relaxed drawing behind
+that layout is then subdivided and faired at rope scale (rope sliding through crossings, a
+curvature-squared energy and a bend-radius hinge, then a polish at the bounds' own scales) for
+clearance and bend radius; ``embed_with_quality`` reports what was achieved. The
 result is checked by :func:`knotplan.recognize.recognize`; a chain that does not read back raises
 :class:`EmbedError`.
 """
@@ -503,11 +504,11 @@ def layout_2d(
 ) -> Layout:
     """A smooth planar curve realising ``d``'s shadow (a sphere state gets face 0 as outer).
 
-    ``rope`` (default): the plain layout faired at rope scale (:func:`_rope_layout`). Plain:
-    candidates, best first, the first that reads back as ``d``'s shadow wins: the relaxed layout
-    smoothed by a B-spline; the same with right-angled crossings built in; the relaxed polyline
-    with built-in crossings; Tutte's polyline with built-in crossings. The last two are correct
-    by construction (see :func:`_crossing_x`).
+    ``rope`` (default): the plain layout's drawing faired at rope scale (:func:`_rope_layout`).
+    Plain: candidates, best first, the first that reads back as ``d``'s shadow wins: the relaxed
+    layout smoothed by a B-spline; the same with right-angled crossings built in; the relaxed
+    polyline with built-in crossings; Tutte's polyline with built-in crossings. The last two are
+    correct by construction (see :func:`_crossing_x`).
     """
     outer = d.outer if d.outer is not None else min(d.faces_raw[0])
     return _layout_cached(d.word, d.eps, outer, spacing, length, rope)
