@@ -21,7 +21,7 @@ from knotplan.errors import KnotplanError
 from knotplan.mcaplog import LOG_ERROR, LOG_WARNING, McapLogger
 from knotplan.sim.camera import render_jpeg
 from knotplan.sim.gripper import GraspError
-from knotplan.sim.motion import HandPose, MotionError, move_hand
+from knotplan.sim.motion import HandPose, MotionError, move_hand, park
 from knotplan.sim.primitives import PrimitiveError, perform_move
 from knotplan.sim.rope import RopeParams, rope_points
 from knotplan.sim.rv6sl import IKError
@@ -230,7 +230,7 @@ def execute_plan(
             error = ""
             try:
                 perform_move(sim, move, plan[i + 1 :])
-                move_hand(sim, [PARK])
+                _park(sim)
             except (PrimitiveError, GraspError, IKError, MotionError) as exc:
                 error = f"{type(exc).__name__}: {exc}"
                 _safe_park(sim)
@@ -318,14 +318,28 @@ def _recognize(fn: RecognizeFn, pts: np.ndarray) -> str:
         return ""
 
 
+def _park(sim: Sim) -> None:
+    """Straight to :data:`PARK`; by joint interpolation when the straight path has no
+    continuous IK solution (J6 near its limit after many turns of the hand)."""
+    try:
+        move_hand(sim, [PARK])
+    except MotionError:
+        park(sim, PARK)
+
+
 def _safe_park(sim: Sim) -> None:
     """Open the hand and move up and away after a failed primitive, ignoring motion errors."""
     from knotplan.sim.gripper import open_fingers
 
     open_fingers(sim)
+    now = sim.tcp_pose()[:3, 3]
     try:
-        now = sim.tcp_pose()[:3, 3]
         move_hand(sim, [HandPose(now[0], now[1], 0.12, 0.0), PARK])
-    except (IKError, MotionError):
+    except MotionError:
+        try:
+            park(sim, PARK)
+        except (IKError, MotionError):
+            pass
+    except IKError:
         pass
     sim.settle(2.0)

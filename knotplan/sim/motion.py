@@ -16,13 +16,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from knotplan.sim import rv6sl
-from knotplan.sim.world import Sim, down_pose
+from knotplan.sim.world import Q_HOME, Sim, down_pose
 
 __all__ = [
     "HandPose",
     "MotionError",
     "current_hand",
     "move_hand",
+    "park",
     "plan_hand_path",
     "run_joint_path",
     "unwrap_yaws",
@@ -121,3 +122,26 @@ def move_hand(sim: Sim, poses: Sequence[HandPose], *, speed_scale: float = 0.15)
     start = current_hand(sim)
     path = plan_hand_path(sim.q_cmd, [start, *unwrap_yaws(start.yaw, poses)])
     return run_joint_path(sim, path, speed_scale=speed_scale)
+
+
+def park(sim: Sim, pose: HandPose, *, clear_z: float = 0.12, speed_scale: float = 0.15) -> float:
+    """Lift the hand to ``clear_z``, then go to ``pose`` by joint interpolation.
+
+    The arm's branch is the one reached from :data:`~knotplan.sim.world.Q_HOME`; the parked
+    yaw is free up to multiples of pi (the gripper is symmetric), so J6 is the one within
+    +-pi nearest its current value: J6, which drifts over many moves, is unwound and keeps
+    half a turn of travel each way, instead of running into its limit (a joint jump of 2 pi).
+    """
+    now = current_hand(sim)
+    dur = 0.0
+    if now.z < clear_z:
+        dur += move_hand(sim, [HandPose(now.x, now.y, clear_z, now.yaw)], speed_scale=speed_scale)
+    q0 = np.asarray(sim.q_cmd, dtype=float)
+    q = rv6sl.ik(down_pose(pose.xyz, pose.yaw), Q_HOME).copy()
+    turns = [q[5] + k * math.pi for k in range(-4, 5)]
+    q[5] = min(
+        (j6 for j6 in turns if abs(j6) <= math.pi + 1e-9),  # half a turn of slack each way
+        key=lambda j6: abs(j6 - q0[5]),
+    )
+    steps = max(2, math.ceil(np.max(np.abs(q - q0)) / math.radians(2)))
+    return dur + run_joint_path(sim, np.linspace(q0, q, steps + 1), speed_scale=speed_scale)

@@ -81,14 +81,19 @@ LIFT_OTHER_LAY_Z = 0.015
 #: Where on the end's tail (distance from the end) the lifted strand is laid, in order of
 #: preference: near the tip, so the sweep is short and the tail is not dragged.
 LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
+#: Least arclength from the lifted point to a passage where segment k lies under other rope:
+#: lifting a strand that rope rests on drags that rope along (overhand seed 9: the end's own
+#: tail, resting on segment k 3 cm from the lifted point, was carried along six times).
+LIFT_OTHER_UNDER_CLEAR = 0.06
 #: How far short of segment k an end too far for lift-other is laid first.
 LIFT_OTHER_APPROACH = 0.035
 #: How far past the tip the open hand slides after laying an end there (see _retreat).
 SLIDE_OFF = 0.04
 #: An end this close to its approach point is moved there directly, whatever the route ``t``.
 NUDGE = 0.15
-#: Least distance from that lay point to rope other than segment k there and the end's own.
-APPROACH_ROOM = 0.05
+#: Least distance from that lay point to rope other than segment k there and the end's own,
+#: in order of preference (a cramped face allows only the smaller ones: overhand seed 8).
+APPROACH_ROOMS = (0.05, 0.035, 0.025)
 
 
 class PrimitiveError(ValueError):
@@ -283,7 +288,7 @@ def _plan_endpoint_over(
     # the anchor crossing (the segment k piece at x is crossed on purpose, after A)
     keep = (s < tail[0] - 0.03) | (s > tail[1] + 0.03)
     rest = xy[keep]
-    best: tuple[float, list[np.ndarray]] | None = None
+    best: tuple[int, float, list[np.ndarray]] | None = None
     for frac in np.linspace(0.15, 0.85, 15):
         sx = s0 + frac * (s1 - s0)
         if own[0] <= sx <= own[1]:
@@ -322,6 +327,7 @@ def _plan_endpoint_over(
             _segments_cross(q0, q1, rest) for q0, q1 in zip(strand, strand[1:], strict=False)
         )
         cost += 1.0 * extra
+        tier = 0
         if stop is None:
             finish = [x, b]
         else:
@@ -329,15 +335,16 @@ def _plan_endpoint_over(
             lay = x + stop * start
             far = (np.abs(s - sx) > 0.06) & ((s < own[0]) | (s > own[1]))
             room = float(np.min(np.linalg.norm(xy[far] - lay, axis=1)))
-            if room < APPROACH_ROOM:
+            tier = next((i for i, r in enumerate(APPROACH_ROOMS) if room >= r), -1)
+            if tier < 0:
                 continue
             finish = [lay]
-        if best is None or cost < best[0]:
-            best = (cost, [*path[1:], *finish])
+        if best is None or (tier, cost) < best[:2]:
+            best = (tier, cost, [*path[1:], *finish])
     if best is None:
         raise PrimitiveError(f"no collision-free approach to segment {k} from end {end}")
     yaw = _yaw_at(points, gi)
-    carry = _carry(best[1], yaw, LIFT, 0.012)
+    carry = _carry(best[2], yaw, LIFT, 0.012)
     if stop is None:
         return HandPlan(gi, yaw, carry, f"carry end {end} over segment {k}")
     return HandPlan(gi, yaw, carry, f"carry end {end} next to segment {k}", SLIDE_OFF)
@@ -374,7 +381,8 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
     The strand near X is dragged along into a V whose tip is the lay point L; the V sweeps
     roughly the triangle (X - 5 cm, X + 5 cm along the strand, L). X and L are chosen so
     that this triangle holds the endpoint and no rope other than the end's tail tip and the
-    strand at X itself.
+    strand at X itself; X is kept :data:`LIFT_OTHER_UNDER_CLEAR` from where segment k lies
+    under other rope unless no such X sweeps cleanly.
     """
     bounds = segment_bounds(points)
     if not 1 <= k <= len(bounds):
@@ -387,8 +395,13 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
     tail_len = tail[1] - tail[0]
     e_xy = points[0, :2] if end == "I" else points[-1, :2]
     s0, s1 = bounds[k - 1]
+    under = np.array(
+        [c.s_second if c.first_over else c.s_first for c in find_crossings(points)] or [np.inf]
+    )
     best: tuple[float, np.ndarray, np.ndarray, float] | None = None
     for sx in np.linspace(s0 + 0.1 * (s1 - s0), s1 - 0.1 * (s1 - s0), 40):
+        # a point with rope resting near it only when nothing else sweeps cleanly
+        penalty = 1.0 if np.min(np.abs(under - sx)) < LIFT_OTHER_UNDER_CLEAR else 0.0
         x3, tan = point_at(points, float(sx))
         x = x3[:2]
         for delta in LIFT_OTHER_DELTAS:
@@ -409,7 +422,7 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
                 inside = _in_triangle(dense[:, :2], *tri) & ~allowed
                 if np.any(inside):
                     continue
-                cost = abs(dist - LIFT_OTHER_REACH) + 0.5 * delta - 0.5 * beyond
+                cost = abs(dist - LIFT_OTHER_REACH) + 0.5 * delta - 0.5 * beyond + penalty
                 if best is None or cost < best[0]:
                     best = (cost, x, lay, float(sx))
     if best is None:

@@ -9,7 +9,9 @@ import pybullet as p
 import pytest
 
 from knotplan.sim import rv6sl
-from knotplan.sim.world import connect, down_pose
+from knotplan.sim.execute import PARK, straight_rope
+from knotplan.sim.motion import HandPose, MotionError, current_hand, move_hand, park
+from knotplan.sim.world import connect, create_world, down_pose
 
 
 def test_fk_zero_pose_is_arm_straight_up() -> None:
@@ -119,3 +121,20 @@ def test_time_parameterization_respects_rated_speeds() -> None:
     vel = np.abs(np.diff(path, axis=0)) / np.diff(times)[:, None]
     assert np.all(vel <= rv6sl.JOINT_VMAX * 0.5 + 1e-9)
     assert times[0] == 0.0 and np.all(np.diff(times) > 0)
+
+
+def test_park_unwinds_the_wrist() -> None:
+    cid = connect()
+    try:
+        sim = create_world(cid, straight_rope())
+        for yaw in (1.0, 2.0, 3.0):  # each turn follows the last: J6 winds up
+            move_hand(sim, [HandPose(0.5, 0.0, 0.2, yaw)])
+        assert sim.q_cmd[5] < -math.radians(340)
+        with pytest.raises(MotionError):
+            move_hand(sim, [HandPose(0.5, 0.0, 0.2, 4.0)])
+        park(sim, PARK)
+        assert abs(sim.q_cmd[5]) <= math.pi + 1e-9
+        assert np.allclose(current_hand(sim).xyz, PARK.xyz, atol=1e-3)
+        move_hand(sim, [HandPose(0.5, 0.0, 0.2, 4.0)])  # the wrist turns freely again
+    finally:
+        p.disconnect(cid)
