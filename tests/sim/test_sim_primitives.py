@@ -172,3 +172,43 @@ def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
     r = replan("po:1U1L:-:1", resolve_state("figure-eight"), load_costs())
     assert r.moves == ("C_T+(2,r,L,cw)", "C_I+(4,r,L)", "C_T+(3,l,U)")
     assert r.expected[-1] == "po:1L2U3L4U2L1U4L3U:--++:1"
+
+
+def _recorded(name: str) -> np.ndarray:
+    """Link centres of a simulated rope recorded after the overhand's step 2 (session 3)."""
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).parent / "data" / f"overhand-{name}-after-step2.json"
+    return np.array(json.loads(path.read_text())["points"])
+
+
+def test_lift_other_keeps_clear_of_rope_resting_on_the_strand(monkeypatch) -> None:
+    import knotplan.sim.primitives as prim
+    from knotplan.sim.geometry import arclength
+
+    pts = _recorded("seed9")  # the T tail lies across segment 3 near its start
+    assert passage_code(pts) == "1U- 2L- 1L- 2U-"
+    s = arclength(pts)
+    under = [c.s_second if c.first_over else c.s_first for c in find_crossings(pts)]
+
+    def clearance() -> float:
+        plan = plan_move(pts, "C_T+(3,l,L)")
+        return min(abs(s[plan.grasp_index] - u) for u in under)
+
+    assert clearance() >= prim.LIFT_OTHER_UNDER_CLEAR - 0.008  # within half a link
+    monkeypatch.setattr(prim, "LIFT_OTHER_UNDER_CLEAR", 0.0)
+    assert clearance() < 0.06  # without the rule the lift starts next to the tail
+
+
+def test_approach_in_a_cramped_face_accepts_less_room(monkeypatch) -> None:
+    import knotplan.sim.primitives as prim
+
+    pts = _recorded("seed8")  # the T tip lies in a narrow gap beside segment 3
+    with pytest.raises(PrimitiveError):
+        plan_move(pts, "C_T+(3,l,L)")  # no clean sweep: an approach is needed first
+    plan = prim._plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
+    assert plan.grasp_index == len(pts) - 2 and plan.slide_off > 0
+    monkeypatch.setattr(prim, "APPROACH_ROOMS", prim.APPROACH_ROOMS[:1])
+    with pytest.raises(PrimitiveError):
+        prim._plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
