@@ -665,13 +665,125 @@ def _segment_need(d: Diagram, j: int) -> float:
 
 def _rope_polylines(d: Diagram, g0: _Graph, pos0: np.ndarray, length: float):
     """The drawing ``pos0`` of ``g0`` faired at rope scale, then polished at the bounds' own
-    scales (``ROPE_STAGES``): yields the string polyline after each stage."""
+    scales (``ROPE_STAGES``): yields the string polyline after each stage, and last the polished
+    one after the constraint repair (:func:`_repair`)."""
     g = _fine_graph(d, g0, pos0, ROPE_PITCH, length)
     pos, rest = g.pos, None
     for steps, w in ROPE_STAGES:
         pos = _relax(g, pos, steps, w, rest)
         rest = _edge_lengths(g, pos)
         yield pos[g.poly]
+    yield _repair(g, pos, length)[0][g.poly]
+
+
+ROPE_REPAIR_ITERS = 200  # most constraint-repair iterations after the fairing
+ROPE_REPAIR_MARGIN = (1.08, 1.1)  # repair targets: clearance and bend radius bounds times these
+ROPE_REPAIR_ZONE = 0.025  # m: pairs this close (arc) to a crossing are not pushed apart
+ROPE_REPAIR_SAME = 0.055  # m: pairs this close along the rope are not pushed apart
+ROPE_REPAIR_SLIDE = 0.2  # rate of the rope sliding through crossings during the repair
+ROPE_REPAIR_STALL = 20  # stop after this many iterations without less total violation
+
+
+def _repair(
+    g: _Graph, pos: np.ndarray, length: float, iters: int = ROPE_REPAIR_ITERS
+) -> tuple[np.ndarray, float]:
+    """Constraint projection (position-based dynamics, Jacobi) after the fairing, towards the
+    rope bounds at ``length``: vertex-edge pairs of different strands closer than the clearance
+    target away from crossings are pushed apart, vertices whose circumradius (with their two
+    neighbours) is under the bend target straightened, edges held at rest lengths that slide
+    through crossings (:func:`_slide`); crossings pinned. Every step is capped like
+    :func:`_relax`'s (a third of the distance to the nearest edge), so the plane drawing cannot
+    change. Stops when both targets hold or the total violation stalls. Returns the positions
+    and the last worst ratio min(clearance, radius) / target."""
+    poly, edges = g.poly, g.edges
+    n = len(g.occ)
+    nv, ne = len(pos), len(edges)
+    a, b = edges.T
+    ar = np.arange(ne)
+    inc = np.zeros((nv, ne), dtype=bool)
+    inc[a, ar] = inc[b, ar] = True
+    pos = _normalise(pos, a, b)
+    rest = np.hypot(*(pos[b] - pos[a]).T)
+    arc = np.r_[0.0, np.cumsum(rest)]
+    arc_v = np.zeros(nv)
+    arc_v[poly] = arc
+    cs = arc[g.occ.ravel()]
+    mid = 0.5 * (arc[:-1] + arc[1:])
+    inv = np.ones(nv)
+    inv[:n] = 0.0  # crossings stay put (pinned: measured better than free)
+    w0, w1, w2 = inv[poly[:-2]], inv[poly[1:-1]], inv[poly[2:]]
+    seg = np.cumsum(poly[:-1] < n)
+    rest = rest / rest.mean()
+
+    def scatter(idx, v):
+        return np.stack(
+            [np.bincount(idx, v[:, 0], minlength=nv), np.bincount(idx, v[:, 1], minlength=nv)], 1
+        )
+
+    def unit_of(p):
+        ext = float(np.ptp(p, axis=0).max())
+        return min(length / arc[-1], 0.96 * ROPE_BOX / max(ext, 1e-12))
+
+    unit = unit_of(pos)
+    zone = ROPE_REPAIR_ZONE / unit
+    away_v = np.abs(arc_v[:, None] - cs[None]).min(axis=1, initial=np.inf) > zone
+    away_v[:n] = False
+    away_e = np.abs(mid[:, None] - cs[None]).min(axis=1, initial=np.inf) > zone
+    pair = away_v[:, None] & away_e[None] & ~inc
+    pair &= np.abs(arc_v[:, None] - mid[None]) > ROPE_REPAIR_SAME / unit
+    best, stall, worst = -1e300, 0, -math.inf
+    for _ in range(iters):
+        unit = unit_of(pos)
+        ct = ROPE_CLEARANCE * ROPE_REPAIR_MARGIN[0] / unit
+        rt = ROPE_BEND_RADIUS * ROPE_REPAIR_MARGIN[1] / unit
+        de, t, vec = _seg_point_dist(pos, pos[a], pos[b])
+        de = np.where(inc, np.inf, de)
+        # clearance: vertex v and the edge's nearest point q each move half the deficit
+        deficit = np.where(pair & (de < ct), ct - de, 0.0)
+        push = (0.5 * deficit / np.maximum(de, 1e-12))[..., None] * vec
+        disp = push.sum(axis=1)
+        disp -= scatter(a, ((1 - t)[..., None] * push).sum(axis=0))
+        disp -= scatter(b, (t[..., None] * push).sum(axis=0))
+        # bend: the sagitta h of p1 over the chord p0-p2 reduced to that of radius rt
+        p0, p1, p2 = pos[poly[:-2]], pos[poly[1:-1]], pos[poly[2:]]
+        ch = p2 - p0
+        c = np.maximum(np.hypot(*ch.T), 1e-12)
+        cr = ch[:, 0] * (p1 - p0)[:, 1] - ch[:, 1] * (p1 - p0)[:, 0]
+        h = np.abs(cr) / c
+        l01, l12 = np.hypot(*(p1 - p0).T), np.hypot(*(p2 - p1).T)
+        R = l01 * l12 * c / np.maximum(2 * np.abs(cr), 1e-12)
+        ht = rt - np.sqrt(np.maximum(rt**2 - 0.25 * c**2, 0.0))
+        dh = np.where(R < rt, np.maximum(h - ht, 0.0), 0.0)
+        nrm = np.sign(cr)[:, None] * np.c_[ch[:, 1], -ch[:, 0]] / c[:, None]  # p1 -> chord
+        lam = dh / np.maximum(w1 + 0.25 * (w0 + w2), 1e-12)
+        disp += scatter(poly[1:-1], (w1 * lam)[:, None] * nrm)
+        disp -= scatter(poly[:-2], (0.5 * w0 * lam)[:, None] * nrm)
+        disp -= scatter(poly[2:], (0.5 * w2 * lam)[:, None] * nrm)
+        # edge lengths, the rope sliding through crossings towards equal tension
+        ev = pos[b] - pos[a]
+        ln = np.maximum(np.hypot(*ev.T), 1e-12)
+        rest = _slide(rest, ln, seg, ROPE_REPAIR_SLIDE, g.rest_min)
+        wa, wb = inv[a], inv[b]
+        corr = ((ln - rest) / ln / np.maximum(wa + wb, 1e-12))[:, None] * ev
+        disp += scatter(a, wa[:, None] * corr) - scatter(b, wb[:, None] * corr)
+        clear = float(np.where(pair, de, np.inf).min(initial=np.inf))
+        worst = min(clear / ct, float(R.min(initial=np.inf)) / rt)
+        if worst >= 1.0:
+            break
+        total = float(deficit.sum() + dh.sum())
+        if -total > best + 1e-3 * max(1.0, abs(best)):
+            best, stall = -total, 0
+        else:
+            stall += 1
+            if stall >= ROPE_REPAIR_STALL:
+                break
+        disp *= 0.5 * inv[:, None]
+        lim_e = de.min(axis=0)
+        lim = np.minimum(de.min(axis=1), np.where(inc, lim_e, np.inf).min(axis=1))
+        dn = np.maximum(np.hypot(*disp.T), 1e-300)
+        step = np.minimum(np.minimum(dn, 0.98 * lim / 3.0), 0.1)
+        pos = pos + disp * (step / dn)[:, None]
+    return pos, worst
 
 
 def _edge_lengths(g: _Graph, pos: np.ndarray) -> np.ndarray:

@@ -148,6 +148,27 @@ def test_default_is_smooth():
         assert q.bend_radius >= SMOOTH_FLOOR and q.clearance >= SMOOTH_FLOOR, (d, q)
 
 
+def test_constraint_repair_meets_bounds(monkeypatch):
+    """A 3-crossing shadow that the fairing alone leaves at 11.4 mm clearance (even at 1.0 m)
+    meets both bounds at 0.9 m after the constraint repair, and still reads back."""
+    import knotplan.embed as E
+
+    key = ((0, 1, 2, 2, 1, 0), (1, 1, -1), 6)
+    d = next(x for x in shadows(LEVELS[3]) if (x.word, x.eps, x.outer) == key)
+    E._layout_cached.cache_clear()
+    try:
+        monkeypatch.setattr(E, "_repair", lambda g, pos, length, iters=0: (pos, 0.0))
+        _, q = embed_with_quality(d, check=False)
+        assert not q.rope_like, q
+        monkeypatch.undo()
+        E._layout_cached.cache_clear()
+        chain, q = embed_with_quality(d, check=False)
+        assert recognize(chain) == d
+        assert q.rope_like and q.length <= 0.91, q
+    finally:
+        E._layout_cached.cache_clear()
+
+
 @pytest.mark.parametrize("name", ["overhand", "figure-eight"])
 def test_rope_quality_targets(name):
     """``rope=True``: faired at rope scale, >= 12 mm clearance and >= 15 mm bend radius."""
