@@ -4,10 +4,13 @@ Usage::
 
     python bench/bench_execute.py                    # overhand + figure-eight, 10 seeds
     python bench/bench_execute.py --target overhand --seeds 3 --log-dir out/
+    python bench/bench_execute.py --target figure-eight \
+        --moves "R_I+(1,l,-,ccw) C_T+(1,r,U,cw) C_T+(3,r,L,cw) C_T+(3,l,U)"
 
 Each run is :func:`knotplan.sim.run.run` (straight start, the planner's cheapest executable
 plan, the real recogniser after every step compared by canonical code, replanning on a
-mismatch, ``--max-retries`` failed steps allowed). Seeds vary the rope/table friction by
+mismatch, ``--max-retries`` failed steps allowed); ``--moves`` runs the given plan from
+straight instead (one target; replanning as usual). Seeds vary the rope/table friction by
 +-10% and the start pose by up to 5 mm / 1 degree. Runs are headless and write no camera
 images unless ``--log-dir`` is given.
 """
@@ -19,7 +22,21 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from knotplan.sim.run import run
+from knotplan.canonical import canonical_code
+from knotplan.moves import apply_moves
+from knotplan.notation import parse_moves
+from knotplan.sim.run import PlannedRun, run
+from knotplan.targets import resolve_state
+
+
+def _planned(moves: str, target: str) -> PlannedRun:
+    """The given plan from straight, with the state code expected after each move."""
+    texts = moves.split()
+    steps = apply_moves(resolve_state("straight"), parse_moves(texts))
+    expected = tuple(canonical_code(st.state) for st in steps)
+    if expected[-1] != canonical_code(resolve_state(target)):
+        raise SystemExit(f"--moves does not end in {target}")
+    return PlannedRun(tuple(texts), expected)
 
 
 def main() -> None:
@@ -29,8 +46,11 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--max-retries", type=int, default=5)
     ap.add_argument("--log-dir", type=Path, help="write one MCAP per run here")
+    ap.add_argument("--moves", help="run this plan (space-separated moves) from straight")
     args = ap.parse_args()
     targets = args.target or ["overhand", "figure-eight"]
+    if args.moves and len(targets) != 1:
+        raise SystemExit("--moves needs exactly one --target")
     if args.log_dir:
         args.log_dir.mkdir(parents=True, exist_ok=True)
     for target in targets:
@@ -49,6 +69,7 @@ def main() -> None:
                 log_path=log,
                 max_retries=args.max_retries,
                 images=log is not None,
+                planned=_planned(args.moves, target) if args.moves else None,
             )
             walls.append(time.perf_counter() - t0)
             ok += res.success

@@ -22,6 +22,7 @@ __all__ = [
     "HandPose",
     "MotionError",
     "current_hand",
+    "hand_path",
     "move_hand",
     "park",
     "plan_hand_path",
@@ -102,7 +103,11 @@ def run_joint_path(
 
 def current_hand(sim: Sim) -> HandPose:
     """The commanded TCP pose as a HandPose (yaw of the tool x axis)."""
-    t = rv6sl.tcp_pose(sim.q_cmd)
+    return _hand_at(sim.q_cmd)
+
+
+def _hand_at(q: np.ndarray) -> HandPose:
+    t = rv6sl.tcp_pose(q)
     return HandPose(*t[:3, 3].tolist(), math.atan2(t[1, 0], t[0, 0]))
 
 
@@ -117,10 +122,26 @@ def unwrap_yaws(start_yaw: float, poses: Sequence[HandPose]) -> list[HandPose]:
     return out
 
 
-def move_hand(sim: Sim, poses: Sequence[HandPose], *, speed_scale: float = 0.15) -> float:
-    """Move the TCP from its commanded pose through ``poses`` (straight lines between them)."""
-    start = current_hand(sim)
-    path = plan_hand_path(sim.q_cmd, [start, *unwrap_yaws(start.yaw, poses)])
+def hand_path(q_start: np.ndarray, poses: Sequence[HandPose], *, turn: int = 0) -> np.ndarray:
+    """Joint path from ``q_start`` through ``poses``, yaws unwrapped to follow the start's and
+    then turned by ``turn`` half turns (the same grasp: the gripper is symmetric).
+
+    Raises:
+        rv6sl.IKError, MotionError: as :func:`plan_hand_path`.
+    """
+    start = _hand_at(q_start)
+    targets = [
+        HandPose(hp.x, hp.y, hp.z, hp.yaw + turn * math.pi) for hp in unwrap_yaws(start.yaw, poses)
+    ]
+    return plan_hand_path(q_start, [start, *targets])
+
+
+def move_hand(
+    sim: Sim, poses: Sequence[HandPose], *, speed_scale: float = 0.15, turn: int = 0
+) -> float:
+    """Move the TCP from its commanded pose through ``poses`` (straight lines between them);
+    ``turn`` as in :func:`hand_path`."""
+    path = hand_path(sim.q_cmd, poses, turn=turn)
     return run_joint_path(sim, path, speed_scale=speed_scale)
 
 

@@ -42,7 +42,8 @@ import numpy as np
 
 from knotplan.sim.geometry import arclength, find_crossings, point_at, segment_bounds
 from knotplan.sim.gripper import close_on_link, open_fingers, release
-from knotplan.sim.motion import HandPose, move_hand
+from knotplan.sim.motion import HandPose, MotionError, hand_path, move_hand, run_joint_path
+from knotplan.sim.rv6sl import IKError
 from knotplan.sim.world import Sim
 
 __all__ = [
@@ -375,14 +376,19 @@ def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> 
     return ((s1 >= 0) & (s2 >= 0) & (s3 >= 0)) | ((s1 <= 0) & (s2 <= 0) & (s3 <= 0))
 
 
-def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
+def _plan_lift_other(points: np.ndarray, end: str, k: int, tip: bool = False) -> HandPlan:
     """Lift a point X of segment k and lay it across the end's tail so the end changes side.
 
     The strand near X is dragged along into a V whose tip is the lay point L; the V sweeps
     roughly the triangle (X - 5 cm, X + 5 cm along the strand, L). X and L are chosen so
     that this triangle holds the endpoint and no rope other than the end's tail tip and the
     strand at X itself; X is kept :data:`LIFT_OTHER_UNDER_CLEAR` from where segment k lies
-    under other rope unless no such X sweeps cleanly.
+    under other rope unless no such X sweeps cleanly. L lies beyond a point of the tail near
+    the tip (:data:`LIFT_OTHER_DELTAS`); with ``tip`` (after an approach), when none of those
+    sweeps cleanly, beyond the tip itself, the tail then allowed in the triangle up to where
+    it first leaves it (:func:`_tip_sweeps`): the approach can leave a hook at the tip that
+    no point of the tail clears (figure-eight seeds 12, 15, 16, 18, 19: "no clean sweep"
+    after the approach, the attempt wasted).
     """
     bounds = segment_bounds(points)
     if not 1 <= k <= len(bounds):
@@ -398,33 +404,41 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
     under = np.array(
         [c.s_second if c.first_over else c.s_first for c in find_crossings(points)] or [np.inf]
     )
+    from_tip = np.argsort(np.abs(sd - e_s), kind="stable")  # dense points, tip first
+    xs = np.linspace(s0 + 0.1 * (s1 - s0), s1 - 0.1 * (s1 - s0), 40)
     best: tuple[float, np.ndarray, np.ndarray, float] | None = None
-    for sx in np.linspace(s0 + 0.1 * (s1 - s0), s1 - 0.1 * (s1 - s0), 40):
-        # a point with rope resting near it only when nothing else sweeps cleanly
-        penalty = 1.0 if np.min(np.abs(under - sx)) < LIFT_OTHER_UNDER_CLEAR else 0.0
-        x3, tan = point_at(points, float(sx))
-        x = x3[:2]
-        for delta in LIFT_OTHER_DELTAS:
-            if delta > tail_len - 0.008:
-                continue
-            p_s = e_s + delta if end == "I" else e_s - delta
-            p_xy = point_at(points, p_s)[0][:2]
-            u = p_xy - x
-            dist = float(np.linalg.norm(u))
-            if dist < 0.02:
-                continue
-            for beyond in LIFT_OTHER_BEYOND:
-                lay = p_xy + beyond * u / dist
-                tri = (x - 0.05 * tan, x + 0.05 * tan, lay)
-                if not _in_triangle(e_xy[None, :], *tri)[0]:
+    for tip_based in (False, True) if tip else (False,):
+        for sx in xs:
+            # a point with rope resting near it only when nothing else sweeps cleanly
+            penalty = 1.0 if np.min(np.abs(under - sx)) < LIFT_OTHER_UNDER_CLEAR else 0.0
+            x3, tan = point_at(points, float(sx))
+            x = x3[:2]
+            for delta in (0.0,) if tip_based else LIFT_OTHER_DELTAS:
+                if delta > tail_len - 0.008:
                     continue
-                allowed = (np.abs(sd - sx) < 0.06) | (np.abs(sd - e_s) < delta + 0.02)
-                inside = _in_triangle(dense[:, :2], *tri) & ~allowed
-                if np.any(inside):
+                p_s = e_s + delta if end == "I" else e_s - delta
+                p_xy = point_at(points, p_s)[0][:2]
+                u = p_xy - x
+                dist = float(np.linalg.norm(u))
+                if dist < 0.02:
                     continue
-                cost = abs(dist - LIFT_OTHER_REACH) + 0.5 * delta - 0.5 * beyond + penalty
-                if best is None or cost < best[0]:
-                    best = (cost, x, lay, float(sx))
+                for beyond in LIFT_OTHER_BEYOND:
+                    lay = p_xy + beyond * u / dist
+                    tri = (x - 0.05 * tan, x + 0.05 * tan, lay)
+                    if not _in_triangle(e_xy[None, :], *tri)[0]:
+                        continue
+                    inside = _in_triangle(dense[:, :2], *tri) & (np.abs(sd - sx) >= 0.06)
+                    if tip_based:
+                        clean = _tip_sweeps(inside, from_tip)
+                    else:
+                        clean = not np.any(inside & (np.abs(sd - e_s) >= delta + 0.02))
+                    if not clean:
+                        continue
+                    cost = abs(dist - LIFT_OTHER_REACH) + 0.5 * delta - 0.5 * beyond + penalty
+                    if best is None or cost < best[0]:
+                        best = (cost, x, lay, float(sx))
+        if best is not None:
+            break
     if best is None:
         raise PrimitiveError(f"no clean sweep of segment {k} across end {end}")
     _, x, lay, sx = best
@@ -436,6 +450,15 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int) -> HandPlan:
         _carry([x, lay], yaw, LIFT_OTHER_Z, LIFT_OTHER_LAY_Z),
         f"lift segment {k} across end {end}",
     )
+
+
+def _tip_sweeps(inside: np.ndarray, from_tip: np.ndarray) -> bool:
+    """Whether the rope points ``inside`` the swept triangle are one stretch from the tip:
+    walking back from the tip (``from_tip``: dense indices, tip first), the tail may be inside
+    until it first leaves, and no rope after that may enter (it would be crossed too)."""
+    walk = inside[from_tip]
+    left = int(np.argmin(walk)) if not walk.all() else len(walk)
+    return not walk[left:].any()
 
 
 def resample_dense(points: np.ndarray, step: float = 0.004) -> np.ndarray:
@@ -602,7 +625,7 @@ def perform_move(
             )
             execute_plan(sim, approach, speed_scale=speed_scale)
             done.append(approach)
-            first = plan_move(rope_points(sim.rope), spec)
+            first = _plan_lift_other(rope_points(sim.rope), end, spec.k, tip=True)
     else:
         first = plan_move(rope_points(sim.rope), spec, later)
     execute_plan(sim, first, speed_scale=speed_scale)
@@ -620,25 +643,51 @@ def execute_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None
 
     g = rope_points(sim.rope)[plan.grasp_index]
     open_fingers(sim, 0.015)
-    move_hand(
-        sim,
-        [
-            HandPose(g[0], g[1], CLEAR_Z, plan.yaw),
-            HandPose(g[0], g[1], GRASP_Z + 0.03, plan.yaw),
-            HandPose(g[0], g[1], GRASP_Z, plan.yaw),
-        ],
-        speed_scale=speed_scale,
-    )
+    approach = [
+        HandPose(g[0], g[1], CLEAR_Z, plan.yaw),
+        HandPose(g[0], g[1], GRASP_Z + 0.03, plan.yaw),
+        HandPose(g[0], g[1], GRASP_Z, plan.yaw),
+    ]
+    lift = [HandPose(g[0], g[1], plan.carry[0].z, plan.yaw)]
+    to_grasp, *held = _wrist_paths(sim.q_cmd, [approach, lift, list(plan.carry)])
+    run_joint_path(sim, to_grasp, speed_scale=speed_scale)
     grasp = close_on_link(sim, plan.grasp_index)
     try:
-        move_hand(sim, [HandPose(g[0], g[1], plan.carry[0].z, plan.yaw)], speed_scale=speed_scale)
-        move_hand(sim, list(plan.carry), speed_scale=speed_scale)
+        for path in held:
+            run_joint_path(sim, path, speed_scale=speed_scale)
     finally:
         if sim.rope.params.bend_max_force > 0:
             relax_bending(sim.rope)  # the laid shape is kept, not sprung back
         release(sim, grasp)  # never leave the weld behind, also when a motion fails
     move_hand(sim, _retreat(rope_points(sim.rope), plan), speed_scale=speed_scale)
     sim.settle(3.0)
+
+
+def _wrist_paths(q: np.ndarray, legs: Sequence[Sequence[HandPose]]) -> list[np.ndarray]:
+    """Joint paths of the hand motion's ``legs`` (approach, then the held legs), all planned
+    before the hand moves.
+
+    The grasp yaw is free up to half turns (the gripper is symmetric). J6 winds up over many
+    moves (every yaw follows the previous one), and near its +-360 deg limit a path needs a
+    2 pi jump: so when the paths with the plain yaw fail, the yaw half a turn towards J6 = 0,
+    then the other way, is tried (figure-eight seed 10 lost six attempts in a row so, each
+    before the rope was touched).
+
+    Raises:
+        knotplan.sim.rv6sl.IKError, knotplan.sim.motion.MotionError: no turn works.
+    """
+    unwind = -1 if q[5] > 0 else 1
+    err: Exception | None = None
+    for turn in (0, unwind, -unwind):
+        try:
+            paths = [hand_path(q, legs[0], turn=turn)]
+            for leg in legs[1:]:
+                paths.append(hand_path(paths[-1][-1], leg))
+            return paths
+        except (IKError, MotionError) as exc:
+            err = exc
+    assert err is not None
+    raise err
 
 
 def _retreat(points: np.ndarray, plan: HandPlan) -> list[HandPose]:

@@ -24,7 +24,7 @@ from knotplan.canonical import canonical_code, from_code
 from knotplan.costs import CostModel, load_costs
 from knotplan.diagram import Diagram
 from knotplan.errors import KnotplanError, NoPlanError
-from knotplan.planner import KnotGoal, Plan, knot_goal, plan
+from knotplan.planner import KnotGoal, Plan, knot_goal, plan, successors
 from knotplan.recognize import recognize
 from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
 from knotplan.sim.primitives import plan_is_executable
@@ -53,6 +53,8 @@ INCREASING: tuple[str, ...] = ("R_I+", "C_I+", "C_T+")
 K_BEST = 12
 #: Time limit (s) of one replanning search.
 REPLAN_SECONDS = 20.0
+#: Retracts tried before the paper's increasing moves when replanning (:func:`retract_first`).
+RETRACT_DEPTH = 2
 
 
 class RunError(KnotplanError):
@@ -156,10 +158,13 @@ def initial_plan(start: Diagram, goal, cost: CostModel) -> PlannedRun:
 def replan(code: str, goal, cost: CostModel) -> PlannedRun:
     """Cheapest executable plan from a recognised state back to the goal.
 
-    Below the goal's crossing number the paper's increasing moves are tried first.
-    The crossing bound is the larger of the recognised and the goal crossing numbers (the
-    search with inverse moves grows fast with it); a state more than one crossing above the
-    goal is not replanned. Raises :class:`NoPlanError` when no plan is found.
+    Below the goal's crossing number the paper's increasing moves are tried first; then
+    up to :data:`RETRACT_DEPTH` retracts followed by increasing moves
+    (:func:`retract_first`, milliseconds); only then the search with inverse moves, whose
+    crossing bound is the larger of the recognised and the goal crossing numbers (it grows
+    fast with it, and often outlives the replanning time limit). A state more than one
+    crossing above the goal is not replanned. Raises :class:`NoPlanError` when no plan is
+    found.
     """
     d, _ = from_code(code)
     if d.n > _goal_n(goal) + 1:
@@ -170,12 +175,66 @@ def replan(code: str, goal, cost: CostModel) -> PlannedRun:
             return _plan_moves(d, goal, cost, None, INCREASING, need_feasible=True)
         except NoPlanError:
             pass
+    fast = retract_first(d, goal, cost)
+    if fast is not None:
+        return fast
     top = max(d.n, _goal_n(goal))
     try:
         return _plan_moves(d, goal, cost, top, SIM_MOVES, k=1, need_feasible=True)
     except NoPlanError:
         pass
     return _plan_moves(d, goal, cost, top, SIM_MOVES, k=K_BEST)
+
+
+def retract_first(
+    d: Diagram, goal, cost: CostModel, depth: int = RETRACT_DEPTH
+) -> PlannedRun | None:
+    """The cheapest executable plan that first retracts an endpoint (``C_I-``/``C_T-``, up to
+    ``depth`` times) and then uses only the paper's increasing moves; None if there is none.
+
+    Not the cheapest plan overall (that needs the inverse-move search), but found in
+    milliseconds: failed steps typically leave a wrong crossing at an end (a kink in the T
+    tail, an end on the wrong side), which one or two retracts take away (figure-eight seed
+    16 at 4abd074: the search from ``po:1U1L2L2U:-+:1`` outlived its 20 s, the run ended,
+    while ``C_T-`` and the original plan were there).
+    """
+    best: tuple[float, PlannedRun] | None = None
+    frontier: list[tuple[tuple[str, ...], tuple[str, ...], tuple[int, ...], float, Diagram]]
+    frontier = [((), (), (), 0.0, d)]
+    for _ in range(depth):
+        nxt = []
+        for moves, codes, segs, spent, state in frontier:
+            for step, w in successors(state, ("C_I-", "C_T-"), cost):
+                nxt.append(
+                    (
+                        (*moves, str(step.move)),
+                        (*codes, canonical_code(step.state)),
+                        (*segs, state.nsegments),
+                        spent + w,
+                        step.state,
+                    )
+                )
+        for moves, codes, segs, spent, state in nxt:
+            try:
+                plans = plan(state, goal, cost=cost, moves=INCREASING, k=K_BEST)
+            except NoPlanError:
+                continue
+            for p in plans:
+                steps = [str(st.move) for st in p.steps]
+                befores = [state, *(st.state for st in p.steps)][:-1]
+                if not plan_is_executable(
+                    [*moves, *steps], [*segs, *(b.nsegments for b in befores)]
+                ):
+                    continue
+                total = spent + p.total
+                if best is None or total < best[0]:
+                    run_ = PlannedRun(
+                        (*moves, *steps), (*codes, *(canonical_code(st.state) for st in p.steps))
+                    )
+                    best = (total, run_)
+                break
+        frontier = nxt
+    return None if best is None else best[1]
 
 
 def _replan_child(conn, code: str, goal, cost: CostModel) -> None:

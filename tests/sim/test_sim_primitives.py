@@ -174,20 +174,50 @@ def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
     assert r.expected[-1] == "po:1L2U3L4U2L1U4L3U:--++:1"
 
 
+@pytest.mark.parametrize(
+    ("code", "retracts"),
+    [
+        ("po:1U1L2L2U:-+:1", 1),  # a kink in the T tail (figure-eight seed 16)
+        ("po:1L2U3L4L2L1U4U3U:--+-:1", 2),  # the T end over instead of under (seed 17)
+    ],
+)
+def test_replan_retracts_first_where_the_full_search_is_slow(code: str, retracts: int) -> None:
+    """The inverse-move search from these states outlives its time limit; retracting the
+    wrong crossings and then the paper's moves gives an executable plan in milliseconds."""
+    from knotplan.canonical import canonical_code, from_code
+    from knotplan.costs import load_costs
+    from knotplan.moves import apply_move
+    from knotplan.notation import parse_move
+    from knotplan.sim.run import replan, retract_first
+    from knotplan.targets import resolve_state
+
+    goal = resolve_state("figure-eight")
+    r = replan(code, goal, load_costs())
+    assert r == retract_first(from_code(code)[0], goal, load_costs())
+    assert r.moves[:retracts] == ("C_T-",) * retracts
+    assert not any(m.endswith("-") for m in r.moves[retracts:])
+    assert r.expected[-1] == "po:1L2U3L4U2L1U4L3U:--++:1"
+    # every code follows from the one before by its move
+    state = from_code(code)[0]
+    for move, expected in zip(r.moves, r.expected, strict=True):
+        state = apply_move(state, parse_move(move)).state
+        assert canonical_code(state) == expected
+
+
 def _recorded(name: str) -> np.ndarray:
-    """Link centres of a simulated rope recorded after the overhand's step 2 (session 3)."""
+    """Link centres of a simulated rope recorded in a benchmark run (``tests/sim/data``)."""
     import json
     from pathlib import Path
 
-    path = Path(__file__).parent / "data" / f"overhand-{name}-after-step2.json"
-    return np.array(json.loads(path.read_text())["points"])
+    return np.array(json.loads((Path(__file__).parent / "data" / name).read_text())["points"])
 
 
 def test_lift_other_keeps_clear_of_rope_resting_on_the_strand(monkeypatch) -> None:
     import knotplan.sim.primitives as prim
     from knotplan.sim.geometry import arclength
 
-    pts = _recorded("seed9")  # the T tail lies across segment 3 near its start
+    # the T tail lies across segment 3 near its start
+    pts = _recorded("overhand-seed9-after-step2.json")
     assert passage_code(pts) == "1U- 2L- 1L- 2U-"
     s = arclength(pts)
     under = [c.s_second if c.first_over else c.s_first for c in find_crossings(pts)]
@@ -204,7 +234,8 @@ def test_lift_other_keeps_clear_of_rope_resting_on_the_strand(monkeypatch) -> No
 def test_approach_in_a_cramped_face_accepts_less_room(monkeypatch) -> None:
     import knotplan.sim.primitives as prim
 
-    pts = _recorded("seed8")  # the T tip lies in a narrow gap beside segment 3
+    # the T tip lies in a narrow gap beside segment 3
+    pts = _recorded("overhand-seed8-after-step2.json")
     with pytest.raises(PrimitiveError):
         plan_move(pts, "C_T+(3,l,L)")  # no clean sweep: an approach is needed first
     plan = prim._plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
@@ -212,3 +243,18 @@ def test_approach_in_a_cramped_face_accepts_less_room(monkeypatch) -> None:
     monkeypatch.setattr(prim, "APPROACH_ROOMS", prim.APPROACH_ROOMS[:1])
     with pytest.raises(PrimitiveError):
         prim._plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
+
+
+def test_after_an_approach_the_lift_may_sweep_past_a_hooked_tip() -> None:
+    import knotplan.sim.primitives as prim
+
+    pts = _recorded("figure-eight-seed12-after-approach.json")  # hook at the T tip
+    with pytest.raises(PrimitiveError):
+        prim._plan_lift_other(pts, "T", 2)  # no point of the tail clears the hook
+    plan = prim._plan_lift_other(pts, "T", 2, tip=True)
+    lay = np.array([plan.carry[-1].x, plan.carry[-1].y])
+    x = pts[plan.grasp_index, :2]
+    tip = pts[-1, :2]
+    # laid beyond the tip, seen from the lifted point: the tip ends inside the V
+    assert np.dot(lay - tip, tip - x) > 0
+    assert 0.012 - 1e-9 <= np.linalg.norm(lay - tip) <= 0.03 + 1e-9
