@@ -591,21 +591,34 @@ def recognize(file, tol, surface, ends, as_json) -> None:
 @click.option(
     "--plain", is_flag=True, help="The fast plain layout (correct, not faired at rope scale)."
 )
+@click.option(
+    "--max-length",
+    type=float,
+    default=None,
+    metavar="METRES",
+    help="Let the rope layout grow up to this length (default 1.0) until the rope bounds hold;"
+    " the length used is printed.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 @domain_errors
-def embed(state, pdata, faces, surface, ends, output, rope, plain, as_json) -> None:
+def embed(state, pdata, faces, surface, ends, output, rope, plain, max_length, as_json) -> None:
     """Lay STATE out as a smooth 3D chain that recognises back to it (see docs/geometry.md).
 
-    Prints the achieved clearance and bend radius; a warning line when the rope bounds are not
-    met (the chain is still correct; --rope makes that an error).
+    Prints the achieved clearance, bend radius and length; a warning line when the rope bounds
+    are not met (the chain is still correct; --rope makes that an error). With --max-length a
+    longer rope is allowed: the layout grows to the least length at which it meets the bounds.
     """
     from knotplan.chainfile import save_points
     from knotplan.embed import embed_with_quality
 
     if rope and plain:
         raise click.UsageError("--rope and --plain exclude each other")
+    if plain and max_length is not None:
+        raise click.UsageError("--max-length applies to the rope layout, not to --plain")
     d = resolve_state(state, pdata, faces, surface, ends)
-    points, quality = embed_with_quality(d, rope=True if rope else (False if plain else None))
+    points, quality = embed_with_quality(
+        d, rope=True if rope else (False if plain else None), max_length=max_length
+    )
     save_points(points, output)
     rec = {
         "output": output,
@@ -615,6 +628,7 @@ def embed(state, pdata, faces, surface, ends, output, rope, plain, as_json) -> N
         "bend_radius_mm": round(quality.bend_radius * 1e3, 1),
         "length_m": round(quality.length, 3),
         "rope_bounds_met": quality.rope_like,
+        "max_length_m": max_length,
     }
     if as_json:
         emit_json(rec)

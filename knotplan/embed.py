@@ -500,27 +500,53 @@ def _straight_curve(length: float, box: float) -> np.ndarray:
 
 
 def layout_2d(
-    d: Diagram, *, spacing: float = SPACING, length: float = ROPE_LENGTH, rope: bool = True
+    d: Diagram,
+    *,
+    spacing: float = SPACING,
+    length: float = ROPE_LENGTH,
+    rope: bool = True,
+    max_length: float | None = None,
 ) -> Layout:
     """A smooth planar curve realising ``d``'s shadow (a sphere state gets face 0 as outer).
 
-    ``rope`` (default): the plain layout's drawing faired at rope scale (:func:`_rope_layout`).
+    ``rope`` (default): the plain layout's drawing faired at rope scale (:func:`_rope_layout`),
+    grown up to ``max_length`` (default ``max(ROPE_MAX_LENGTH, length)``) to meet the rope bounds.
     Plain: candidates, best first, the first that reads back as ``d``'s shadow wins: the relaxed
     layout smoothed by a B-spline; the same with right-angled crossings built in; the relaxed
     polyline with built-in crossings; Tutte's polyline with built-in crossings. The last two are
     correct by construction (see :func:`_crossing_x`).
     """
     outer = d.outer if d.outer is not None else min(d.faces_raw[0])
-    return _layout_cached(d.word, d.eps, outer, spacing, length, rope)
+    top = _max_length(length, max_length) if rope else ROPE_MAX_LENGTH
+    return _layout_cached(d.word, d.eps, outer, spacing, length, rope, top)
+
+
+def _max_length(length: float, max_length: float | None) -> float:
+    """How long a rope layout may grow: ``max_length``, by default ``max(ROPE_MAX_LENGTH,
+    length)``; :class:`EmbedError` if it is not a finite number of at least ``length``."""
+    if max_length is None:
+        return max(ROPE_MAX_LENGTH, length)
+    if not (math.isfinite(max_length) and max_length >= length):
+        raise EmbedError(f"max length {max_length} m must be a number of at least {length} m")
+    return float(max_length)
 
 
 @lru_cache(maxsize=8192)
-def _layout_cached(word, eps, outer, spacing: float, length: float, rope: bool = False) -> Layout:
+def _layout_cached(
+    word,
+    eps,
+    outer,
+    spacing: float,
+    length: float,
+    rope: bool = False,
+    max_length: float = ROPE_MAX_LENGTH,
+) -> Layout:
     if not rope:
         return _plain_cached(word, eps, outer, spacing, length)[0]
     lay, g, pos = _plain_cached(word, eps, outer, spacing, length)
     over = tuple(q == d_first for q, d_first in _first_passages(word))
-    return _rope_layout(Diagram(word, over, eps, outer), lay, g, pos, spacing, length)
+    d = Diagram(word, over, eps, outer)
+    return _rope_layout(d, lay, g, pos, spacing, length, max_length)
 
 
 @lru_cache(maxsize=8192)
@@ -610,6 +636,8 @@ ROPE_INNER = 0.06  # m: least length of any other segment between two crossings
 ROPE_SPLINE_STEP = 1.0  # B-spline control points this far apart (mean edge lengths)
 ROPE_SPLINE_FALLBACK = (0.5, 0.25)  # closer ones, tried only if no rope candidate reads back
 ROPE_TAIL = 0.08  # m: least length of each tail
+ROPE_GROW_MARGIN = 1.01  # a layout grown beyond ROPE_MAX_LENGTH starts this much over its need
+ROPE_GROW_STEP = 1.15  # ... and is faired anew at lengths this ratio apart (:func:`_rope_grow`)
 ROPE_ALLOT_POWER = 2.0  # spare length per segment ~ (plain length - least share) ** this
 
 
@@ -806,20 +834,32 @@ def _rope_layout(
     pos0: np.ndarray | None,
     spacing: float,
     length: float,
+    max_length: float = ROPE_MAX_LENGTH,
 ) -> Layout:
     """The first rope candidate that reads back and meets ``ROPE_CLEARANCE``/``ROPE_BEND_RADIUS``
-    (grown up to ``ROPE_MAX_LENGTH`` within ``ROPE_BOX`` if that is what it takes), else the best
-    one that reads back; if none does, B-splines of the last faired polyline with closer control
-    points (``ROPE_SPLINE_FALLBACK``); ``base`` only if none of those reads back either."""
+    (grown once up to ``ROPE_MAX_LENGTH`` within ``ROPE_BOX`` if that is what it takes); else,
+    if ``max_length`` allows more, the shortest layout that meets both found by
+    :func:`_rope_grow`; else the best one that reads back; if none does, B-splines of the last
+    faired polyline with closer control points (``ROPE_SPLINE_FALLBACK``); ``base`` only if
+    none of those reads back either."""
     if g0 is None or pos0 is None:
         return base
     best, best_q, poly = None, -math.inf, pos0[g0.poly]
+    fits: list[tuple[float, np.ndarray]] = []  # (length the candidate needs, its curve)
+    top = min(ROPE_MAX_LENGTH, max_length)
     for poly in _rope_polylines(d, g0, pos0, length):
-        lay, q = _rope_fit(d, _bspline(_resample(poly, ROPE_SPLINE_STEP), 4), spacing, length)
+        curve = _bspline(_resample(poly, ROPE_SPLINE_STEP), 4)
+        lay, q = _rope_fit(d, curve, spacing, length, top)
         if q >= 1.0:
             return lay
+        if lay is not None:
+            fits.append((float(lay.arc[-1]) / q, curve))
         if q > best_q:
             best, best_q = lay, q
+    if max_length > top:
+        lay, q = _rope_grow(d, g0, pos0, spacing, max_length, fits)
+        if lay is not None and (q >= 1.0 or q > best_q):
+            return lay
     for step in ROPE_SPLINE_FALLBACK if best is None else ():
         best, _ = _rope_fit(d, _bspline(_resample(poly, step), 4), spacing, length)
         if best is not None:
@@ -827,15 +867,68 @@ def _rope_layout(
     return base if best is None else best
 
 
-def _rope_fit(
-    d: Diagram, curve: np.ndarray, spacing: float, length: float
+def _rope_grow(
+    d: Diagram,
+    g0: _Graph,
+    pos0: np.ndarray,
+    spacing: float,
+    max_length: float,
+    fits: list[tuple[float, np.ndarray]],
 ) -> tuple[Layout | None, float]:
-    """``curve`` as a rope layout of ``length``, grown once towards ``ROPE_MAX_LENGTH`` if a
-    bound is missed; the better of the two that read back and its :func:`_quality`."""
+    """The shortest rope layout up to ``max_length`` meeting both bounds (or the best one): the
+    candidate curves ``fits`` (each with the length it needs, ``length / quality``, as both
+    bounds scale with the layout) grown to that length and on (:func:`_rope_fit`), shortest need
+    first; then, at lengths ``ROPE_GROW_STEP`` apart from ``ROPE_MAX_LENGTH`` up to
+    ``max_length``, the drawing faired anew at that length (the fairing works at
+    ``ROPE_PITCH``, so a longer rope gets more vertices and rounder bends) and its candidates
+    scaled to their own need, until a level gives a layout that meets both."""
+    best, best_q, met = None, -math.inf, math.inf
+    levels, level = [], ROPE_MAX_LENGTH * ROPE_GROW_STEP
+    while level < max_length:
+        levels.append(level)
+        level *= ROPE_GROW_STEP
+    levels.append(max_length)
+    for level in [None, *levels]:
+        if level is not None:
+            if level >= met:
+                break
+            fits = []
+            for poly in _rope_polylines(d, g0, pos0, level):
+                curve = _bspline(_resample(poly, ROPE_SPLINE_STEP), 4)
+                lay, q = _rope_fit(d, curve, spacing, level, level, 1)
+                if lay is not None:
+                    fits.append((float(lay.arc[-1]) / q, curve))
+        for want, curve in sorted(fits, key=lambda x: x[0]):
+            start = min(max_length, want * ROPE_GROW_MARGIN)
+            if start >= met:
+                break
+            lay, q = _rope_fit(d, curve, spacing, start, max_length, 5)
+            if lay is None:
+                continue
+            if q >= 1.0 and lay.arc[-1] < met:
+                best, best_q, met = lay, q, float(lay.arc[-1])
+            elif math.isinf(met) and q > best_q:
+                best, best_q = lay, q
+        if level is not None and best_q >= 1.0:
+            break
+    return best, best_q
+
+
+def _rope_fit(
+    d: Diagram,
+    curve: np.ndarray,
+    spacing: float,
+    length: float,
+    max_length: float = ROPE_MAX_LENGTH,
+    tries: int = 2,
+) -> tuple[Layout | None, float]:
+    """``curve`` as a rope layout of ``length``, grown towards ``max_length`` by the missing ratio
+    while a bound is missed (``tries`` layouts at most); the best that reads back and its
+    :func:`_quality`."""
     best, best_q = None, -math.inf
-    for _ in range(2):
+    for _ in range(tries):
         try:
-            lay = _finish(d, curve, "rope", spacing, length, ROPE_BOX, False)
+            lay = _finish(d, curve, "rope", spacing, length, _rope_box(length), False)
         except (_LayoutBroken, RecognitionError):
             break
         if not _reads_back(d, lay):
@@ -843,10 +936,16 @@ def _rope_fit(
         q = _quality(d, lay)
         if q > best_q:
             best, best_q = lay, q
-        if q >= 1.0 or length >= ROPE_MAX_LENGTH:
+        if q >= 1.0 or length >= max_length:
             break
-        length = min(ROPE_MAX_LENGTH, length / q * 1.01)
+        length = min(max_length, length / q * 1.01)
     return best, best_q
+
+
+def _rope_box(length: float) -> float:
+    """The square a rope layout of ``length`` lies in: ``ROPE_BOX`` up to ``ROPE_MAX_LENGTH``,
+    beyond that growing in proportion (a longer rope needs a larger table)."""
+    return ROPE_BOX * max(1.0, length / ROPE_MAX_LENGTH)
 
 
 def _quality(d: Diagram, lay: Layout) -> float:
@@ -972,6 +1071,7 @@ def embed_with_quality(
     bump: float = BUMP,
     check: bool = True,
     rope: bool | None = None,
+    max_length: float | None = None,
 ) -> tuple[np.ndarray, RopeQuality]:
     """An (N,3) chain (metres, from I) realising ``d`` (z the rope centre height), and its quality.
 
@@ -979,8 +1079,15 @@ def embed_with_quality(
     enforced; ``rope=True``: the same, but :class:`EmbedError` unless ``RopeQuality.rope_like``;
     ``rope=False``: the plain layout (recognition only, faster). With ``check`` the chain must
     recognise back to ``d``, else :class:`EmbedError`.
+
+    ``max_length`` (m, default ``max(ROPE_MAX_LENGTH, length)``): how long a rope layout may grow
+    to meet the bounds. Beyond ``ROPE_MAX_LENGTH`` (for a longer rope) a layout that misses them
+    at 1.0 m is grown to the least length at which its shape meets both (within a square of
+    ``ROPE_BOX`` per metre); ``RopeQuality.length`` reports the length used. :class:`EmbedError`
+    if ``max_length`` is not a finite number of at least ``length``.
     """
-    lay = layout_2d(d, spacing=spacing, length=length, rope=rope is not False)
+    top = _max_length(length, max_length)
+    lay = layout_2d(d, spacing=spacing, length=length, rope=rope is not False, max_length=top)
     chain = np.c_[lay.points, _heights(d, lay, bump)]
     if check:
         try:
@@ -1003,11 +1110,18 @@ def embed(
     bump: float = BUMP,
     check: bool = True,
     rope: bool | None = None,
+    max_length: float | None = None,
 ) -> np.ndarray:
     """The chain of :func:`embed_with_quality`; by default an :class:`EmbedWarning` says the
     achieved clearance and bend radius when the rope bounds are not met."""
     chain, quality = embed_with_quality(
-        d, spacing=spacing, length=length, bump=bump, check=check, rope=rope
+        d,
+        spacing=spacing,
+        length=length,
+        bump=bump,
+        check=check,
+        rope=rope,
+        max_length=max_length,
     )
     if rope is None and not quality.rope_like:
         warnings.warn(f"embed {d.word}: {quality}", EmbedWarning, stacklevel=2)

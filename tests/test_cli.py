@@ -147,3 +147,17 @@ def test_embed_reports_rope_quality(tmp_path):
     plain = run("embed", "figure-eight", "-o", out, "--plain")
     assert plain.exit_code == 0 and "NOT met" in plain.output and "warning:" in plain.output
     assert run("embed", "figure-eight", "-o", out, "--plain", "--rope").exit_code != 0
+
+
+def test_embed_max_length(tmp_path):
+    """--max-length lets a layout that misses the bounds at 1.0 m grow until they hold."""
+    out = str(tmp_path / "o.csv")
+    rec = run_json("embed", "po:1U2U3U3L2L4U4L1L:--++:7b", "-o", out, "--max-length", "1.5")
+    assert rec["rope_bounds_met"] and 1.0 < rec["length_m"] <= 1.5 and rec["max_length_m"] == 1.5
+    assert run_json("recognize", out)["code"] == "po:1U2U3U3L2L4U4L1L:--++:7b"
+    for bad in (["--max-length", "nan"], ["--max-length", "0.5"], ["--max-length", "x"]):
+        result = run("embed", "overhand", "-o", out, *bad)
+        assert result.exit_code != 0 and "Error" in result.output
+        assert len(result.output.strip().splitlines()[-1]) < 120
+    result = run("embed", "overhand", "-o", out, "--plain", "--max-length", "1.5")
+    assert result.exit_code != 0 and "--plain" in result.output

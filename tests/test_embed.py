@@ -169,6 +169,25 @@ def test_constraint_repair_meets_bounds(monkeypatch):
         E._layout_cached.cache_clear()
 
 
+def test_max_length_grows_until_the_bounds_hold():
+    """With a longer rope allowed, a 4-crossing shadow that misses the bounds at 1.0 m is laid
+    out at the length it needs (measured 1.097 m), meets both and reads back; a state that meets
+    them at 0.9 m keeps that layout; a bad ``max_length`` is an error."""
+    d = next(
+        x for x in sample(shadows(LEVELS[4]), 10, seed=11) if x.word == (0, 1, 2, 2, 1, 3, 3, 0)
+    )
+    chain, q = embed_with_quality(d, max_length=1.5)  # checks the read-back
+    assert recognize(chain) == d
+    assert q.rope_like and ROPE_MAX_LENGTH < q.length <= 1.5, q
+    assert np.ptp(chain[:, :2], axis=0).max() <= ROPE_BOX * q.length / ROPE_MAX_LENGTH
+    assert embed(d, rope=True, max_length=1.5).shape == chain.shape  # strict: met
+    o = state(*OVERHAND)
+    assert embed_with_quality(o, max_length=1.5)[1] == embed_with_quality(o)[1]
+    for bad in (float("nan"), float("inf"), 0.5):
+        with pytest.raises(EmbedError, match="max length"):
+            embed(o, max_length=bad)
+
+
 @pytest.mark.parametrize("name", ["overhand", "figure-eight"])
 def test_rope_quality_targets(name):
     """``rope=True``: faired at rope scale, >= 12 mm clearance and >= 15 mm bend radius."""
