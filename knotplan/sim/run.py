@@ -54,7 +54,7 @@ K_BEST = 12
 #: Time limit (s) of one replanning search.
 REPLAN_SECONDS = 20.0
 #: Retracts tried before the paper's increasing moves when replanning (:func:`retract_first`).
-RETRACT_DEPTH = 2
+RETRACT_DEPTH = 3
 
 
 class RunError(KnotplanError):
@@ -158,13 +158,10 @@ def initial_plan(start: Diagram, goal, cost: CostModel) -> PlannedRun:
 def replan(code: str, goal, cost: CostModel) -> PlannedRun:
     """Cheapest executable plan from a recognised state back to the goal.
 
-    Below the goal's crossing number the paper's increasing moves are tried first; then
-    up to :data:`RETRACT_DEPTH` retracts followed by increasing moves
-    (:func:`retract_first`, milliseconds); only then the search with inverse moves, whose
-    crossing bound is the larger of the recognised and the goal crossing numbers (it grows
-    fast with it, and often outlives the replanning time limit). A state more than one
-    crossing above the goal is not replanned. Raises :class:`NoPlanError` when no plan is
-    found.
+    Below the goal's crossing number the paper's increasing moves are tried first.
+    The crossing bound is the larger of the recognised and the goal crossing numbers (the
+    search with inverse moves grows fast with it); a state more than one crossing above the
+    goal is not replanned. Raises :class:`NoPlanError` when no plan is found.
     """
     d, _ = from_code(code)
     if d.n > _goal_n(goal) + 1:
@@ -175,9 +172,6 @@ def replan(code: str, goal, cost: CostModel) -> PlannedRun:
             return _plan_moves(d, goal, cost, None, INCREASING, need_feasible=True)
         except NoPlanError:
             pass
-    fast = retract_first(d, goal, cost)
-    if fast is not None:
-        return fast
     top = max(d.n, _goal_n(goal))
     try:
         return _plan_moves(d, goal, cost, top, SIM_MOVES, k=1, need_feasible=True)
@@ -193,10 +187,11 @@ def retract_first(
     ``depth`` times) and then uses only the paper's increasing moves; None if there is none.
 
     Not the cheapest plan overall (that needs the inverse-move search), but found in
-    milliseconds: failed steps typically leave a wrong crossing at an end (a kink in the T
-    tail, an end on the wrong side), which one or two retracts take away (figure-eight seed
-    16 at 4abd074: the search from ``po:1U1L2L2U:-+:1`` outlived its 20 s, the run ended,
-    while ``C_T-`` and the original plan were there).
+    milliseconds: the fallback when that search runs out of time. Failed steps typically
+    leave a wrong crossing at an end (a kink in the T tail, an end on the wrong side), which a
+    few retracts take away (figure-eight seed 16 at 4abd074: the search from
+    ``po:1U1L2L2U:-+:1`` outlived its 20 s and the run ended, while ``C_T-`` and the
+    original plan were there).
     """
     best: tuple[float, PlannedRun] | None = None
     frontier: list[tuple[tuple[str, ...], tuple[str, ...], tuple[int, ...], float, Diagram]]
@@ -247,13 +242,19 @@ def _replan_child(conn, code: str, goal, cost: CostModel) -> None:
 
 
 def replan_with_timeout(code: str, goal, cost: CostModel, seconds: float) -> PlannedRun | None:
-    """:func:`replan` in a forked child process, abandoned after ``seconds`` (then None).
+    """:func:`replan` in a forked child process, abandoned after ``seconds``; when that
+    finds no plan in time, :func:`retract_first` (milliseconds). None if neither has one.
 
     The planner with inverse moves can take minutes on a tangled state; the closed loop
-    must not hang on it. None also when no plan exists.
+    must not hang on it, nor give up while a few retracts lead back to the paper's moves.
     """
     if not code:
         return None
+    found = _replan_in_child(code, goal, cost, seconds)
+    return found if found is not None else retract_first(from_code(code)[0], goal, cost)
+
+
+def _replan_in_child(code: str, goal, cost: CostModel, seconds: float) -> PlannedRun | None:
     ctx = mp.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_replan_child, args=(child, code, goal, cost), daemon=True)

@@ -179,22 +179,24 @@ def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
     [
         ("po:1U1L2L2U:-+:1", 1),  # a kink in the T tail (figure-eight seed 16)
         ("po:1L2U3L4L2L1U4U3U:--+-:1", 2),  # the T end over instead of under (seed 17)
+        ("po:1U2L3L2U1L3U:--+:2b", 3),  # only back to straight leads on (seed 10)
     ],
 )
 def test_replan_retracts_first_where_the_full_search_is_slow(code: str, retracts: int) -> None:
-    """The inverse-move search from these states outlives its time limit; retracting the
-    wrong crossings and then the paper's moves gives an executable plan in milliseconds."""
+    """The inverse-move search from these states outlives its time limit (here 1 s; it took
+    over 20 s in the runs); retracting the wrong crossings and then the paper's moves gives
+    an executable plan in milliseconds."""
     from knotplan.canonical import canonical_code, from_code
     from knotplan.costs import load_costs
     from knotplan.moves import apply_move
     from knotplan.notation import parse_move
-    from knotplan.sim.run import replan, retract_first
+    from knotplan.sim.run import replan_with_timeout, retract_first
     from knotplan.targets import resolve_state
 
     goal = resolve_state("figure-eight")
-    r = replan(code, goal, load_costs())
+    r = replan_with_timeout(code, goal, load_costs(), seconds=1.0)
     assert r == retract_first(from_code(code)[0], goal, load_costs())
-    assert r.moves[:retracts] == ("C_T-",) * retracts
+    assert all(m in ("C_I-", "C_T-") for m in r.moves[:retracts])
     assert not any(m.endswith("-") for m in r.moves[retracts:])
     assert r.expected[-1] == "po:1L2U3L4U2L1U4L3U:--++:1"
     # every code follows from the one before by its move
@@ -258,3 +260,26 @@ def test_after_an_approach_the_lift_may_sweep_past_a_hooked_tip() -> None:
     # laid beyond the tip, seen from the lifted point: the tip ends inside the V
     assert np.dot(lay - tip, tip - x) > 0
     assert 0.012 - 1e-9 <= np.linalg.norm(lay - tip) <= 0.03 + 1e-9
+
+
+def test_an_end_carried_over_later_is_left_a_long_tail() -> None:
+    import knotplan.sim.primitives as prim
+
+    pts = _recorded("figure-eight-seed10-after-approach.json")
+    tip = pts[-1, :2]
+
+    def lay(plan) -> np.ndarray:
+        return np.array([plan.carry[-1].x, plan.carry[-1].y])
+
+    near = prim._plan_lift_other(pts, "T", 2, tip=True)
+    long = prim._plan_lift_other(pts, "T", 2, tip=True, long_tail=True)
+    assert np.linalg.norm(lay(near) - tip) < 0.045 + 0.03  # next to the tip
+    assert np.linalg.norm(lay(long) - tip) >= 0.05  # far along the tail
+    for plan in (near, long):  # either way the swept triangle holds the tip
+        x = pts[plan.grasp_index, :2]
+        t = pts[plan.grasp_index + 1, :2] - pts[plan.grasp_index - 1, :2]
+        t = 0.05 * t / np.linalg.norm(t)
+        assert prim._in_triangle(tip[None, :], x - t, x + t, lay(plan))[0]
+    # perform_move asks for the long tail only when the end is carried over later
+    assert prim._carried_over("T", ["C_I+(4,r,L)", "C_T+(3,l,U)"])
+    assert not prim._carried_over("T", ["C_I+(4,r,L)", "C_I+(3,l,U)", "C_T+(2,l,L)"])
