@@ -82,10 +82,6 @@ LIFT_OTHER_LAY_Z = 0.015
 #: Where on the end's tail (distance from the end) the lifted strand is laid, in order of
 #: preference: near the tip, so the sweep is short and the tail is not dragged.
 LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
-#: Farther from the tip, farthest first, when the plan carries that end over a strand later: it
-#: then needs a long tail (figure-eight, 925c336: C_T+(3,l,U) with a T tail under 5 cm failed
-#: 6 of 6 times on seeds 10..19; its successes had 6.4 to 12.1 cm).
-LIFT_OTHER_LONG_DELTAS = (0.08, 0.065, 0.05)
 #: Least arclength from the lifted point to a passage where segment k lies under other rope:
 #: lifting a strand that rope rests on drags that rope along (overhand seed 9: the end's own
 #: tail, resting on segment k 3 cm from the lifted point, was carried along six times).
@@ -380,9 +376,7 @@ def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> 
     return ((s1 >= 0) & (s2 >= 0) & (s3 >= 0)) | ((s1 <= 0) & (s2 <= 0) & (s3 <= 0))
 
 
-def _plan_lift_other(
-    points: np.ndarray, end: str, k: int, tip: bool = False, long_tail: bool = False
-) -> HandPlan:
+def _plan_lift_other(points: np.ndarray, end: str, k: int, tip: bool = False) -> HandPlan:
     """Lift a point X of segment k and lay it across the end's tail so the end changes side.
 
     The strand near X is dragged along into a V whose tip is the lay point L; the V sweeps
@@ -394,8 +388,7 @@ def _plan_lift_other(
     sweeps cleanly, beyond the tip itself, the tail then allowed in the triangle up to where
     it first leaves it (:func:`_tip_sweeps`): the approach can leave a hook at the tip that
     no point of the tail clears (figure-eight seeds 12, 15, 16, 18, 19: "no clean sweep"
-    after the approach, the attempt wasted). With ``long_tail`` the points
-    :data:`LIFT_OTHER_LONG_DELTAS` from the tip are tried first, the farthest preferred.
+    after the approach, the attempt wasted).
     """
     bounds = segment_bounds(points)
     if not 1 <= k <= len(bounds):
@@ -414,17 +407,13 @@ def _plan_lift_other(
     from_tip = np.argsort(np.abs(sd - e_s), kind="stable")  # dense points, tip first
     xs = np.linspace(s0 + 0.1 * (s1 - s0), s1 - 0.1 * (s1 - s0), 40)
     best: tuple[float, np.ndarray, np.ndarray, float] | None = None
-    passes = (("long",) if long_tail else ()) + ("near",) + (("tip",) if tip else ())
-    for kind in passes:
-        tip_based = kind == "tip"
-        deltas = {"long": LIFT_OTHER_LONG_DELTAS, "near": LIFT_OTHER_DELTAS, "tip": (0.0,)}[kind]
-        sign = -1.0 if kind == "long" else 1.0  # the long pass prefers the farthest point
+    for tip_based in (False, True) if tip else (False,):
         for sx in xs:
             # a point with rope resting near it only when nothing else sweeps cleanly
             penalty = 1.0 if np.min(np.abs(under - sx)) < LIFT_OTHER_UNDER_CLEAR else 0.0
             x3, tan = point_at(points, float(sx))
             x = x3[:2]
-            for delta in deltas:
+            for delta in (0.0,) if tip_based else LIFT_OTHER_DELTAS:
                 if delta > tail_len - 0.008:
                     continue
                 p_s = e_s + delta if end == "I" else e_s - delta
@@ -445,8 +434,7 @@ def _plan_lift_other(
                         clean = not np.any(inside & (np.abs(sd - e_s) >= delta + 0.02))
                     if not clean:
                         continue
-                    reach = abs(dist - LIFT_OTHER_REACH)
-                    cost = reach + sign * 0.5 * delta - 0.5 * beyond + penalty
+                    cost = abs(dist - LIFT_OTHER_REACH) + 0.5 * delta - 0.5 * beyond + penalty
                     if best is None or cost < best[0]:
                         best = (cost, x, lay, float(sx))
         if best is not None:
@@ -550,19 +538,6 @@ def self_crossing_end(move: str, n_segments: int) -> str | None:
     return None
 
 
-def _carried_over(end: str, later: Sequence[str]) -> bool:
-    """Whether one of the ``later`` moves carries ``end`` over a strand (``C_I+``/``C_T+``
-    with ``v = U``)."""
-    for move in later:
-        try:
-            spec = parse_move(move)
-        except PrimitiveError:
-            continue
-        if spec.kind == f"C_{end}+" and spec.vs == "U":
-            return True
-    return False
-
-
 def _kink_end(spec: MoveSpec, n_segments: int) -> str | None:
     """The end whose self-cross realises the ``R_I+`` move ``spec`` (None: no primitive)."""
     eps = -1 if spec.d == "l" else 1
@@ -633,10 +608,7 @@ def perform_move(
     An under-crossing (``v = L``) whose end is too far from segment ``k`` for the lifted
     strand to reach it is done in two: the end is first carried, by the route an over-
     crossing would take, to :data:`LIFT_OTHER_APPROACH` short of the segment (no crossing
-    made), then the strand is lifted across it, for a long tail
-    (:data:`LIFT_OTHER_LONG_DELTAS`) when ``later`` carries that end over a strand (the end
-    then lies just short of segment ``k`` with its tail trailing behind, so a lay point far
-    along the tail still sweeps the tip). ``later`` as in :func:`plan_move`.
+    made), then the strand is lifted across it. ``later`` as in :func:`plan_move`.
     Returns the hand plans executed.
     """
     from knotplan.sim.rope import rope_points
@@ -645,7 +617,7 @@ def perform_move(
     done = []
     if spec.kind in ("C_I+", "C_T+") and spec.vs == "L":
         try:
-            first = plan_move(rope_points(sim.rope), spec, later)
+            first = plan_move(rope_points(sim.rope), spec)
         except PrimitiveError:
             end = spec.kind[2]
             approach = _plan_endpoint_over(
@@ -653,8 +625,7 @@ def perform_move(
             )
             execute_plan(sim, approach, speed_scale=speed_scale)
             done.append(approach)
-            long_tail = _carried_over(end, later)
-            first = _plan_lift_other(rope_points(sim.rope), end, spec.k, True, long_tail)
+            first = _plan_lift_other(rope_points(sim.rope), end, spec.k, tip=True)
     else:
         first = plan_move(rope_points(sim.rope), spec, later)
     execute_plan(sim, first, speed_scale=speed_scale)

@@ -260,26 +260,3 @@ def test_after_an_approach_the_lift_may_sweep_past_a_hooked_tip() -> None:
     # laid beyond the tip, seen from the lifted point: the tip ends inside the V
     assert np.dot(lay - tip, tip - x) > 0
     assert 0.012 - 1e-9 <= np.linalg.norm(lay - tip) <= 0.03 + 1e-9
-
-
-def test_an_end_carried_over_later_is_left_a_long_tail() -> None:
-    import knotplan.sim.primitives as prim
-
-    pts = _recorded("figure-eight-seed10-after-approach.json")
-    tip = pts[-1, :2]
-
-    def lay(plan) -> np.ndarray:
-        return np.array([plan.carry[-1].x, plan.carry[-1].y])
-
-    near = prim._plan_lift_other(pts, "T", 2, tip=True)
-    long = prim._plan_lift_other(pts, "T", 2, tip=True, long_tail=True)
-    assert np.linalg.norm(lay(near) - tip) < 0.045 + 0.03  # next to the tip
-    assert np.linalg.norm(lay(long) - tip) >= 0.05  # far along the tail
-    for plan in (near, long):  # either way the swept triangle holds the tip
-        x = pts[plan.grasp_index, :2]
-        t = pts[plan.grasp_index + 1, :2] - pts[plan.grasp_index - 1, :2]
-        t = 0.05 * t / np.linalg.norm(t)
-        assert prim._in_triangle(tip[None, :], x - t, x + t, lay(plan))[0]
-    # perform_move asks for the long tail only when the end is carried over later
-    assert prim._carried_over("T", ["C_I+(4,r,L)", "C_T+(3,l,U)"])
-    assert not prim._carried_over("T", ["C_I+(4,r,L)", "C_I+(3,l,U)", "C_T+(2,l,L)"])
