@@ -750,7 +750,7 @@ def _repair(
 
     def unit_of(p):
         ext = float(np.ptp(p, axis=0).max())
-        return min(length / arc[-1], 0.96 * ROPE_BOX / max(ext, 1e-12))
+        return min(length / arc[-1], 0.96 * _rope_box(length) / max(ext, 1e-12))
 
     unit = unit_of(pos)
     zone = ROPE_REPAIR_ZONE / unit
@@ -881,7 +881,8 @@ def _rope_grow(
     first; then, at lengths ``ROPE_GROW_STEP`` apart from ``ROPE_MAX_LENGTH`` up to
     ``max_length``, the drawing faired anew at that length (the fairing works at
     ``ROPE_PITCH``, so a longer rope gets more vertices and rounder bends) and its candidates
-    scaled to their own need, until a level gives a layout that meets both."""
+    scaled to their own need (down as well as up), until a level gives a layout that meets
+    both or lies more than ``ROPE_GROW_STEP`` beyond the shortest found."""
     best, best_q, met = None, -math.inf, math.inf
     levels, level = [], ROPE_MAX_LENGTH * ROPE_GROW_STEP
     while level < max_length:
@@ -890,7 +891,7 @@ def _rope_grow(
     levels.append(max_length)
     for level in [None, *levels]:
         if level is not None:
-            if level >= met:
+            if level >= met * ROPE_GROW_STEP:  # its candidates would have to shrink by more
                 break
             fits = []
             for poly in _rope_polylines(d, g0, pos0, level):
@@ -898,6 +899,7 @@ def _rope_grow(
                 lay, q = _rope_fit(d, curve, spacing, level, level, 1)
                 if lay is not None:
                     fits.append((float(lay.arc[-1]) / q, curve))
+        shorter = False
         for want, curve in sorted(fits, key=lambda x: x[0]):
             start = min(max_length, want * ROPE_GROW_MARGIN)
             if start >= met:
@@ -906,10 +908,10 @@ def _rope_grow(
             if lay is None:
                 continue
             if q >= 1.0 and lay.arc[-1] < met:
-                best, best_q, met = lay, q, float(lay.arc[-1])
+                best, best_q, met, shorter = lay, q, float(lay.arc[-1]), True
             elif math.isinf(met) and q > best_q:
                 best, best_q = lay, q
-        if level is not None and best_q >= 1.0:
+        if level is not None and shorter:
             break
     return best, best_q
 
