@@ -606,7 +606,7 @@ def embed(state, pdata, faces, surface, ends, output, rope, plain, max_length, a
 
     Prints the achieved clearance, bend radius and length; a warning line when the rope bounds
     are not met (the chain is still correct; --rope makes that an error). With --max-length a
-    longer rope is allowed: the layout grows to the least length at which it meets the bounds.
+    longer rope is allowed: the layout grows to the shortest length found that meets the bounds.
     """
     from knotplan.chainfile import save_points
     from knotplan.embed import embed_with_quality

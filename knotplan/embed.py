@@ -1084,9 +1084,10 @@ def embed_with_quality(
 
     ``max_length`` (m, default ``max(ROPE_MAX_LENGTH, length)``): how long a rope layout may grow
     to meet the bounds. Beyond ``ROPE_MAX_LENGTH`` (for a longer rope) a layout that misses them
-    at 1.0 m is grown to the least length at which its shape meets both (within a square of
-    ``ROPE_BOX`` per metre); ``RopeQuality.length`` reports the length used. :class:`EmbedError`
-    if ``max_length`` is not a finite number of at least ``length``.
+    at 1.0 m is grown to the shortest length found (a search, not a proven minimum) at which
+    it meets both (within a square of ``ROPE_BOX`` per metre); ``RopeQuality.length`` reports
+    the length used. :class:`EmbedError` if ``max_length`` is not a finite number of at least
+    ``length``.
     """
     top = _max_length(length, max_length)
     lay = layout_2d(d, spacing=spacing, length=length, rope=rope is not False, max_length=top)
