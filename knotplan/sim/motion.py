@@ -136,13 +136,9 @@ def hand_path(q_start: np.ndarray, poses: Sequence[HandPose], *, turn: int = 0) 
     return plan_hand_path(q_start, [start, *targets])
 
 
-def move_hand(
-    sim: Sim, poses: Sequence[HandPose], *, speed_scale: float = 0.15, turn: int = 0
-) -> float:
-    """Move the TCP from its commanded pose through ``poses`` (straight lines between them);
-    ``turn`` as in :func:`hand_path`."""
-    path = hand_path(sim.q_cmd, poses, turn=turn)
-    return run_joint_path(sim, path, speed_scale=speed_scale)
+def move_hand(sim: Sim, poses: Sequence[HandPose], *, speed_scale: float = 0.15) -> float:
+    """Move the TCP from its commanded pose through ``poses`` (straight lines between them)."""
+    return run_joint_path(sim, hand_path(sim.q_cmd, poses), speed_scale=speed_scale)
 
 
 def park(sim: Sim, pose: HandPose, *, clear_z: float = 0.12, speed_scale: float = 0.15) -> float:
