@@ -701,7 +701,7 @@ def _rope_polylines(d: Diagram, g0: _Graph, pos0: np.ndarray, length: float):
         pos = _relax(g, pos, steps, w, rest)
         rest = _edge_lengths(g, pos)
         yield pos[g.poly]
-    yield _repair(g, pos, length)[0][g.poly]
+    yield _repair(g, pos, length)[g.poly]
 
 
 ROPE_REPAIR_ITERS = 200  # most constraint-repair iterations after the fairing
@@ -714,15 +714,14 @@ ROPE_REPAIR_STALL = 20  # stop after this many iterations without less total vio
 
 def _repair(
     g: _Graph, pos: np.ndarray, length: float, iters: int = ROPE_REPAIR_ITERS
-) -> tuple[np.ndarray, float]:
+) -> np.ndarray:
     """Constraint projection (position-based dynamics, Jacobi) after the fairing, towards the
     rope bounds at ``length``: vertex-edge pairs of different strands closer than the clearance
     target away from crossings are pushed apart, vertices whose circumradius (with their two
     neighbours) is under the bend target straightened, edges held at rest lengths that slide
     through crossings (:func:`_slide`); crossings pinned. Every step is capped like
     :func:`_relax`'s (a third of the distance to the nearest edge), so the plane drawing cannot
-    change. Stops when both targets hold or the total violation stalls. Returns the positions
-    and the last worst ratio min(clearance, radius) / target."""
+    change. Stops when both targets hold or the total violation stalls. Returns the positions."""
     poly, edges = g.poly, g.edges
     n = len(g.occ)
     nv, ne = len(pos), len(edges)
@@ -759,7 +758,7 @@ def _repair(
     away_e = np.abs(mid[:, None] - cs[None]).min(axis=1, initial=np.inf) > zone
     pair = away_v[:, None] & away_e[None] & ~inc
     pair &= np.abs(arc_v[:, None] - mid[None]) > ROPE_REPAIR_SAME / unit
-    best, stall, worst = -1e300, 0, -math.inf
+    best, stall = -1e300, 0
     for _ in range(iters):
         unit = unit_of(pos)
         ct = ROPE_CLEARANCE * ROPE_REPAIR_MARGIN[0] / unit
@@ -811,7 +810,7 @@ def _repair(
         dn = np.maximum(np.hypot(*disp.T), 1e-300)
         step = np.minimum(np.minimum(dn, 0.98 * lim / 3.0), 0.1)
         pos = pos + disp * (step / dn)[:, None]
-    return pos, worst
+    return pos
 
 
 def _edge_lengths(g: _Graph, pos: np.ndarray) -> np.ndarray:

@@ -157,7 +157,7 @@ def test_constraint_repair_meets_bounds(monkeypatch):
     d = next(x for x in shadows(LEVELS[3]) if (x.word, x.eps, x.outer) == key)
     E._layout_cached.cache_clear()
     try:
-        monkeypatch.setattr(E, "_repair", lambda g, pos, length, iters=0: (pos, 0.0))
+        monkeypatch.setattr(E, "_repair", lambda g, pos, length, iters=0: pos)
         _, q = embed_with_quality(d, check=False)
         assert not q.rope_like, q
         monkeypatch.undo()
