@@ -5,13 +5,18 @@ the fairing variants are compared on), default path, cold cache: per crossing nu
 shadows meet both bounds, the least and median clearance and bend radius, seconds per shadow.
 
 ``--max-length M``: the same with a longer rope allowed (``embed_with_quality(d, max_length=M)``),
-also the distribution of the length each shadow needed; ``--all-three``: every shadow at 3
-crossings (264) instead of the sample of 60.
+also the distribution of the length each shadow needed and how many met at the default path's
+1.0 m (no growing needed); ``--all-three``: every shadow at 3 crossings (264) instead of the
+sample of 60; ``--all-four``: every shadow at 4 crossings (2,490) instead of the sample of 30, in
+a seeded random order (so a partial run is a uniform sample). ``--out FILE``: one JSON line per
+shadow as it is done (crossings, state code, whether both bounds are met and whether at the
+default 1.0 m, length m, clearance and bend radius mm, seconds, whether it reads back).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import time
@@ -23,45 +28,106 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from geom_states import levels, sample, shadows  # noqa: E402
 
+from knotplan import embed as embed_module  # noqa: E402
 from knotplan.embed import ROPE_MAX_LENGTH, embed_with_quality  # noqa: E402
-from knotplan.recognize import recognize  # noqa: E402
+from knotplan.notation import format_code  # noqa: E402
+from knotplan.recognize import RecognitionError, recognize  # noqa: E402
 
 SAMPLE = {3: 60, 4: 30}  # shadows per crossing number
+WITHIN = (ROPE_MAX_LENGTH, 1.2, 1.5, 2.0, 3.0)  # m: length thresholds of the summary
+LIST_OVER = 40  # list the lengths over 1.0 m only if there are at most this many
+
+_grown: list[bool] = []  # set by the wrapper below: the default 1.0 m path missed the bounds
+_rope_grow = embed_module._rope_grow
+
+
+def _counting_grow(*args, **kwargs):
+    """``_rope_grow`` runs exactly when no 1.0 m candidate met both bounds (the default path's
+    answer, at no extra cost)."""
+    _grown.append(True)
+    return _rope_grow(*args, **kwargs)
+
+
+embed_module._rope_grow = _counting_grow
+
+
+def measure(d, max_length: float | None) -> dict:
+    """One shadow: embed, read back, the rope quality and the time."""
+    _grown.clear()
+    t0 = time.perf_counter()
+    chain, q = embed_with_quality(d, check=False, max_length=max_length)
+    took = time.perf_counter() - t0
+    try:
+        back = recognize(chain, surface=d.surface) == d
+    except RecognitionError:
+        back = False
+    return {
+        "crossings": d.n,
+        "code": format_code(d),
+        "met": q.rope_like,
+        "met_default": q.rope_like and not _grown,
+        "length_m": round(q.length, 4),
+        "clearance_mm": round(q.clearance * 1e3, 2),
+        "bend_radius_mm": round(q.bend_radius * 1e3, 2),
+        "seconds": round(took, 3),
+        "reads_back": back,
+    }
+
+
+def summarise(n: int, rows: list[dict], longer: bool) -> None:
+    clear = [r["clearance_mm"] for r in rows]
+    bend = [r["bend_radius_mm"] for r in rows]
+    took = [r["seconds"] for r in rows]
+    print(
+        f"{n} crossings: {sum(r['met'] for r in rows)}/{len(rows)} meet both bounds;"
+        f" clearance min/median {min(clear):.1f}/{statistics.median(clear):.1f} mm,"
+        f" bend radius min/median {min(bend):.1f}/{statistics.median(bend):.1f} mm;"
+        f" s/shadow median {statistics.median(took):.2f}, max {max(took):.2f}"
+    )
+    bad = [r["code"] for r in rows if not r["reads_back"]]
+    if bad:
+        print(f"  do NOT read back ({len(bad)}): " + " ".join(bad))
+    if longer:
+        met = np.array([r["length_m"] for r in rows if r["met"]])
+        within = [(x, int((met <= x + 5e-4).sum())) for x in WITHIN]
+        over = sorted(met[met > ROPE_MAX_LENGTH + 5e-4])
+        print(
+            f"  length of those meeting the bounds: median {np.median(met):.3f},"
+            f" p90 {np.percentile(met, 90):.3f}, max {met.max():.3f} m; within "
+            + ", ".join(f"{x:.1f} m: {c}" for x, c in within)
+            + f"; met at the default 1.0 m: {sum(r['met_default'] for r in rows)}"
+            + (
+                f"; over 1.0 m: {' '.join(f'{x:.3f}' for x in over)}"
+                if len(over) <= LIST_OVER
+                else ""
+            )
+        )
+        missed = [r for r in rows if not r["met"]]
+        for r in missed:
+            print(f"  missed: {r['code']} ({r['clearance_mm']} / {r['bend_radius_mm']} mm)")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-length", type=float, default=None, help="allow a longer rope (m)")
     ap.add_argument("--all-three", action="store_true", help="all 264 shadows at 3 crossings")
+    ap.add_argument("--all-four", action="store_true", help="all 2,490 shadows at 4 crossings")
+    ap.add_argument("--out", type=Path, default=None, help="one JSON line per shadow to FILE")
     args = ap.parse_args()
     lev = levels(max(SAMPLE))
+    out = open(args.out, "w") if args.out else None  # noqa: SIM115
     for n, k in SAMPLE.items():
-        picked = shadows(lev[n]) if args.all_three and n == 3 else sample(shadows(lev[n]), k, 11)
-        quality, took = [], []
+        every = {3: args.all_three, 4: args.all_four}[n]
+        sh = shadows(lev[n])
+        picked = (sh if n == 3 else sample(sh, len(sh), 11)) if every else sample(sh, k, 11)
+        rows = []
         for d in picked:
-            t0 = time.perf_counter()
-            chain, q = embed_with_quality(d, check=False, max_length=args.max_length)
-            took.append(time.perf_counter() - t0)
-            assert recognize(chain, surface=d.surface) == d, d
-            quality.append(q)
-        clear = [q.clearance * 1e3 for q in quality]
-        bend = [q.bend_radius * 1e3 for q in quality]
-        print(
-            f"{n} crossings: {sum(q.rope_like for q in quality)}/{len(quality)} meet both bounds;"
-            f" clearance min/median {min(clear):.1f}/{statistics.median(clear):.1f} mm,"
-            f" bend radius min/median {min(bend):.1f}/{statistics.median(bend):.1f} mm;"
-            f" s/shadow median {statistics.median(took):.2f}, max {max(took):.2f}"
-        )
-        if args.max_length is not None:
-            met = np.array([q.length for q in quality if q.rope_like])
-            within = [(x, int((met <= x + 5e-4).sum())) for x in (ROPE_MAX_LENGTH, 1.2, 1.5, 2.0)]
-            print(
-                f"  length of those meeting the bounds: median {np.median(met):.3f},"
-                f" p90 {np.percentile(met, 90):.3f}, max {met.max():.3f} m; within "
-                + ", ".join(f"{x:.1f} m: {c}" for x, c in within)
-                + "; over 1.0 m: "
-                + " ".join(f"{x:.3f}" for x in sorted(met[met > ROPE_MAX_LENGTH + 5e-4]))
-            )
+            rows.append(measure(d, args.max_length))
+            if out:
+                print(json.dumps(rows[-1]), file=out, flush=True)
+        summarise(n, rows, args.max_length is not None)
+    if out:
+        out.close()
 
 
 if __name__ == "__main__":
