@@ -27,7 +27,7 @@ from knotplan.errors import KnotplanError, NoPlanError
 from knotplan.planner import KnotGoal, Plan, knot_goal, plan, successors
 from knotplan.recognize import recognize
 from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
-from knotplan.sim.primitives import plan_is_executable
+from knotplan.sim.primitives import parse_move, plan_is_executable
 from knotplan.targets import resolve_state
 
 __all__ = [
@@ -36,6 +36,7 @@ __all__ = [
     "SIM_MOVES",
     "PlannedRun",
     "RunError",
+    "crossings_under_carries",
     "recognize_code",
     "feasible",
     "initial_plan",
@@ -105,6 +106,23 @@ def feasible(p: Plan) -> bool:
     return plan_is_executable([str(st.move) for st in p.steps], [d.nsegments for d in states[:-1]])
 
 
+def crossings_under_carries(p: Plan) -> int:
+    """The crossings already tied when each end is carried over a strand (``C_I+``/``C_T+``
+    with v = U), summed: the tie-break among equally cheap executable plans.
+
+    A carried end drags its tail through the crossings it is anchored by, and in the
+    simulator that fails more often the more there are (figure-eight benchmark, seeds 0..19:
+    ``C_T+(2,l,U)`` at two crossings 7/14 attempts, ``C_T+(3,l,U)`` at three 7/27), so an
+    over-crossing is best made early. Cheaper plans still always win.
+    """
+    states = [p.start, *(st.state for st in p.steps)]
+    return sum(
+        before.n
+        for before, st in zip(states, p.steps, strict=False)
+        if str(st.move).startswith(("C_I+", "C_T+")) and parse_move(str(st.move)).vs == "U"
+    )
+
+
 def _plan_moves(
     start: Diagram,
     goal,
@@ -117,14 +135,18 @@ def _plan_moves(
     """The cheapest of the ``k`` cheapest plans that the simulator can execute.
 
     The paper's cost model does not know which R_I+ cases have a primitive, so the planner's
-    k best plans are filtered (same target state, next-cheapest executable plan); with none
-    executable the cheapest plan is returned (or, with ``need_feasible``, NoPlanError).
+    k best plans are filtered (same target state, next-cheapest executable plan; among equally
+    cheap ones the fewest :func:`crossings_under_carries`); with none executable the cheapest
+    plan is returned (or, with ``need_feasible``, NoPlanError).
     """
     plans = plan(start, goal, cost=cost, moves=tuple(kinds), max_crossings=max_crossings, k=k)
-    best = next((p for p in plans if feasible(p)), None)
-    if best is None:
-        if need_feasible:
-            raise NoPlanError("none of the cheapest plans is executable")
+    executable = [p for p in plans if feasible(p)]
+    if executable:
+        cheapest = [p for p in executable if p.total <= executable[0].total + 1e-9]
+        best = min(cheapest, key=crossings_under_carries)  # min keeps the planner's order on ties
+    elif need_feasible:
+        raise NoPlanError("none of the cheapest plans is executable")
+    else:
         best = plans[0]
     return PlannedRun(
         tuple(str(s.move) for s in best.steps), tuple(canonical_code(s.state) for s in best.steps)

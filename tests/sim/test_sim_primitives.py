@@ -111,8 +111,30 @@ def test_run_plans_executable_figure_eight() -> None:
 
     p = initial_plan(Diagram.straight(), resolve_state("figure-eight"), load_costs())
     # the cost-18 plan needs R_I+ on an inner segment; the cost-23/25 plans carry the I end
-    # over a strand after it made the kink; the cheapest executable plan costs 30
-    assert p.moves == ("R_I+(1,l,-,ccw)", "C_T+(2,r,L,cw)", "C_I+(4,r,L)", "C_T+(3,l,U)")
+    # over a strand after it made the kink; the cheapest executable plans cost 30, and of
+    # those three this one carries its end over at two crossings (the others at three)
+    assert p.moves == ("R_I+(1,l,-,ccw)", "C_T+(2,r,L,cw)", "C_T+(2,l,U)", "C_I+(5,r,L)")
+
+
+def test_equally_cheap_plans_prefer_the_over_crossing_made_early() -> None:
+    from knotplan.costs import load_costs
+    from knotplan.diagram import Diagram
+    from knotplan.planner import plan
+    from knotplan.sim.run import crossings_under_carries, feasible, initial_plan
+    from knotplan.targets import resolve_state
+
+    cost = load_costs()
+    plans = plan(Diagram.straight(), resolve_state("figure-eight"), cost=cost, k=12)
+    tied = [p for p in plans if feasible(p) and p.total == 30]
+    counts = {tuple(str(s.move) for s in p.steps): crossings_under_carries(p) for p in tied}
+    assert counts == {
+        ("R_I+(1,l,-,ccw)", "C_T+(2,r,L,cw)", "C_I+(4,r,L)", "C_T+(3,l,U)"): 3,
+        ("R_I+(1,l,-,ccw)", "C_T+(2,r,L,cw)", "C_T+(2,l,U)", "C_I+(5,r,L)"): 2,
+        ("R_I+(1,l,-,ccw)", "C_T+(1,r,U,cw)", "C_T+(3,r,L,cw)", "C_T+(3,l,U)"): 1 + 3,
+    }
+    # the tie-break never trades cost: the overhand keeps its only cost-17 executable plan
+    oh = initial_plan(Diagram.straight(), resolve_state("overhand"), cost)
+    assert oh.moves == ("R_I+(1,l,-,ccw)", "C_T+(2,r,U,ccw)", "C_T+(3,l,L)")
 
 
 def test_a_kinked_end_is_not_carried_over_again() -> None:
@@ -170,7 +192,7 @@ def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
     from knotplan.targets import resolve_state
 
     r = replan("po:1U1L:-:1", resolve_state("figure-eight"), load_costs())
-    assert r.moves == ("C_T+(2,r,L,cw)", "C_I+(4,r,L)", "C_T+(3,l,U)")
+    assert r.moves == ("C_T+(2,r,L,cw)", "C_T+(2,l,U)", "C_I+(5,r,L)")
     assert r.expected[-1] == "po:1L2U3L4U2L1U4L3U:--++:1"
 
 
