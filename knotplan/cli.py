@@ -636,7 +636,10 @@ def embed(state, pdata, faces, surface, ends, output, rope, plain, max_length, a
     console.print(f"wrote {len(points)} points to {output} ({rec['state']['code']})")
     console.print(str(quality))
     if not quality.rope_like:
-        console.print("warning: rope bounds not met (the chain is correct; see docs/geometry.md)")
+        hint = "" if plain or max_length is not None else "; --max-length 3 lets the rope grow"
+        console.print(
+            f"warning: rope bounds not met (the chain is correct{hint}; see docs/geometry.md)"
+        )
 
 
 @main.command()

@@ -152,6 +152,8 @@ def test_embed_reports_rope_quality(tmp_path):
 def test_embed_max_length(tmp_path):
     """--max-length lets a layout that misses the bounds at 1.0 m grow until they hold."""
     out = str(tmp_path / "o.csv")
+    at_one = run("embed", "po:1U2U3U3L2L4U4L1L:--++:7b", "-o", out)
+    assert at_one.exit_code == 0 and "warning:" in at_one.output and "--max-length" in at_one.output
     rec = run_json("embed", "po:1U2U3U3L2L4U4L1L:--++:7b", "-o", out, "--max-length", "1.5")
     assert rec["rope_bounds_met"] and 1.0 < rec["length_m"] <= 1.5 and rec["max_length_m"] == 1.5
     assert run_json("recognize", out)["code"] == "po:1U2U3U3L2L4U4L1L:--++:7b"
