@@ -27,7 +27,7 @@ from knotplan.errors import KnotplanError, NoPlanError
 from knotplan.planner import KnotGoal, Plan, knot_goal, plan, successors
 from knotplan.recognize import recognize
 from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
-from knotplan.sim.primitives import parse_move, plan_is_executable
+from knotplan.sim.primitives import plan_is_executable
 from knotplan.targets import resolve_state
 
 __all__ = [
@@ -119,7 +119,7 @@ def crossings_under_carries(p: Plan) -> int:
     return sum(
         before.n
         for before, st in zip(states, p.steps, strict=False)
-        if str(st.move).startswith(("C_I+", "C_T+")) and parse_move(str(st.move)).vs == "U"
+        if st.move.kind in ("C_I+", "C_T+") and st.move.mark == "U"
     )
 
 
