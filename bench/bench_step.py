@@ -1,0 +1,114 @@
+"""One primitive, re-run from rope states that earlier runs logged: success per start state.
+
+Usage::
+
+    python bench/bench_execute.py --target figure-eight --seeds 20 --log-dir runs/
+    python bench/bench_step.py runs/ --move "C_I+(5,r,L)" --retries 3
+
+Full runs are chaotic: a change to one primitive changes every later step of every seed, so
+20 seeds resolve about +-2 runs per 10. This screens a primitive on fixed rope states
+instead. For every log whose initial plan holds ``--move``, the rope at the first step
+boundary recognised as the state that move starts from is laid out again (the start frame if
+it is the first move), the move is executed with up to ``--retries`` retries on an unchanged
+rope and no replanning, and the result is recognised. Seed ``--seed-base + i`` varies
+friction and pose of case ``i`` as in ``bench_execute.py``. The tail printed is the moved
+end's free length (to its nearest crossing) in the start state, which decides most
+endpoint moves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from knotplan.mcaplog import read_log
+from knotplan.sim.execute import execute_plan
+from knotplan.sim.geometry import segment_bounds
+from knotplan.sim.primitives import self_crossing_end
+from knotplan.sim.run import recognize_code
+
+
+def start_states(log_dir: Path, move: str) -> list[tuple[str, np.ndarray, str]]:
+    """(log name, rope points, expected code after the move) for every log that has one."""
+    cases = []
+    for path in sorted(log_dir.glob("*.mcap")):
+        log = read_log(path)
+        meta = log.metadata.get("knotplan", {})
+        plan = json.loads(meta.get("plan", "[]"))
+        expected = json.loads(meta.get("expected", "[]"))
+        if move not in plan:
+            continue
+        k = plan.index(move)
+        frames = dict(log.rope_points)
+        if k == 0:
+            points = frames.get(-1)
+        else:
+            before = expected[k - 1]
+            hit = next((s for s in log.steps if s.ok and s.recognized == before), None)
+            points = frames.get(hit.step) if hit else None
+        if points is not None:
+            cases.append((path.name, points, expected[k]))
+    return cases
+
+
+def end_tail(points: np.ndarray, move: str) -> float | None:
+    """Free length of the end that ``move`` moves, or None (no crossing, or not an end move)."""
+    bounds = segment_bounds(points)
+    if len(bounds) < 2:
+        return None
+    end = self_crossing_end(move, len(bounds)) if move.startswith("R_I+") else move[2]
+    if end == "T":
+        return bounds[-1][1] - bounds[-1][0]
+    return bounds[0][1] - bounds[0][0] if end == "I" else None
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("log_dir", type=Path, help="MCAP logs of bench_execute.py --log-dir")
+    ap.add_argument("--move", required=True, help='the move, as in the plan: "C_I+(5,r,L)"')
+    ap.add_argument("--retries", type=int, default=3, help="retries on an unchanged rope")
+    ap.add_argument("--seed-base", type=int, default=200)
+    args = ap.parse_args()
+    cases = start_states(args.log_dir, args.move)
+    if not cases:
+        raise SystemExit(f"no log in {args.log_dir} reaches the start state of {args.move}")
+    ok = first = attempts = 0
+    walls = []
+    for i, (name, points, expected) in enumerate(cases):
+        tail = end_tail(points, args.move)
+        t0 = time.perf_counter()
+        res = execute_plan(
+            points,
+            [args.move],
+            [expected],
+            seed=args.seed_base + i,
+            log_path=None,
+            recognize_fn=recognize_code,
+            max_retries=args.retries,
+            images=False,
+        )
+        walls.append(time.perf_counter() - t0)
+        ok += res.success
+        first += res.steps[0].ok
+        attempts += len(res.steps)
+        trace = " ".join("+" if s.ok else "x" for s in res.steps)
+        tail_text = f"{tail * 100:4.1f} cm" if tail is not None else "   -   "
+        print(
+            f"{name:24s} tail {tail_text} {'ok  ' if res.success else 'FAIL'} {trace:10s} "
+            f"last {res.steps[-1].recognized}",
+            flush=True,
+        )
+    n = len(cases)
+    print(
+        f"{args.move}: {ok}/{n} start states done within {args.retries} retries, "
+        f"{first}/{n} at the first attempt, {attempts} attempts, "
+        f"mean wall {sum(walls) / n:.1f} s/case"
+    )
+
+
+if __name__ == "__main__":
+    main()
