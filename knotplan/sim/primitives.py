@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from knotplan.sim.geometry import arclength, find_crossings, point_at, segment_bounds
+from knotplan.sim.geometry import arclength, find_crossings, passage_code, point_at, segment_bounds
 from knotplan.sim.gripper import close_on_link, open_fingers, release
 from knotplan.sim.motion import HandPose, MotionError, hand_path, move_hand, run_joint_path
 from knotplan.sim.rv6sl import IKError
@@ -608,8 +608,9 @@ def perform_move(
     An under-crossing (``v = L``) whose end is too far from segment ``k`` for the lifted
     strand to reach it is done in two: the end is first carried, by the route an over-
     crossing would take, to :data:`LIFT_OTHER_APPROACH` short of the segment (no crossing
-    made), then the strand is lifted across it. ``later`` as in :func:`plan_move`.
-    Returns the hand plans executed.
+    made), then the strand is lifted across it; if the approach changed the rope's crossings
+    anyway, :class:`PrimitiveError` is raised instead of lifting. ``later`` as in
+    :func:`plan_move`. Returns the hand plans executed.
     """
     from knotplan.sim.rope import rope_points
 
@@ -623,8 +624,16 @@ def perform_move(
             approach = _plan_endpoint_over(
                 rope_points(sim.rope), end, spec.k, spec.d, spec.t, stop=LIFT_OTHER_APPROACH
             )
+            crossings = passage_code(rope_points(sim.rope))
             execute_plan(sim, approach, speed_scale=speed_scale)
             done.append(approach)
+            if passage_code(rope_points(sim.rope)) != crossings:
+                # segment k is no longer the segment the move names: lifting it would drag
+                # some other strand across (figure-eight seed 7 at 1bf1d5c: the approach
+                # pulled the curled I tail out of its crossing, then the T tail was lifted)
+                raise PrimitiveError(
+                    f"the approach to segment {spec.k} changed the crossings"
+                ) from None
             first = _plan_lift_other(rope_points(sim.rope), end, spec.k, tip=True)
     else:
         first = plan_move(rope_points(sim.rope), spec, later)

@@ -282,3 +282,39 @@ def test_after_an_approach_the_lift_may_sweep_past_a_hooked_tip() -> None:
     # laid beyond the tip, seen from the lifted point: the tip ends inside the V
     assert np.dot(lay - tip, tip - x) > 0
     assert 0.012 - 1e-9 <= np.linalg.norm(lay - tip) <= 0.03 + 1e-9
+
+
+def test_the_lift_follows_an_approach_only_if_that_kept_the_crossings(monkeypatch) -> None:
+    import knotplan.sim.primitives as prim
+
+    seen: list[str] = []
+    real = prim._plan_lift_other
+
+    def spy(points, *args, **kwargs):
+        seen.append(passage_code(points))
+        return real(points, *args, **kwargs)
+
+    monkeypatch.setattr(prim, "_plan_lift_other", spy)
+    cases = [
+        # the T end 50 cm away is carried round the string next to segment 2, then lifted across
+        ("figure-eight-seed0-after-step1.json", "C_T+(2,r,L,cw)", True),
+        # lifted 5 cm, the I tail curled beside segment 5 comes out of its crossing: no lift
+        ("figure-eight-seed7-before-lift-across-I.json", "C_I+(5,r,L)", False),
+    ]
+    for name, move, kept in cases:
+        seen.clear()
+        cid = connect()
+        try:
+            sim = create_world(cid, _recorded(name), rng=np.random.default_rng(200))
+            sim.settle(1.0)
+            before = passage_code(rope_points(sim.rope))
+            if kept:
+                prim.perform_move(sim, move)
+                assert seen == [before, before]  # planned before and after the approach
+            else:
+                with pytest.raises(PrimitiveError, match="changed the crossings"):
+                    prim.perform_move(sim, move)
+                assert seen == [before]
+                assert passage_code(rope_points(sim.rope)) != before
+        finally:
+            p.disconnect(cid)
