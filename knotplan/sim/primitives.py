@@ -15,9 +15,10 @@ Strategies (``d`` = side, looking forward along I->T, left = ``z x tangent``):
   round the string's convex hull (inflated by 8 cm) counter-clockwise for ``ccw`` (string on
   the left of the motion) or clockwise for ``cw``.
 * ``C_I+(k,d,L[,t])`` / ``C_T+(k,d,L[,t])`` — **lift the other strand**: the endpoint cannot
-  pass under with one hand, so the point of segment ``k`` nearest the endpoint is lifted and
-  laid across the endpoint's own segment, 40% of its free length (at most 4 cm) from the
-  end, so that the end is left on the other side of segment ``k`` (same state, spec note).
+  pass under with one hand, so a point of segment ``k`` is lifted 3 cm and laid 1.2-3 cm
+  beyond the endpoint's own segment, 1.5-4.5 cm from the end (see :func:`_plan_lift_other`),
+  so that the end is left on the other side of segment ``k`` (same state, spec note). An end
+  too far for that is first carried next to segment ``k`` (:func:`perform_move`).
 * ``R_I+(k,d,s[,t])`` on an end segment — **self-cross with the end**: the end of segment
   ``k`` is carried out 10 cm to side ``d`` of its own segment, 0.45 m along it, and laid
   across it. The I end makes the earlier strand the upper one (``s = eps``), the T end the
