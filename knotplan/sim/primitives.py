@@ -622,20 +622,21 @@ def perform_move(
             first = plan_move(rope_points(sim.rope), spec)
         except PrimitiveError:
             end = spec.kind[2]
+            pts = rope_points(sim.rope)
             approach = _plan_endpoint_over(
-                rope_points(sim.rope), end, spec.k, spec.d, spec.t, stop=LIFT_OTHER_APPROACH
+                pts, end, spec.k, spec.d, spec.t, stop=LIFT_OTHER_APPROACH
             )
-            crossings = passage_code(rope_points(sim.rope))
             execute_plan(sim, approach, speed_scale=speed_scale)
             done.append(approach)
-            if passage_code(rope_points(sim.rope)) != crossings:
+            after = rope_points(sim.rope)
+            if passage_code(after) != passage_code(pts):
                 # segment k is no longer the segment the move names: lifting it would drag
                 # some other strand across (figure-eight seed 7 at 1bf1d5c: the approach
                 # pulled the curled I tail out of its crossing, then the T tail was lifted)
                 raise PrimitiveError(
                     f"the approach to segment {spec.k} changed the crossings"
                 ) from None
-            first = _plan_lift_other(rope_points(sim.rope), end, spec.k, tip=True)
+            first = _plan_lift_other(after, end, spec.k, tip=True)
     else:
         first = plan_move(rope_points(sim.rope), spec, later)
     execute_plan(sim, first, speed_scale=speed_scale)
