@@ -1,7 +1,8 @@
 """Closed-loop execution of a move plan on the simulated RV-6SL, logged to MCAP.
 
-The loop is generic: after every primitive the rope's link centres are handed to the
-injected ``recognize_fn(points) -> code`` and compared with the expected state code; on a
+The loop is generic: after every primitive the rope's point chain (link centres and both
+tips: :func:`~knotplan.sim.rope.rope_chain`) is handed to the injected
+``recognize_fn(points) -> code`` and compared with the expected state code; on a
 mismatch the move is retried when the rope is still in the state before it (e.g. a failed
 grasp), otherwise ``replan_fn(code)`` (if given) supplies new moves from the recognised state.
 """
@@ -23,7 +24,7 @@ from knotplan.sim.camera import render_jpeg
 from knotplan.sim.gripper import GraspError
 from knotplan.sim.motion import HandPose, MotionError, move_hand, park
 from knotplan.sim.primitives import PrimitiveError, perform_move
-from knotplan.sim.rope import RopeParams, rope_points
+from knotplan.sim.rope import RopeParams, rope_chain, rope_points
 from knotplan.sim.rv6sl import IKError
 from knotplan.sim.world import Sim, connect, create_world
 
@@ -214,10 +215,11 @@ def execute_plan(
             )
             sim.on_step.append(_Recorder(logger))
         sim.settle(1.0)
-        code = _recognize(recognize_fn, rope_points(sim.rope))
+        pts = rope_chain(sim.rope)
+        code = _recognize(recognize_fn, pts)
         before = start_code if start_code is not None else code
         if logger is not None:
-            logger.rope_points(sim.time, -1, rope_points(sim.rope))
+            logger.rope_points(sim.time, -1, pts)
             logger.log(sim.time, f"start: {code!r}")
             if images:
                 logger.image(sim.time, render_jpeg(client))
@@ -234,11 +236,11 @@ def execute_plan(
             except (PrimitiveError, GraspError, IKError, MotionError) as exc:
                 error = f"{type(exc).__name__}: {exc}"
                 _safe_park(sim)
-            pts = rope_points(sim.rope)
+            pts = rope_chain(sim.rope)
             final = _recognize(recognize_fn, pts)
             if not final:  # degenerate projection (touching strands): let it settle, look again
                 sim.settle(2.0, min_time=1.0)
-                pts = rope_points(sim.rope)
+                pts = rope_chain(sim.rope)
                 final = _recognize(recognize_fn, pts)
             ok = not error and final == exp
             steps.append(

@@ -44,6 +44,7 @@ __all__ = [
     "RopeError",
     "create_rope",
     "relax_bending",
+    "rope_chain",
     "rope_points",
     "resample_chain",
 ]
@@ -269,6 +270,31 @@ def rope_points(rope: Rope) -> np.ndarray:
     return np.array(
         [p.getBasePositionAndOrientation(b, physicsClientId=rope.client)[0] for b in rope.bodies]
     )
+
+
+def rope_chain(rope: Rope) -> np.ndarray:
+    """The point chain recognition reads, (n + 2, 3): the link centres with both tips, each
+    where its end link's capsule ends (half a pitch beyond the last centre, along that link).
+
+    The centres alone stop half a pitch short of each tip, so an end lying on a strand with
+    its last centre just short of it shows no crossing, or one too close to the endpoint to
+    tell (figure-eight seed 10 at e7ab568: "a crossing lies 0.000192 from an endpoint along
+    the chain"; the run ended there, unrecognised). The tips follow the ball joints' pivots:
+    each tip is its end link's centre mirrored through the pivot to its neighbour.
+    """
+    c = rope.client
+    centres = rope_points(rope)
+
+    def pivot(k: int) -> np.ndarray:
+        """World position of joint k (between links k and k + 1) as link k places it."""
+        info = p.getConstraintInfo(rope.constraints[k], physicsClientId=c)
+        pos, orn = p.getBasePositionAndOrientation(rope.bodies[k], physicsClientId=c)
+        return np.array(p.multiplyTransforms(pos, orn, info[6], (0, 0, 0, 1))[0])
+
+    n = len(rope.bodies)
+    tip_i = 2 * centres[0] - pivot(0)
+    tip_t = 2 * centres[-1] - pivot(n - 2)
+    return np.vstack([tip_i, centres, tip_t])
 
 
 def rope_link_velocity(rope: Rope) -> np.ndarray:

@@ -54,8 +54,6 @@ INCREASING: tuple[str, ...] = ("R_I+", "C_I+", "C_T+")
 K_BEST = 12
 #: Time limit (s) of one replanning search.
 REPLAN_SECONDS = 20.0
-#: Retracts tried before the paper's increasing moves when replanning (:func:`retract_first`).
-RETRACT_DEPTH = 3
 
 
 class RunError(KnotplanError):
@@ -202,56 +200,64 @@ def replan(code: str, goal, cost: CostModel) -> PlannedRun:
     return _plan_moves(d, goal, cost, top, SIM_MOVES, k=K_BEST)
 
 
-def retract_first(
-    d: Diagram, goal, cost: CostModel, depth: int = RETRACT_DEPTH
-) -> PlannedRun | None:
+def retract_first(d: Diagram, goal, cost: CostModel, depth: int | None = None) -> PlannedRun | None:
     """The cheapest executable plan that first retracts an endpoint (``C_I-``/``C_T-``, up to
-    ``depth`` times) and then uses only the paper's increasing moves; None if there is none.
+    ``depth`` times, default as many as ``d`` has crossings, i.e. back to straight if need be)
+    and then uses only the paper's increasing moves; None if there is none. Among equally
+    cheap plans, the fewest :func:`crossings_under_carries`, as for the first plan.
 
     Not the cheapest plan overall (that needs the inverse-move search), but found in
     milliseconds: the fallback when that search runs out of time. Failed steps typically
     leave a wrong crossing at an end (a kink in the T tail, an end on the wrong side), which a
     few retracts take away (figure-eight seed 16 at 4abd074: the search from
     ``po:1U1L2L2U:-+:1`` outlived its 20 s and the run ended, while ``C_T-`` and the
-    original plan were there).
+    original plan were there). Some states lead on only by retracting every crossing: with
+    at most three retracts, figure-eight seed 5 at e7ab568 ended in
+    ``po:1U2U3L4L4U3U1L2L:+-+-:1`` with three of its five failures left.
     """
-    best: tuple[float, PlannedRun] | None = None
-    frontier: list[tuple[tuple[str, ...], tuple[str, ...], tuple[int, ...], float, Diagram]]
-    frontier = [((), (), (), 0.0, d)]
-    for _ in range(depth):
-        nxt = []
-        for moves, codes, segs, spent, state in frontier:
+    best: tuple[float, int, PlannedRun] | None = None
+    frontier: dict[str, tuple[tuple[str, ...], tuple[str, ...], tuple[int, ...], float, Diagram]]
+    frontier = {canonical_code(d): ((), (), (), 0.0, d)}
+    for _ in range(d.n if depth is None else depth):
+        nxt: dict[str, tuple[tuple[str, ...], tuple[str, ...], tuple[int, ...], float, Diagram]]
+        nxt = {}
+        for moves, codes, segs, spent, state in frontier.values():
             for step, w in successors(state, ("C_I-", "C_T-"), cost):
-                nxt.append(
-                    (
+                code = canonical_code(step.state)
+                if code not in nxt or spent + w < nxt[code][3]:
+                    nxt[code] = (
                         (*moves, str(step.move)),
-                        (*codes, canonical_code(step.state)),
+                        (*codes, code),
                         (*segs, state.nsegments),
                         spent + w,
                         step.state,
                     )
-                )
-        for moves, codes, segs, spent, state in nxt:
+        for moves, codes, segs, spent, state in nxt.values():
             try:
                 plans = plan(state, goal, cost=cost, moves=INCREASING, k=K_BEST)
             except NoPlanError:
                 continue
-            for p in plans:
-                steps = [str(st.move) for st in p.steps]
-                befores = [state, *(st.state for st in p.steps)][:-1]
-                if not plan_is_executable(
-                    [*moves, *steps], [*segs, *(b.nsegments for b in befores)]
-                ):
-                    continue
-                total = spent + p.total
-                if best is None or total < best[0]:
-                    run_ = PlannedRun(
-                        (*moves, *steps), (*codes, *(canonical_code(st.state) for st in p.steps))
-                    )
-                    best = (total, run_)
-                break
+            executable = [
+                q
+                for q in plans
+                if plan_is_executable(
+                    [*moves, *(str(st.move) for st in q.steps)],
+                    [*segs, *(b.nsegments for b in [state, *(st.state for st in q.steps)][:-1])],
+                )
+            ]
+            if not executable:
+                continue
+            cheapest = [q for q in executable if q.total <= executable[0].total + 1e-9]
+            chosen = min(cheapest, key=crossings_under_carries)
+            key = (spent + chosen.total, crossings_under_carries(chosen))
+            if best is None or key < best[:2]:
+                run_ = PlannedRun(
+                    (*moves, *(str(st.move) for st in chosen.steps)),
+                    (*codes, *(canonical_code(st.state) for st in chosen.steps)),
+                )
+                best = (*key, run_)
         frontier = nxt
-    return None if best is None else best[1]
+    return None if best is None else best[2]
 
 
 def _replan_child(conn, code: str, goal, cost: CostModel) -> None:

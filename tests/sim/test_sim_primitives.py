@@ -15,6 +15,7 @@ from knotplan.sim.world import SimConfig, connect, create_world
 
 OVERHAND = ["R_I+(1,l,-,ccw)", "C_T+(2,r,U,ccw)", "C_T+(3,l,L)"]
 OVERHAND_CODES = ["1U- 1L-", "1U- 2L- 1L- 2U-", "1U- 2L- 3U- 1L- 2U- 3L-"]
+FIGURE_EIGHT_PLAN = ("R_I+(1,l,-,ccw)", "C_T+(2,r,L,cw)", "C_T+(2,l,U)", "C_I+(5,r,L)")
 
 
 def test_parse_move() -> None:
@@ -72,7 +73,7 @@ def test_execute_one_move_logs_steps(tmp_path) -> None:
     n = len(res.steps)
     back = read_log(log)
     assert back.complete and [s.move for s in back.steps] == ["C_T+(1,r,U,ccw)"] * n
-    assert back.steps[-1].ok and back.steps[-1].points.shape == (60, 3)
+    assert back.steps[-1].ok and back.steps[-1].points.shape == (62, 3)  # centres and tips
     assert len(back.images) == n + 1 and back.images[0][1][:2] == b"\xff\xd8"
     assert [k for k, _ in back.rope_points] == list(range(-1, n))
     assert passage_code(back.rope_points[-1][1]) == "1L- 1U-"  # a replay re-recognises
@@ -113,7 +114,7 @@ def test_run_plans_executable_figure_eight() -> None:
     # the cost-18 plan needs R_I+ on an inner segment; the cost-23/25 plans carry the I end
     # over a strand after it made the kink; the cheapest executable plans cost 30, and of
     # those three this one carries its end over at two crossings (the others at three)
-    assert p.moves == ("R_I+(1,l,-,ccw)", "C_T+(2,r,L,cw)", "C_T+(2,l,U)", "C_I+(5,r,L)")
+    assert p.moves == FIGURE_EIGHT_PLAN
 
 
 def test_equally_cheap_plans_prefer_the_over_crossing_made_early() -> None:
@@ -202,6 +203,8 @@ def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
         ("po:1U1L2L2U:-+:1", 1),  # a kink in the T tail (figure-eight seed 16)
         ("po:1L2U3L4L2L1U4U3U:--+-:1", 2),  # the T end over instead of under (seed 17)
         ("po:1U2L3L2U1L3U:--+:2b", 3),  # only back to straight leads on (seed 10)
+        ("po:1U2U3L4L4U3U1L2L:+-+-:1", 4),  # the same, from four crossings (seed 5, e7ab568)
+        ("po:1U2U3U4U5U6U1L6L5L7L3L2L7U4L:--++-++:2b", 5),  # seven crossings (seed 23)
     ],
 )
 def test_replan_retracts_first_where_the_full_search_is_slow(code: str, retracts: int) -> None:
@@ -221,6 +224,8 @@ def test_replan_retracts_first_where_the_full_search_is_slow(code: str, retracts
     assert all(m in ("C_I-", "C_T-") for m in r.moves[:retracts])
     assert not any(m.endswith("-") for m in r.moves[retracts:])
     assert r.expected[-1] == "po:1L2U3L4U2L1U4L3U:--++:1"
+    if "R_I+(1,l,-,ccw)" in r.moves:  # back to straight: the first plan, as tie-broken there
+        assert r.moves[retracts:] == FIGURE_EIGHT_PLAN
     # every code follows from the one before by its move
     state = from_code(code)[0]
     for move, expected in zip(r.moves, r.expected, strict=True):

@@ -8,10 +8,19 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from knotplan.canonical import canonical_code
+from knotplan.recognize import recognize
 from knotplan.sim.geometry import find_crossings
 from knotplan.sim.gripper import close_on_link, release
 from knotplan.sim.motion import HandPose, move_hand
-from knotplan.sim.rope import RopeError, RopeParams, create_rope, resample_chain, rope_points
+from knotplan.sim.rope import (
+    RopeError,
+    RopeParams,
+    create_rope,
+    resample_chain,
+    rope_chain,
+    rope_points,
+)
 from knotplan.sim.world import connect, create_world
 
 
@@ -49,6 +58,34 @@ def test_rope_lies_on_table_and_keeps_order(client: int) -> None:
     assert params.n_links >= 40 and 0.6 <= params.length <= 1.0
     assert np.all(np.abs(pts[:, 2] - params.radius) < 1e-3)
     assert np.all(np.diff(pts[:, 1]) > 0)  # ordered from the initial endpoint
+
+
+def test_the_recognised_chain_is_the_centres_from_tip_to_tip(client: int) -> None:
+    sim = create_world(client, straight())
+    sim.settle(0.5)
+    centres, chain = rope_points(sim.rope), rope_chain(sim.rope)
+    half = 0.5 * RopeParams().pitch
+    assert chain.shape == (len(centres) + 2, 3)
+    assert np.allclose(chain[1:-1], centres)
+    assert np.allclose(chain[0], centres[0] - [0, half, 0], atol=1e-3)
+    assert np.allclose(chain[-1], centres[-1] + [0, half, 0], atol=1e-3)
+
+
+@pytest.mark.parametrize("gap", [0.002, 0.006])
+def test_an_end_resting_on_a_strand_crosses_it_by_its_tip(client: int, gap: float) -> None:
+    """The last link lies on the first leg with its centre ``gap`` short of the leg's axis:
+    the chain of centres stops before the leg, the rope's tip is past it (figure-eight
+    seed 10 at e7ab568 ended unrecognised with a crossing 0.2 mm from the last centre)."""
+    corners = np.array(
+        [[0.55, -0.2, 0], [0.55, 0.2, 0], [0.67, 0.2, 0], [0.67, 0.0, 0], [0.55 + gap, 0.0, 0]]
+    )
+    chain = resample_chain(corners, 400)
+    chain[:, 2] = 0.006
+    chain[(np.abs(chain[:, 1]) < 1e-9) & (chain[:, 0] < 0.575), 2] = 0.018  # on top of leg 1
+    sim = create_world(client, chain)
+    sim.settle(2.0)
+    assert canonical_code(recognize(rope_points(sim.rope))) == "po:::1"
+    assert canonical_code(recognize(rope_chain(sim.rope))) == "po:1L1U:-:1"
 
 
 def test_rope_does_not_pass_through_itself(client: int) -> None:
