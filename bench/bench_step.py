@@ -4,6 +4,7 @@ Usage::
 
     python bench/bench_execute.py --target figure-eight --seeds 20 --log-dir runs/
     python bench/bench_step.py runs/ --move "C_I+(5,r,L)" --retries 3
+    python bench/bench_step.py runs/ --move C_T- --every-attempt --retries 0
 
 Full runs are chaotic: a change to one primitive changes every later step of every seed, so
 20 seeds resolve about +-2 runs per 10. This screens a primitive on fixed rope states
@@ -13,7 +14,10 @@ it is the first move), the move is executed with up to ``--retries`` retries on 
 rope and no replanning, and the result is recognised. Seed ``--seed-base + i`` varies
 friction and pose of case ``i`` as in ``bench_execute.py``. The tail printed is the moved
 end's free length (to its nearest crossing) in the start state, which decides most
-endpoint moves.
+endpoint moves. With ``--every-attempt``, every logged attempt of the move is a case
+instead, started from the rope at the step boundary before it and judged against that
+attempt's expected state: the way to screen moves that only replanning makes, such as the
+retracts ``C_I-`` and ``C_T-``.
 """
 
 from __future__ import annotations
@@ -55,6 +59,19 @@ def start_states(log_dir: Path, move: str) -> list[tuple[str, np.ndarray, str]]:
     return cases
 
 
+def every_attempt(log_dir: Path, move: str) -> list[tuple[str, np.ndarray, str]]:
+    """(log name and step, rope points before it, expected code) for every logged attempt."""
+    cases = []
+    for path in sorted(log_dir.glob("*.mcap")):
+        log = read_log(path)
+        frames = dict(log.rope_points)
+        for step in log.steps:
+            points = frames.get(step.step - 1)
+            if step.move == move and points is not None:
+                cases.append((f"{path.name}:{step.step}", points, step.expected))
+    return cases
+
+
 def end_tail(points: np.ndarray, move: str) -> float | None:
     """Free length of the end that ``move`` moves, or None (no crossing, or not an end move)."""
     bounds = segment_bounds(points)
@@ -72,10 +89,16 @@ def main() -> None:
     ap.add_argument("--move", required=True, help='the move, as in the plan: "C_I+(5,r,L)"')
     ap.add_argument("--retries", type=int, default=3, help="retries on an unchanged rope")
     ap.add_argument("--seed-base", type=int, default=200)
+    ap.add_argument(
+        "--every-attempt", action="store_true", help="every logged attempt of the move is a case"
+    )
     args = ap.parse_args()
-    cases = start_states(args.log_dir, args.move)
+    if args.every_attempt:
+        cases = every_attempt(args.log_dir, args.move)
+    else:
+        cases = start_states(args.log_dir, args.move)
     if not cases:
-        raise SystemExit(f"no log in {args.log_dir} reaches the start state of {args.move}")
+        raise SystemExit(f"no log in {args.log_dir} has a case for {args.move}")
     ok = first = attempts = 0
     walls = []
     for i, (name, points, expected) in enumerate(cases):
