@@ -140,8 +140,7 @@ def _plan_moves(
     plans = plan(start, goal, cost=cost, moves=tuple(kinds), max_crossings=max_crossings, k=k)
     executable = [p for p in plans if feasible(p)]
     if executable:
-        cheapest = [p for p in executable if p.total <= executable[0].total + 1e-9]
-        best = min(cheapest, key=crossings_under_carries)  # min keeps the planner's order on ties
+        best = _fewest_carries(executable)
     elif need_feasible:
         raise NoPlanError("none of the cheapest plans is executable")
     else:
@@ -149,6 +148,13 @@ def _plan_moves(
     return PlannedRun(
         tuple(str(s.move) for s in best.steps), tuple(canonical_code(s.state) for s in best.steps)
     )
+
+
+def _fewest_carries(plans: Sequence[Plan]) -> Plan:
+    """Of the cheapest of ``plans`` (cheapest first), the one with the fewest
+    :func:`crossings_under_carries`; ``min`` keeps the planner's order on ties."""
+    cheapest = [p for p in plans if p.total <= plans[0].total + 1e-9]
+    return min(cheapest, key=crossings_under_carries)
 
 
 def _goal_n(goal) -> int:
@@ -216,11 +222,11 @@ def retract_first(d: Diagram, goal, cost: CostModel, depth: int | None = None) -
     ``po:1U2U3L4L4U3U1L2L:+-+-:1`` with three of its five failures left.
     """
     best: tuple[float, int, PlannedRun] | None = None
+    # state code -> (retracts, their codes, segments before each, cost so far, state)
     frontier: dict[str, tuple[tuple[str, ...], tuple[str, ...], tuple[int, ...], float, Diagram]]
     frontier = {canonical_code(d): ((), (), (), 0.0, d)}
     for _ in range(d.n if depth is None else depth):
-        nxt: dict[str, tuple[tuple[str, ...], tuple[str, ...], tuple[int, ...], float, Diagram]]
-        nxt = {}
+        nxt: dict = {}
         for moves, codes, segs, spent, state in frontier.values():
             for step, w in successors(state, ("C_I-", "C_T-"), cost):
                 code = canonical_code(step.state)
@@ -247,8 +253,7 @@ def retract_first(d: Diagram, goal, cost: CostModel, depth: int | None = None) -
             ]
             if not executable:
                 continue
-            cheapest = [q for q in executable if q.total <= executable[0].total + 1e-9]
-            chosen = min(cheapest, key=crossings_under_carries)
+            chosen = _fewest_carries(executable)
             key = (spent + chosen.total, crossings_under_carries(chosen))
             if best is None or key < best[:2]:
                 run_ = PlannedRun(
