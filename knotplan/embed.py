@@ -846,9 +846,8 @@ def _rope_layout(
     best, best_q, poly = None, -math.inf, pos0[g0.poly]
     fits: list[tuple[float, np.ndarray]] = []  # (length the candidate needs, its curve)
     top = min(ROPE_MAX_LENGTH, max_length)
-    for poly in _rope_polylines(d, g0, pos0, length):
-        curve = _bspline(_resample(poly, ROPE_SPLINE_STEP), 4)
-        lay, q = _rope_fit(d, curve, spacing, length, top)
+    for cand, curve, lay, q in _rope_candidates(d, g0, pos0, spacing, length, top):
+        poly = cand  # the spline fallback below refines the last candidate
         if q >= 1.0:
             return lay
         if lay is not None:
@@ -864,6 +863,22 @@ def _rope_layout(
         if best is not None:
             break
     return base if best is None else best
+
+
+def _rope_candidates(
+    d: Diagram,
+    g0: _Graph,
+    pos0: np.ndarray,
+    spacing: float,
+    length: float,
+    max_length: float,
+    tries: int = 2,
+):
+    """Each candidate polyline of the drawing faired at ``length`` (:func:`_rope_polylines`),
+    its B-spline curve, and that curve's rope fit (:func:`_rope_fit`): ``(poly, curve, lay, q)``."""
+    for poly in _rope_polylines(d, g0, pos0, length):
+        curve = _bspline(_resample(poly, ROPE_SPLINE_STEP), 4)
+        yield (poly, curve, *_rope_fit(d, curve, spacing, length, max_length, tries))
 
 
 def _rope_grow(
@@ -892,12 +907,11 @@ def _rope_grow(
         if level is not None:
             if level >= met * ROPE_GROW_STEP:  # its candidates would have to shrink by more
                 break
-            fits = []
-            for poly in _rope_polylines(d, g0, pos0, level):
-                curve = _bspline(_resample(poly, ROPE_SPLINE_STEP), 4)
-                lay, q = _rope_fit(d, curve, spacing, level, level, 1)
-                if lay is not None:
-                    fits.append((float(lay.arc[-1]) / q, curve))
+            fits = [
+                (float(lay.arc[-1]) / q, curve)
+                for _, curve, lay, q in _rope_candidates(d, g0, pos0, spacing, level, level, 1)
+                if lay is not None
+            ]
         shorter = False
         for want, curve in sorted(fits, key=lambda x: x[0]):
             start = min(max_length, want * ROPE_GROW_MARGIN)
