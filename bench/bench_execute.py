@@ -6,13 +6,16 @@ Usage::
     python bench/bench_execute.py --target overhand --seeds 3 --log-dir out/
     python bench/bench_execute.py --target figure-eight \
         --moves "R_I+(1,l,-,ccw) C_T+(1,r,U,cw) C_T+(3,r,L,cw) C_T+(3,l,U)"
+    python bench/bench_execute.py --target figure-eight --seeds 30 --stop-after 2
 
 Each run is :func:`knotplan.sim.run.run` (straight start, the planner's cheapest executable
 plan, the real recogniser after every step compared by canonical code, replanning on a
 mismatch, ``--max-retries`` failed steps allowed); ``--moves`` runs the given plan from
 straight instead (one target; replanning as usual). Seeds vary the rope/table friction by
 +-10% and the start pose by up to 5 mm / 1 degree. Runs are headless and write no camera
-images unless ``--log-dir`` is given.
+images unless ``--log-dir`` is given. ``--stop-after N`` ends every run after N executed
+moves: the rates of those first attempts are exactly what full runs give (the later moves
+still shape each primitive), at a fraction of the time; no success rate is printed then.
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ def main() -> None:
     ap.add_argument("--max-retries", type=int, default=5)
     ap.add_argument("--log-dir", type=Path, help="write one MCAP per run here")
     ap.add_argument("--moves", help="run this plan (space-separated moves) from straight")
+    ap.add_argument("--stop-after", type=int, help="end each run after this many moves")
     args = ap.parse_args()
     targets = args.target or ["overhand", "figure-eight"]
     if args.moves and len(targets) != 1:
@@ -70,6 +74,7 @@ def main() -> None:
                 max_retries=args.max_retries,
                 images=log is not None,
                 planned=_planned(args.moves, target) if args.moves else None,
+                stop_after=args.stop_after,
             )
             walls.append(time.perf_counter() - t0)
             ok += res.success
@@ -87,12 +92,13 @@ def main() -> None:
                 flush=True,
             )
         n = args.seeds
-        print(
-            f"{target}: success {ok}/{n} = {ok / n:.0%}, mean wall {sum(walls) / n:.1f} s/run, "
-            f"max {max(walls):.1f} s"
-        )
-        for r in range(args.max_retries):
-            print(f"  with --max-retries {r}: {sum(within[f] for f in range(r + 1))}/{n}")
+        if args.stop_after is None:
+            print(
+                f"{target}: success {ok}/{n} = {ok / n:.0%}, mean wall {sum(walls) / n:.1f} "
+                f"s/run, max {max(walls):.1f} s"
+            )
+            for r in range(args.max_retries):
+                print(f"  with --max-retries {r}: {sum(within[f] for f in range(r + 1))}/{n}")
         for move in tried:
             print(f"  step {move}: {passed[move]}/{tried[move]} attempts recognised as expected")
 

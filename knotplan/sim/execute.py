@@ -170,6 +170,7 @@ def execute_plan(
     images: bool = True,
     is_goal: Callable[[str], bool] | None = None,
     metadata: dict | None = None,
+    stop_after: int | None = None,
 ) -> ExecutionResult:
     """Execute ``moves`` on a simulated rope, checking ``expected_codes`` after each.
 
@@ -185,6 +186,9 @@ def execute_plan(
         start_code: code of the start state (default: ``recognize_fn`` of the start chain).
         is_goal: recognised code -> goal reached? (default: equals the last expected code).
         metadata: extra string-valued entries for the log's ``knotplan`` metadata record.
+        stop_after: end the run after this many executed moves, right or wrong (None: no
+            limit). The moves after it are still passed on to each primitive, so the motions
+            are those of the full run: the first steps of a plan can be validated alone.
 
     Success means every move ran and the last recognised state is the goal. A replan that
     returns no moves ends the run (success if the recognised state is the goal).
@@ -277,6 +281,10 @@ def execute_plan(
                 )
                 if images:
                     logger.image(sim.time, render_jpeg(client))
+            if stop_after is not None and len(steps) >= stop_after:
+                if ok:
+                    i += 1
+                break
             if ok:
                 before, i, attempt = final, i + 1, 0
                 continue

@@ -319,6 +319,7 @@ def run(
     planned: PlannedRun | None = None,
     images: bool = True,
     replan_seconds: float = REPLAN_SECONDS,
+    stop_after: int | None = None,
 ) -> ExecutionResult:
     """Tie the rope from ``start`` (default straight) to ``goal`` (state) or ``knot`` (type).
 
@@ -331,6 +332,8 @@ def run(
         planned: moves and expected codes to execute first (e.g. from ``knotplan plan --json``);
             default: the planner's cheapest plan.
         replan_seconds: time limit of one replanning search (it runs in a child process).
+        stop_after: end after this many executed moves (see
+            :func:`knotplan.sim.execute.execute_plan`).
 
     Returns the :class:`~knotplan.sim.execute.ExecutionResult` (``success`` when the
     recognised final state is the goal).
@@ -357,6 +360,7 @@ def run(
         start_code=canonical_code(s),
         costs={"name": cost.name},
         images=images,
+        stop_after=stop_after,
         is_goal=_is_goal(g),
         metadata={
             "goal": g.name if isinstance(g, KnotGoal) else canonical_code(g),

@@ -79,6 +79,31 @@ def test_execute_one_move_logs_steps(tmp_path) -> None:
     assert passage_code(back.rope_points[-1][1]) == "1L- 1U-"  # a replay re-recognises
 
 
+def test_stop_after_runs_the_first_moves_as_the_full_plan_would() -> None:
+    """The figure-eight plan stopped after its kink: one step, right, no success claimed; and
+    not the motion of the kink planned alone, because the later ``C_I+`` still reaches the
+    primitive (the hand slides off the kinked I end, an extra leg of sim time)."""
+    runs = [
+        execute_plan(
+            "straight",
+            moves,
+            [OVERHAND_CODES[0], *[""] * (len(moves) - 1)],
+            seed=0,
+            log_path=None,
+            recognize_fn=passage_code,
+            images=False,
+            stop_after=1,
+        )
+        for moves in (FIGURE_EIGHT_PLAN, FIGURE_EIGHT_PLAN[:1])
+    ]
+    first, alone = (r.steps for r in runs)
+    assert [(s.move, s.recognized, s.ok) for s in first] == [
+        (FIGURE_EIGHT_PLAN[0], OVERHAND_CODES[0], True)
+    ]
+    assert not runs[0].success and runs[1].success
+    assert first[0].time > alone[0].time
+
+
 @pytest.mark.slow
 def test_overhand_plan_realised(tmp_path) -> None:
     res = execute_plan(
