@@ -195,6 +195,8 @@ def execute_plan(
     """
     if len(moves) != len(expected_codes):
         raise ExecutionError("moves and expected_codes differ in length")
+    if stop_after is not None and stop_after < 1:
+        raise ExecutionError(f"stop_after must be at least 1, got {stop_after}")
     pts0 = _start_points(start_points_or_state, embed_fn)
     rng = np.random.default_rng(seed)
     wall0 = time.perf_counter()
@@ -284,6 +286,8 @@ def execute_plan(
             if stop_after is not None and len(steps) >= stop_after:
                 if ok:
                     i += 1
+                if logger is not None:
+                    logger.log(sim.time, f"stopped after {stop_after} moves (stop_after)")
                 break
             if ok:
                 before, i, attempt = final, i + 1, 0

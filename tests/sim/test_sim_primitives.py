@@ -6,7 +6,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from knotplan.sim.execute import execute_plan, straight_rope
+from knotplan.sim.execute import ExecutionError, execute_plan, straight_rope
 from knotplan.sim.geometry import find_crossings, passage_code, segment_bounds
 from knotplan.sim.primitives import PrimitiveError, parse_move, plan_move
 from knotplan.sim.primitives import execute_plan as run_hand_plan
@@ -96,6 +96,10 @@ def test_stop_after_runs_the_first_moves_as_the_full_plan_would() -> None:
         )
         for moves in (FIGURE_EIGHT_PLAN, FIGURE_EIGHT_PLAN[:1])
     ]
+    with pytest.raises(ExecutionError, match="stop_after"):
+        execute_plan(
+            "straight", [], [], seed=0, log_path=None, recognize_fn=passage_code, stop_after=0
+        )
     first, alone = (r.steps for r in runs)
     assert [(s.move, s.recognized, s.ok) for s in first] == [
         (FIGURE_EIGHT_PLAN[0], OVERHAND_CODES[0], True)
