@@ -18,7 +18,8 @@ Strategies (``d`` = side, looking forward along I->T, left = ``z x tangent``):
   pass under with one hand, so a point of segment ``k`` is lifted 3 cm and laid 1.2-3 cm
   beyond the endpoint's own segment, 1.5-4.5 cm from the end (see :func:`_plan_lift_other`),
   so that the end is left on the other side of segment ``k`` (same state, spec note). An end
-  too far for that is first carried next to segment ``k`` (:func:`perform_move`).
+  too far for that is first carried next to segment ``k``, held by its end link
+  (:func:`perform_move`).
 * ``R_I+(k,d,s[,t])`` on an end segment — **self-cross with the end**: the end of segment
   ``k`` is carried out 10 cm to side ``d`` of its own segment, 0.45 m along it, and laid
   across it. The I end makes the earlier strand the upper one (``s = eps``), the T end the
@@ -345,6 +346,12 @@ def _plan_endpoint_over(
             best = (tier, cost, [*path[1:], *finish])
     if best is None:
         raise PrimitiveError(f"no collision-free approach to segment {k} from end {end}")
+    if stop is not None:
+        # the approach holds the end link itself: held by the second link, the last one
+        # trailed and folded back onto the tail, and the lift then crossed that fold twice
+        # (figure-eight on seeds 30..89: first attempts of C_T+(2,r,L,cw) 39/60 so, 26/60
+        # by the second link; full runs 25/60 against 10/60)
+        gi = 0 if end == "I" else len(points) - 1
     yaw = _yaw_at(points, gi)
     carry = _carry(best[2], yaw, LIFT, 0.012)
     if stop is None:
@@ -608,10 +615,10 @@ def perform_move(
 
     An under-crossing (``v = L``) whose end is too far from segment ``k`` for the lifted
     strand to reach it is done in two: the end is first carried, by the route an over-
-    crossing would take, to :data:`LIFT_OTHER_APPROACH` short of the segment (no crossing
-    made), then the strand is lifted across it; if the approach changed the rope's crossings
-    anyway, :class:`PrimitiveError` is raised instead of lifting. ``later`` as in
-    :func:`plan_move`. Returns the hand plans executed.
+    crossing would take but held by its end link, to :data:`LIFT_OTHER_APPROACH` short of
+    the segment (no crossing made), then the strand is lifted across it; if the approach
+    changed the rope's crossings anyway, :class:`PrimitiveError` is raised instead of
+    lifting. ``later`` as in :func:`plan_move`. Returns the hand plans executed.
     """
     from knotplan.sim.rope import rope_points
 
@@ -713,8 +720,9 @@ def _retreat(points: np.ndarray, plan: HandPlan) -> list[HandPose]:
     last = plan.carry[-1]
     path = []
     if plan.slide_off > 0:
-        tip = points[0 if plan.grasp_index == 1 else len(points) - 1, :2]
-        u = tip - points[plan.grasp_index, :2]
+        i_end = plan.grasp_index <= 1  # held by the I end's first or second link
+        tip = points[0 if i_end else -1, :2]
+        u = tip - points[1 if i_end else -2, :2]
         x, y = (float(v) for v in tip + plan.slide_off * u / (np.linalg.norm(u) + 1e-9))
         path.append(HandPose(x, y, last.z + 0.004, last.yaw))
         last = path[-1]

@@ -189,6 +189,10 @@ def test_retreat_slides_off_the_tip_only_when_asked() -> None:
     lay = (HandPose(0.5, 0.0, 0.012, 0.0),)
     path = _retreat(pts, HandPlan(28, 0.0, lay, "approach", slide_off=0.04))
     assert path[0].x == pytest.approx(0.54) and path[0].z < 0.02 and path[-1].z > 0.05
+    path = _retreat(pts, HandPlan(29, 0.0, lay, "approach", slide_off=0.04))
+    assert path[0].x == pytest.approx(0.54)  # held by the end link: on along the last link
+    path = _retreat(pts, HandPlan(0, 0.0, lay, "approach", slide_off=0.04))
+    assert path[0].x == pytest.approx(-0.04)  # the I end, held by its end link
     path = _retreat(pts, HandPlan(28, 0.0, lay, "over"))
     assert len(path) == 1 and path[0].x == 0.5  # straight up
 
@@ -297,7 +301,7 @@ def test_approach_in_a_cramped_face_accepts_less_room(monkeypatch) -> None:
     with pytest.raises(PrimitiveError):
         plan_move(pts, "C_T+(3,l,L)")  # no clean sweep: an approach is needed first
     plan = prim._plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
-    assert plan.grasp_index == len(pts) - 2 and plan.slide_off > 0
+    assert plan.grasp_index == len(pts) - 1 and plan.slide_off > 0  # held by the end link
     monkeypatch.setattr(prim, "APPROACH_ROOMS", prim.APPROACH_ROOMS[:1])
     with pytest.raises(PrimitiveError):
         prim._plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
@@ -328,15 +332,21 @@ def test_the_lift_follows_an_approach_only_if_that_kept_the_crossings(monkeypatc
         seen.append(passage_code(points))
         return real(points, *args, **kwargs)
 
+    def over(points, end, k, d, t, stop=None):
+        return approach(points, end, k, d, t)  # the end laid across segment k, not short of it
+
+    approach = prim._plan_endpoint_over
     monkeypatch.setattr(prim, "_plan_lift_other", spy)
     cases = [
         # the T end 50 cm away is carried round the string next to segment 2, then lifted across
         ("figure-eight-seed0-after-step1.json", "C_T+(2,r,L,cw)", True),
-        # lifted 5 cm, the I tail curled beside segment 5 comes out of its crossing: no lift
-        ("figure-eight-seed7-before-lift-across-I.json", "C_I+(5,r,L)", False),
+        # an approach that crossed segment 2 (as one that pulls a tail out of its crossing or
+        # lays it across other rope does: figure-eight seed 7 at 1bf1d5c): no lift
+        ("figure-eight-seed0-after-step1.json", "C_T+(2,r,L,cw)", False),
     ]
     for name, move, kept in cases:
         seen.clear()
+        monkeypatch.setattr(prim, "_plan_endpoint_over", approach if kept else over)
         cid = connect()
         try:
             sim = create_world(cid, _recorded(name), rng=np.random.default_rng(200))
