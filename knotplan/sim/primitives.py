@@ -349,8 +349,8 @@ def _plan_endpoint_over(
     if stop is not None:
         # the approach holds the end link itself: held by the second link, the last one
         # trailed and folded back onto the tail, and the lift then crossed that fold twice
-        # (figure-eight on seeds 30..89: first attempts of C_T+(2,r,L,cw) 39/60 so, 26/60
-        # by the second link; full runs 25/60 against 10/60)
+        # (figure-eight on seeds 30..89, end link against second link: first attempts of
+        # C_T+(2,r,L,cw) 39/60 against 26/60, full runs 25/60 against 10/60)
         gi = 0 if end == "I" else len(points) - 1
     yaw = _yaw_at(points, gi)
     carry = _carry(best[2], yaw, LIFT, 0.012)

@@ -332,10 +332,11 @@ def test_the_lift_follows_an_approach_only_if_that_kept_the_crossings(monkeypatc
         seen.append(passage_code(points))
         return real(points, *args, **kwargs)
 
+    approach = prim._plan_endpoint_over
+
     def over(points, end, k, d, t, stop=None):
         return approach(points, end, k, d, t)  # the end laid across segment k, not short of it
 
-    approach = prim._plan_endpoint_over
     monkeypatch.setattr(prim, "_plan_lift_other", spy)
     cases = [
         # the T end 50 cm away is carried round the string next to segment 2, then lifted across
