@@ -26,15 +26,29 @@ def main() -> None:
         wall = time.perf_counter() - t0
         size = path.stat().st_size
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"build through {n} crossings ({summary['builder']}): {summary['states']:,} states, "
-          f"{wall:.1f} s, {summary['states'] / wall:,.0f} states/s overall")
+    print(
+        f"build through {n} crossings ({summary['builder']}): {summary['states']:,} states, "
+        f"{wall:.1f} s, {summary['states'] / wall:,.0f} states/s overall"
+    )
     for level, rec in summary.get("levels", {}).items():
         rate = rec["states"] / rec["seconds"] if rec["seconds"] else float("nan")
-        print(f"  n={level}: {rec['shadows']:>8,} shadows {rec['states']:>11,} states "
-              f"{rec['seconds']:>8.2f} s {rate:>10,.0f} states/s")
+        print(
+            f"  n={level}: {rec['shadows']:>8,} shadows {rec['states']:>11,} states "
+            f"{rec['seconds']:>8.2f} s {rate:>10,.0f} states/s"
+        )
     print(f"peak RSS {peak_mb:,.0f} MB, catalogue {size / 2**20:,.1f} MiB")
-    print(json.dumps({"n": n, "seconds": round(wall, 2), "peak_rss_mb": round(peak_mb),
-                      "size_bytes": size, **summary}, default=str))
+    print(
+        json.dumps(
+            {
+                "n": n,
+                "seconds": round(wall, 2),
+                "peak_rss_mb": round(peak_mb),
+                "size_bytes": size,
+                **summary,
+            },
+            default=str,
+        )
+    )
 
 
 if __name__ == "__main__":

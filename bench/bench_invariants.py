@@ -25,12 +25,18 @@ def main() -> None:
     diagrams = list(unique.values())
     inv.knot_type(*diagrams[0])  # load KnotInfo and build the table outside the timing
     timings = {}
-    runs = (("cold, all distinct closures", diagrams), ("cold, sampled stream", stream),
-            ("warm, sampled stream", stream))
+    runs = (
+        ("cold, all distinct closures", diagrams),
+        ("cold, sampled stream", stream),
+        ("warm, sampled stream", stream),
+    )
     for label, batch in runs:
         if label.startswith("cold"):
-            for cache in (inv._reduced_key, inv._jones_terms_canonical,
-                          inv._alexander_terms_canonical):
+            for cache in (
+                inv._reduced_key,
+                inv._jones_terms_canonical,
+                inv._alexander_terms_canonical,
+            ):
                 cache.cache_clear()
         t0 = time.perf_counter()
         for d in batch:

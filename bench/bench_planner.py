@@ -42,19 +42,28 @@ def main() -> None:
     med, best, _ = whole_process(
         ["plan", "--knot", "4_1", "--max-crossings", "6"], max(1, a.repeat // 2)
     )
-    rows.append(("knotplan plan --knot 4_1 --max-crossings 6 (whole process)", med, best,
-                 "goal <= 5 s"))
+    rows.append(
+        ("knotplan plan --knot 4_1 --max-crossings 6 (whole process)", med, best, "goal <= 5 s")
+    )
     overhand, eight = load_target("overhand"), load_target("figure-eight")
     med, best, p = timed(lambda: plan(straight, overhand), a.repeat * 4)
-    rows.append((f"in-process search to overhand (total {p[0].total:g})", med, best,
-                 "goal <= 10 ms"))
+    rows.append(
+        (f"in-process search to overhand (total {p[0].total:g})", med, best, "goal <= 10 ms")
+    )
     med, best, p = timed(lambda: plan(straight, eight), a.repeat * 4)
-    rows.append((f"in-process search to figure-eight (total {p[0].total:g})", med, best,
-                 "goal <= 100 ms"))
+    rows.append(
+        (f"in-process search to figure-eight (total {p[0].total:g})", med, best, "goal <= 100 ms")
+    )
     goal = knot_goal("4_1")
     med, best, p = timed(lambda: plan(straight, goal, max_crossings=6), max(1, a.repeat // 2))
-    rows.append((f"in-process --knot 4_1 within 6 crossings (total {p[0].total:g})", med, best,
-                 "(part of the 5 s)"))
+    rows.append(
+        (
+            f"in-process --knot 4_1 within 6 crossings (total {p[0].total:g})",
+            med,
+            best,
+            "(part of the 5 s)",
+        )
+    )
     for name, med, best, goal_text in rows:
         print(f"{name:66s} median {med * 1000:9.1f} ms  min {best * 1000:9.1f} ms  {goal_text}")
 

@@ -95,7 +95,8 @@ class BuildSettings:
         if bad or not self.moves:
             raise CatalogueError(
                 f"unknown move kind {bad[0]!r} (known: {', '.join(ALL_KINDS)})"
-                if bad else "no move kinds given"
+                if bad
+                else "no move kinds given"
             )
 
     @property
@@ -121,8 +122,12 @@ def settings_from_json(obj: dict) -> BuildSettings:
     """Inverse of :meth:`BuildSettings.as_json`."""
     costs = CostModel(obj["cost_model"], tuple((k, float(v)) for k, v in obj["costs"].items()))
     return BuildSettings(
-        int(obj["max_crossings"]), obj["surface"], obj["ends"], tuple(obj["moves"]),
-        bool(obj["edges"]), costs,
+        int(obj["max_crossings"]),
+        obj["surface"],
+        obj["ends"],
+        tuple(obj["moves"]),
+        bool(obj["edges"]),
+        costs,
     )
 
 
@@ -278,15 +283,29 @@ def knot_name(d: Diagram) -> str:
 def shadow_row(sid: int, d: Diagram) -> tuple:
     """The shadows-table row of ``d``'s shadow (everything that does not depend on over/under)."""
     return (
-        sid, d.n, d.gauss_word(), d.face_list_text(),
-        d.endpoint_face("I") + 1, int(d.endpoint_in_outer("I")),
-        d.endpoint_face("T") + 1, int(d.endpoint_in_outer("T")),
+        sid,
+        d.n,
+        d.gauss_word(),
+        d.face_list_text(),
+        d.endpoint_face("I") + 1,
+        int(d.endpoint_in_outer("I")),
+        d.endpoint_face("T") + 1,
+        int(d.endpoint_in_outer("T")),
     )
 
 
 #: How many crossings each move kind adds.
-DELTA = {"R_I+": 1, "C_I+": 1, "C_T+": 1, "R_II+": 2, "R_I-": -1, "C_I-": -1, "C_T-": -1,
-         "R_II-": -2, "R_III": 0}
+DELTA = {
+    "R_I+": 1,
+    "C_I+": 1,
+    "C_T+": 1,
+    "R_II+": 2,
+    "R_I-": -1,
+    "C_I-": -1,
+    "C_T-": -1,
+    "R_II-": -2,
+    "R_III": 0,
+}
 
 
 def _steps_within(d: Diagram, kinds: Iterable[str], max_crossings: int) -> Iterator[Step]:
@@ -346,8 +365,9 @@ def _dijkstra(n: int, edges: list[tuple[int, int, str, str]], cost: CostModel):
     return dist, pred
 
 
-def build_generic(settings: BuildSettings, writer: CatalogueWriter,
-                  progress: Progress | None = None) -> dict:
+def build_generic(
+    settings: BuildSettings, writer: CatalogueWriter, progress: Progress | None = None
+) -> dict:
     """Plain BFS + Dijkstra over any settings; the reference the fast builder is checked against."""
     reps, codes, edges = _explore(settings, progress)
     dist, pred = _dijkstra(len(reps), edges, settings.costs)
@@ -365,25 +385,36 @@ def build_generic(settings: BuildSettings, writer: CatalogueWriter,
         p_id, p_move, p_class = (
             (new_id[edges[e][0]], edges[e][2], edges[e][3]) if e >= 0 else (None, None, None)
         )
-        states.append((
-            k, codes[i], shadow_ids[key], d.n, pdata_text(d),
-            dist[i] if dist[i] != float("inf") else None, p_id, p_move, p_class,
-            knot_name(d) if closable(d) else None,
-        ))
+        states.append(
+            (
+                k,
+                codes[i],
+                shadow_ids[key],
+                d.n,
+                pdata_text(d),
+                dist[i] if dist[i] != float("inf") else None,
+                p_id,
+                p_move,
+                p_class,
+                knot_name(d) if closable(d) else None,
+            )
+        )
         if progress and k % 500 == 0:
             progress("store", k, len(order), len(order))
     writer.add_shadows(shadows)
     writer.add_states(states)
     if settings.edges:
         cost = settings.costs
-        writer.add_edges(
-            (new_id[s], new_id[t], m, c, cost(c)) for s, t, m, c in edges
-        )
+        writer.add_edges((new_id[s], new_id[t], m, c, cost(c)) for s, t, m, c in edges)
     return {"states": len(reps), "shadows": len(shadows), "edges": len(edges)}
 
 
-def build_catalogue(settings: BuildSettings, path: str | Path | None = None,
-                    progress: Progress | None = None, builder: str = "auto") -> dict:
+def build_catalogue(
+    settings: BuildSettings,
+    path: str | Path | None = None,
+    progress: Progress | None = None,
+    builder: str = "auto",
+) -> dict:
     """Build a catalogue into ``path`` (default :func:`default_catalogue_path`); return a summary.
 
     ``builder`` is ``auto`` (fast where it applies), ``fast`` or ``generic``. The file appears
@@ -415,8 +446,20 @@ def build_catalogue(settings: BuildSettings, path: str | Path | None = None,
 
 # -- reading ---------------------------------------------------------------------------------------
 _STATE_COLS = (
-    "code", "crossings", "pdata", "face_list", "gauss", "i_face", "i_outer", "t_face", "t_outer",
-    "cost", "pred_code", "pred_move", "pred_class", "knot",
+    "code",
+    "crossings",
+    "pdata",
+    "face_list",
+    "gauss",
+    "i_face",
+    "i_outer",
+    "t_face",
+    "t_outer",
+    "cost",
+    "pred_code",
+    "pred_move",
+    "pred_class",
+    "knot",
 )
 
 
@@ -489,18 +532,33 @@ def has_stored_edges(conn: sqlite3.Connection) -> bool:
 
 def stats(conn: sqlite3.Connection) -> dict:
     """Counts by crossings, knot type and endpoint faces, plus the build settings."""
-    by_n = {str(n): c for n, c in _guard(
-        conn, "SELECT crossings, COUNT(*) FROM states GROUP BY crossings ORDER BY crossings")}
-    by_knot = {k: c for k, c in _guard(
-        conn, "SELECT knot, COUNT(*) FROM states WHERE knot IS NOT NULL GROUP BY knot "
-              "ORDER BY COUNT(*) DESC, knot")}
+    by_n = {
+        str(n): c
+        for n, c in _guard(
+            conn, "SELECT crossings, COUNT(*) FROM states GROUP BY crossings ORDER BY crossings"
+        )
+    }
+    by_knot = {
+        k: c
+        for k, c in _guard(
+            conn,
+            "SELECT knot, COUNT(*) FROM states WHERE knot IS NOT NULL GROUP BY knot "
+            "ORDER BY COUNT(*) DESC, knot",
+        )
+    }
     by_ends: dict[str, int] = {}
     for io, to, c in _guard(
-        conn, "SELECT sh.i_outer, sh.t_outer, COUNT(*) FROM states s JOIN shadows sh "
-              "ON sh.id = s.shadow GROUP BY sh.i_outer, sh.t_outer"):
+        conn,
+        "SELECT sh.i_outer, sh.t_outer, COUNT(*) FROM states s JOIN shadows sh "
+        "ON sh.id = s.shadow GROUP BY sh.i_outer, sh.t_outer",
+    ):
         by_ends[f"I {'outer' if io else 'inner'}, T {'outer' if to else 'inner'}"] = c
-    shadows = {str(n): c for n, c in _guard(
-        conn, "SELECT crossings, COUNT(*) FROM shadows GROUP BY crossings ORDER BY crossings")}
+    shadows = {
+        str(n): c
+        for n, c in _guard(
+            conn, "SELECT crossings, COUNT(*) FROM shadows GROUP BY crossings ORDER BY crossings"
+        )
+    }
     info = meta(conn)
     return {
         "by_crossings": by_n,
@@ -516,9 +574,14 @@ def stats(conn: sqlite3.Connection) -> dict:
     }
 
 
-def query(conn: sqlite3.Connection, crossings: int | None = None, knot: str | None = None,
-          i_face: str | None = None, t_face: str | None = None,
-          limit: int | None = 20) -> list[dict]:
+def query(
+    conn: sqlite3.Connection,
+    crossings: int | None = None,
+    knot: str | None = None,
+    i_face: str | None = None,
+    t_face: str | None = None,
+    limit: int | None = 20,
+) -> list[dict]:
     """States matching every given filter (``i_face``/``t_face``: ``inner`` or ``outer``)."""
     where, args = [], []
     if crossings is not None:
@@ -547,8 +610,11 @@ def iter_states(conn: sqlite3.Connection, batch: int = 10000) -> Iterator[dict]:
     last = -1
     while True:
         rows = _guard(
-            conn, f"SELECT id, {', '.join(_STATE_COLS)} FROM state_info WHERE id > ? "
-                  f"ORDER BY id LIMIT {batch}", [last])
+            conn,
+            f"SELECT id, {', '.join(_STATE_COLS)} FROM state_info WHERE id > ? "
+            f"ORDER BY id LIMIT {batch}",
+            [last],
+        )
         if not rows:
             return
         for r in rows:
@@ -581,8 +647,9 @@ def export(conn: sqlite3.Connection, fmt: str, out, edges: bool = True) -> dict:
             n_states += 1
         if edges:
             for e in iter_edges(conn):
-                g.add_edge(e.src, e.dst, key=e.move, move=e.move, cost_class=e.cost_class,
-                           cost=e.cost)
+                g.add_edge(
+                    e.src, e.dst, key=e.move, move=e.move, cost_class=e.cost_class, cost=e.cost
+                )
                 n_edges += 1
         nx.write_graphml(g, out)
     elif fmt == "json":
@@ -591,8 +658,19 @@ def export(conn: sqlite3.Connection, fmt: str, out, edges: bool = True) -> dict:
             n_states += 1
         if edges:
             for e in iter_edges(conn):
-                out.write(json.dumps({"type": "edge", "src": e.src, "dst": e.dst, "move": e.move,
-                                      "class": e.cost_class, "cost": e.cost}) + "\n")
+                out.write(
+                    json.dumps(
+                        {
+                            "type": "edge",
+                            "src": e.src,
+                            "dst": e.dst,
+                            "move": e.move,
+                            "class": e.cost_class,
+                            "cost": e.cost,
+                        }
+                    )
+                    + "\n"
+                )
                 n_edges += 1
     elif fmt == "csv":
         w = csv.writer(out, lineterminator="\n")

@@ -672,9 +672,7 @@ def _planned_from_json(path: str, start):
     except json.JSONDecodeError as exc:
         raise RunError(f"{path}: not JSON: {exc.msg} (line {exc.lineno})") from None
     except (KeyError, TypeError) as exc:
-        raise RunError(
-            f"{path}: not a plan from 'knotplan plan --json' (missing {exc})"
-        ) from None
+        raise RunError(f"{path}: not a plan from 'knotplan plan --json' (missing {exc})") from None
     s = resolve_state(start_code)
     if start is not None and canonical_code(resolve_state(start)) != canonical_code(s):
         raise RunError(f"--from {start} differs from the plan's start {start_code}")
@@ -688,17 +686,24 @@ def _planned_from_json(path: str, start):
 @click.option("--to", "target", help="Target state (name or code).")
 @click.option("--knot", help="Target knot type of the closure, e.g. 4_1.")
 @click.option("--from", "start", help="Start state (default: straight).")
-@click.option("--log", "log_path", type=click.Path(dir_okay=False), required=True,
-              help="MCAP log to write.")
+@click.option(
+    "--log", "log_path", type=click.Path(dir_okay=False), required=True, help="MCAP log to write."
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Simulation variation seed.")
 @click.option("--gui", is_flag=True, help="Show the pybullet GUI (default headless).")
 @click.option("--costs", "costs_path", type=click.Path(dir_okay=False), help="Cost model TOML.")
-@click.option("--max-retries", type=click.IntRange(0, 20), default=5, show_default=True,
-              help="Failed steps allowed (each followed by a retry or a replan).")
+@click.option(
+    "--max-retries",
+    type=click.IntRange(0, 20),
+    default=5,
+    show_default=True,
+    help="Failed steps allowed (each followed by a retry or a replan).",
+)
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 @domain_errors
-def execute_cmd(plan_path, target, knot, start, log_path, seed, gui, costs_path, max_retries,
-                as_json) -> None:
+def execute_cmd(
+    plan_path, target, knot, start, log_path, seed, gui, costs_path, max_retries, as_json
+) -> None:
     """Execute a plan on the simulated RV-6SL, recognising the rope after every step."""
     from knotplan.sim.run import RunError, run
 
@@ -708,26 +713,63 @@ def execute_cmd(plan_path, target, knot, start, log_path, seed, gui, costs_path,
     if plan_path is not None:
         s, planned, target = _planned_from_json(plan_path, start)
         start = s
-    res = run(start, target, knot=knot, seed=seed, log_path=log_path, costs=costs_path, gui=gui,
-              max_retries=max_retries, planned=planned)
+    res = run(
+        start,
+        target,
+        knot=knot,
+        seed=seed,
+        log_path=log_path,
+        costs=costs_path,
+        gui=gui,
+        max_retries=max_retries,
+        planned=planned,
+    )
     steps = [
-        {"move": st.move, "expected": st.expected, "recognized": st.recognized, "ok": st.ok,
-         "attempt": st.attempt, "time": round(st.time, 3), "wall_time": round(st.wall_time, 3),
-         "error": st.error}
+        {
+            "move": st.move,
+            "expected": st.expected,
+            "recognized": st.recognized,
+            "ok": st.ok,
+            "attempt": st.attempt,
+            "time": round(st.time, 3),
+            "wall_time": round(st.wall_time, 3),
+            "error": st.error,
+        }
         for st in res.steps
     ]
     if as_json:
-        emit_json({"success": res.success, "steps": steps, "final": res.final_code,
-                   "log": res.log_path, "sim_time": round(res.sim_time, 3),
-                   "wall_time": round(res.wall_time, 3)})
+        emit_json(
+            {
+                "success": res.success,
+                "steps": steps,
+                "final": res.final_code,
+                "log": res.log_path,
+                "sim_time": round(res.sim_time, 3),
+                "wall_time": round(res.wall_time, 3),
+            }
+        )
     else:
-        table = Table("step", "move", "expected", "recognized", "ok", "sim s", "wall s",
-                      title=f"execution (seed {seed})")
+        table = Table(
+            "step",
+            "move",
+            "expected",
+            "recognized",
+            "ok",
+            "sim s",
+            "wall s",
+            title=f"execution (seed {seed})",
+        )
         for i, st in enumerate(steps, 1):
             rec = st["recognized"] or f"[red]{st['error'] or 'unrecognised'}[/red]"
-            table.add_row(str(i), st["move"], st["expected"], rec,
-                          "[green]yes[/green]" if st["ok"] else "[red]no[/red]",
-                          f"{st['time']:.1f}", f"{st['wall_time']:.1f}")
+            table.add_row(
+                str(i),
+                st["move"],
+                st["expected"],
+                rec,
+                "[green]yes[/green]" if st["ok"] else "[red]no[/red]",
+                f"{st['time']:.1f}",
+                f"{st['wall_time']:.1f}",
+            )
         console.print(table)
         verdict = "[green]success[/green]" if res.success else "[red]FAILED[/red]"
         console.print(f"{verdict}: final state {res.final_code}  log {res.log_path}")
@@ -737,8 +779,12 @@ def execute_cmd(plan_path, target, knot, start, log_path, seed, gui, costs_path,
 
 @main.command(name="replay")
 @click.argument("log_file", type=click.Path(dir_okay=False))
-@click.option("--frames", "frames_dir", type=click.Path(file_okay=False),
-              help="Write the camera JPEGs into this folder.")
+@click.option(
+    "--frames",
+    "frames_dir",
+    type=click.Path(file_okay=False),
+    help="Write the camera JPEGs into this folder.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 @domain_errors
 def replay_cmd(log_file, frames_dir, as_json) -> None:
@@ -763,10 +809,19 @@ def replay_cmd(log_file, frames_dir, as_json) -> None:
     rows = []
     for st in log.steps:
         re_code = again(st.points) if len(st.points) else ""
-        rows.append({"step": st.step, "attempt": st.attempt, "move": st.move,
-                     "expected": st.expected, "recognized": st.recognized,
-                     "rerecognized": re_code, "consistent": re_code == st.recognized,
-                     "ok": st.ok, "time": round(st.time, 3)})
+        rows.append(
+            {
+                "step": st.step,
+                "attempt": st.attempt,
+                "move": st.move,
+                "expected": st.expected,
+                "recognized": st.recognized,
+                "rerecognized": re_code,
+                "consistent": re_code == st.recognized,
+                "ok": st.ok,
+                "time": round(st.time, 3),
+            }
+        )
     start = next((again(p) for k, p in log.rope_points if k == -1), None)
     frames = []
     if frames_dir:
@@ -778,28 +833,49 @@ def replay_cmd(log_file, frames_dir, as_json) -> None:
             frames.append(str(f))
     meta = dict(log.metadata.get("knotplan", {}))
     finished = next((m for m in reversed(log.logs) if m.startswith("finished:")), None)
-    rec = {"log": log_file, "complete": log.complete, "error": log.error,
-           "stopped_at": log.stopped_at, "messages": log.message_count, "start": start,
-           "steps": rows, "consistent": all(r["consistent"] for r in rows),
-           "finished": finished, "frames": frames, "metadata": meta}
+    rec = {
+        "log": log_file,
+        "complete": log.complete,
+        "error": log.error,
+        "stopped_at": log.stopped_at,
+        "messages": log.message_count,
+        "start": start,
+        "steps": rows,
+        "consistent": all(r["consistent"] for r in rows),
+        "finished": finished,
+        "frames": frames,
+        "metadata": meta,
+    }
     if as_json:
         emit_json(rec)
     else:
-        console.print(f"log {log_file}: {log.message_count} messages, "
-                      f"{len(rows)} steps, {len(log.images)} images; start {start}")
+        console.print(
+            f"log {log_file}: {log.message_count} messages, "
+            f"{len(rows)} steps, {len(log.images)} images; start {start}"
+        )
         table = Table("step", "move", "expected", "logged", "re-recognised", "ok", "sim s")
         for r in rows:
             same = "[green]=[/green]" if r["consistent"] else f"[red]{r['rerecognized']}[/red]"
-            table.add_row(str(r["step"] + 1), r["move"], r["expected"], r["recognized"], same,
-                          "yes" if r["ok"] else "[red]no[/red]", f"{r['time']:.1f}")
+            table.add_row(
+                str(r["step"] + 1),
+                r["move"],
+                r["expected"],
+                r["recognized"],
+                same,
+                "yes" if r["ok"] else "[red]no[/red]",
+                f"{r['time']:.1f}",
+            )
         console.print(table)
         if finished:
             console.print(finished)
         if frames:
             console.print(f"wrote {len(frames)} frames to {frames_dir}")
     if not log.complete:
-        click.echo(f"error: log damaged after byte {log.stopped_at} ({log.error}); "
-                   f"read {len(rows)} steps up to there", err=True)
+        click.echo(
+            f"error: log damaged after byte {log.stopped_at} ({log.error}); "
+            f"read {len(rows)} steps up to there",
+            err=True,
+        )
         sys.exit(2)
     if not rec["consistent"]:
         click.echo("error: re-recognised states differ from the logged ones", err=True)

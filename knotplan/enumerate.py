@@ -133,10 +133,17 @@ def shadow_edges(s: Diagram, parent: int, prev_keys: dict[tuple, int]) -> list[P
         pred = prev_keys[_removed(s, (j, j + 1), {loop})]
         # sign = eps if the first passage is over (bit 1), else -eps
         marks = ("-", "+") if s.eps[c] > 0 else ("+", "-")
-        edges.append(PredEdge(pred, c,
-                              (_move_text("R_I+", j + 1, side, marks[0], t),
-                               _move_text("R_I+", j + 1, side, marks[1], t)),
-                              (f"RM_I+({io})",) * 2))
+        edges.append(
+            PredEdge(
+                pred,
+                c,
+                (
+                    _move_text("R_I+", j + 1, side, marks[0], t),
+                    _move_text("R_I+", j + 1, side, marks[1], t),
+                ),
+                (f"RM_I+({io})",) * 2,
+            )
+        )
     return edges
 
 
@@ -156,9 +163,13 @@ class ShadowInfo:
 def shadow_info(s: Diagram, parent: int, prev_keys: dict[tuple, int]) -> ShadowInfo:
     row = shadow_row(0, s)[1:]
     bare = Diagram(s.word, s.over, s.eps, s.outer)
-    return ShadowInfo(bare, row, s.faces[-1].text().split(",")[0],
-                      tuple(shadow_edges(s, parent, prev_keys)),
-                      tuple(knot_names(bare)) if row[4] and row[6] else None)
+    return ShadowInfo(
+        bare,
+        row,
+        s.faces[-1].text().split(",")[0],
+        tuple(shadow_edges(s, parent, prev_keys)),
+        tuple(knot_names(bare)) if row[4] and row[6] else None,
+    )
 
 
 def children(p: Diagram) -> list[Diagram]:
@@ -171,8 +182,10 @@ def _bits(masks: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return (masks[None, :, None] >> idx[:, None, :]) & 1
 
 
-def state_texts(shadows: list[Diagram], outer_entries: list[str] | None = None,
-                ) -> tuple[list[str], list[str]]:
+def state_texts(
+    shadows: list[Diagram],
+    outer_entries: list[str] | None = None,
+) -> tuple[list[str], list[str]]:
     """Codes and P-data texts of every state of the given n-crossing shadows, in (shadow, mask)
     order. Vectorised for n <= 9 (one-digit crossing numbers); plain per state beyond.
     ``outer_entries`` (the code's last field per shadow) saves computing the faces."""
@@ -225,8 +238,16 @@ def state_texts(shadows: list[Diagram], outer_entries: list[str] | None = None,
     for st in start:
         pd[:, :, st - 2] = ord(";")
     value = (ord("1") + 2 * (sign_q > 0) + (~over)).astype(np.uint8)
-    for st, row in zip(start, (np.broadcast_to(digit[:, None, :], ul.shape),
-                               np.where(sign_q > 0, ord("+"), ord("-")), ul, value), strict=True):
+    for st, row in zip(
+        start,
+        (
+            np.broadcast_to(digit[:, None, :], ul.shape),
+            np.where(sign_q > 0, ord("+"), ord("-")),
+            ul,
+            value,
+        ),
+        strict=True,
+    ):
         pd[:, :, st : st + 2 * Q : 2] = row
     codes = code.reshape(S * M, width).view(f"S{width}").ravel().astype(f"U{width}").tolist()
     pl = pd.shape[2]
@@ -278,9 +299,15 @@ class _Level:
     shadow_base: int
 
 
-def _process_chunk(n: int, chunk: list[ShadowInfo], prev: _Level,
-                   base: int, shadow_base: int, settings: BuildSettings,
-                   writer: CatalogueWriter) -> np.ndarray:
+def _process_chunk(
+    n: int,
+    chunk: list[ShadowInfo],
+    prev: _Level,
+    base: int,
+    shadow_base: int,
+    settings: BuildSettings,
+    writer: CatalogueWriter,
+) -> np.ndarray:
     """Costs, predecessors, texts and knot types of a batch of n-crossing shadows; write them."""
     costs = settings.costs
     m_count = 1 << n
@@ -325,17 +352,35 @@ def _process_chunk(n: int, chunk: list[ShadowInfo], prev: _Level,
     total = len(chunk) * m_count
     sids = np.repeat(np.arange(shadow_base, shadow_base + len(chunk)), m_count).tolist()
     writer.add_shadows((shadow_base + i, *x.row) for i, x in enumerate(chunk))
-    writer.add_states(zip(range(base, base + total), codes, sids, [n] * total, pds,
-                          best.ravel().tolist(), pred_id.ravel().tolist(), moves, classes, knots,
-                          strict=True))
+    writer.add_states(
+        zip(
+            range(base, base + total),
+            codes,
+            sids,
+            [n] * total,
+            pds,
+            best.ravel().tolist(),
+            pred_id.ravel().tolist(),
+            moves,
+            classes,
+            knots,
+            strict=True,
+        )
+    )
     if settings.edges:
         dst = base + owner_a[:, None] * m_count + masks[None, :]
         src = prev.base + pred_a[:, None] * half + pmask
         pick_e = 2 * np.arange(len(owner))[:, None] + bit
-        writer.add_edges(zip(src.ravel().tolist(), dst.ravel().tolist(),
-                             np.array(move_txt, dtype=object)[pick_e].ravel().tolist(),
-                             np.array(class_txt, dtype=object)[pick_e].ravel().tolist(),
-                             step.ravel().tolist(), strict=True))
+        writer.add_edges(
+            zip(
+                src.ravel().tolist(),
+                dst.ravel().tolist(),
+                np.array(move_txt, dtype=object)[pick_e].ravel().tolist(),
+                np.array(class_txt, dtype=object)[pick_e].ravel().tolist(),
+                step.ravel().tolist(),
+                strict=True,
+            )
+        )
     return best
 
 
@@ -387,8 +432,16 @@ def _forked_batches(prev: _Level, size: int) -> Iterator[tuple[int, list[ShadowI
         proc.join()
 
 
-def _build_level(n: int, prev: _Level, states: int, shadow_base: int, settings: BuildSettings,
-                 writer: CatalogueWriter, progress: Progress | None, fork: bool) -> _Level:
+def _build_level(
+    n: int,
+    prev: _Level,
+    states: int,
+    shadow_base: int,
+    settings: BuildSettings,
+    writer: CatalogueWriter,
+    progress: Progress | None,
+    fork: bool,
+) -> _Level:
     """Generate, cost and store every n-crossing state from the finished level ``prev``."""
     keep = n < settings.max_crossings  # the last level is streamed, not kept
     level = _Level([], {}, np.zeros((0, 1 << n)), states, shadow_base)
@@ -400,8 +453,11 @@ def _build_level(n: int, prev: _Level, states: int, shadow_base: int, settings: 
             for x in batch:
                 level.keys[_key(x.shadow)] = len(level.shadows)
                 level.shadows.append(x.shadow)
-        parts.append(_process_chunk(n, batch, prev, states + (count << n), shadow_base + count,
-                                    settings, writer))
+        parts.append(
+            _process_chunk(
+                n, batch, prev, states + (count << n), shadow_base + count, settings, writer
+            )
+        )
         count += len(batch)
         if progress:
             progress(f"{n} crossings", done, len(prev.shadows), states + (count << n))
@@ -410,8 +466,12 @@ def _build_level(n: int, prev: _Level, states: int, shadow_base: int, settings: 
     return level
 
 
-def build_fast(settings: BuildSettings, writer: CatalogueWriter,
-               progress: Progress | None = None, fork: bool | None = None) -> dict:
+def build_fast(
+    settings: BuildSettings,
+    writer: CatalogueWriter,
+    progress: Progress | None = None,
+    fork: bool | None = None,
+) -> dict:
     """Build a plane oriented catalogue over the paper's moves; see the module docstring.
 
     ``fork`` (default: when there are two or more CPUs) moves the per-shadow work of the big
@@ -421,8 +481,9 @@ def build_fast(settings: BuildSettings, writer: CatalogueWriter,
         fork = (os.cpu_count() or 1) > 1
     straight = Diagram.straight()
     writer.add_shadows([shadow_row(0, straight)])
-    writer.add_states([(0, format_code(straight), 0, 0, pdata_text(straight), 0.0, None, None,
-                        None, "0_1")])
+    writer.add_states(
+        [(0, format_code(straight), 0, 0, pdata_text(straight), 0.0, None, None, None, "0_1")]
+    )
     prev = _Level([straight], {_key(straight): 0}, np.zeros((1, 1)), 0, 0)
     states, shadows = 1, 1
     per_level = {0: {"shadows": 1, "states": 1, "seconds": 0.0}}
@@ -432,6 +493,9 @@ def build_fast(settings: BuildSettings, writer: CatalogueWriter,
         count = len(prev.cost)
         states += count << n
         shadows += count
-        per_level[n] = {"shadows": count, "states": count << n,
-                        "seconds": round(time.perf_counter() - t0, 3)}
+        per_level[n] = {
+            "shadows": count,
+            "states": count << n,
+            "seconds": round(time.perf_counter() - t0, 3),
+        }
     return {"states": states, "shadows": shadows, "levels": per_level}

@@ -181,8 +181,11 @@ def _legs(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> Leg
         else:
             u_in[c], u_out[c] = e_in, e_out
     return tuple(
-        (u_in[c], o_out[c], u_out[c], o_in[c]) if sign[c] > 0 else
-        (u_in[c], o_in[c], u_out[c], o_out[c]) for c in range(n))
+        (u_in[c], o_out[c], u_out[c], o_in[c])
+        if sign[c] > 0
+        else (u_in[c], o_in[c], u_out[c], o_out[c])
+        for c in range(n)
+    )
 
 
 def _count_cycles(perm: list[int]) -> int:
@@ -316,7 +319,7 @@ def _bracket_fast_legs(legs: Legs, fixed: tuple[tuple[int, int], ...], m: int) -
     total = np.zeros(tensor.shape[1], dtype=np.int64)
     chunk = 1 << min(n, _CHUNK_BITS)
     for s0 in range(0, 1 << n, chunk):
-        bits, pop = bits_all[s0:s0 + chunk], pop_all[s0:s0 + chunk]
+        bits, pop = bits_all[s0 : s0 + chunk], pop_all[s0 : s0 + chunk]
         size = bits.shape[0]
         base = (np.arange(size, dtype=np.int64) * m)[:, None]
         perm = (np.where(bits[:, cross_t] == 1, sig_b, sig_a) + base).ravel()
@@ -338,15 +341,17 @@ def _jones_from_bracket(bracket: dict[int, int], w: int) -> Laurent:
     return Laurent.from_dict({-(e - 3 * w): sgn * c for e, c in bracket.items()}, "t", 4)
 
 
-def kauffman_bracket_reference(word: Sequence[int], over: Sequence[bool],
-                               sign: Sequence[int]) -> Laurent:
+def kauffman_bracket_reference(
+    word: Sequence[int], over: Sequence[bool], sign: Sequence[int]
+) -> Laurent:
     """Kauffman bracket <D> in A by the plain state sum (slow reference; no kink removal)."""
     w, o, s = _as_diagram(word, over, sign)
     return Laurent.from_dict(_bracket_reference_legs(_legs(w, o, s), (), 2 * len(w)), "A")
 
 
-def jones_polynomial_reference(word: Sequence[int], over: Sequence[bool],
-                               sign: Sequence[int]) -> Laurent:
+def jones_polynomial_reference(
+    word: Sequence[int], over: Sequence[bool], sign: Sequence[int]
+) -> Laurent:
     """Jones polynomial from the plain state sum (slow reference, for cross-checks)."""
     w, o, s = _as_diagram(word, over, sign)
     return _jones_from_bracket(_bracket_reference_legs(_legs(w, o, s), (), 2 * len(w)), sum(s))
@@ -449,8 +454,7 @@ def _det_bareiss(mat: list[list[list[int]]]) -> list[int]:
             a[k], a[swap] = a[swap], a[k]
         for i in range(k + 1, size):
             for j in range(k + 1, size):
-                a[i][j] = _pdiv_exact(_psub(_pmul(a[i][j], a[k][k]), _pmul(a[i][k], a[k][j])),
-                                      prev)
+                a[i][j] = _pdiv_exact(_psub(_pmul(a[i][j], a[k][k]), _pmul(a[i][k], a[k][j])), prev)
         prev = a[k][k]
     return a[size - 1][size - 1]
 
@@ -478,8 +482,11 @@ def _alexander_terms_canonical(key: tuple) -> Terms:
         q = next(r for r in range(m) if word[r] == c and r != p)
         k, i, j = arc[p], arc[(q - 1) % m], arc[q]
         # Fox derivatives of x_k x_i x_k^-1 x_j^-1 (positive) or x_k^-1 x_i x_k x_j^-1 times t.
-        entries = ((k, [1, -1]), (i, [0, 1]), (j, [-1])) if sgn[c] > 0 else \
-            ((k, [-1, 1]), (i, [1]), (j, [0, -1]))
+        entries = (
+            ((k, [1, -1]), (i, [0, 1]), (j, [-1]))
+            if sgn[c] > 0
+            else ((k, [-1, 1]), (i, [1]), (j, [0, -1]))
+        )
         for col, poly in entries:
             mat[c][col] = _psub(mat[c][col], [-x for x in poly])  # += poly
     det = _det_bareiss([row[:-1] for row in mat[:-1]])
@@ -488,8 +495,7 @@ def _alexander_terms_canonical(key: tuple) -> Terms:
     return symmetrize_alexander(tuple((e, c) for e, c in enumerate(det) if c))
 
 
-def alexander_polynomial(word: Sequence[int], over: Sequence[bool],
-                         sign: Sequence[int]) -> Laurent:
+def alexander_polynomial(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> Laurent:
     """Alexander polynomial of the closure: symmetric (Δ(t) = Δ(1/t)), positive leading coeff.
 
     KnotInfo prints the same polynomial multiplied by t^g (``1-t+ t^2`` for the trefoil).
@@ -585,8 +591,9 @@ def knotinfo_diagram(name: str) -> Diagram:
     return mirror_diagram(*diagram) if name.startswith("m") else diagram
 
 
-def knot_candidates(word: Sequence[int], over: Sequence[bool], sign: Sequence[int],
-                    max_crossings: int = 7) -> tuple[KnotType, ...]:
+def knot_candidates(
+    word: Sequence[int], over: Sequence[bool], sign: Sequence[int], max_crossings: int = 7
+) -> tuple[KnotType, ...]:
     """All table knots (≤ max_crossings, composites included) whose Jones and Alexander match."""
     key = _key(word, over, sign)
     if not key:
@@ -603,8 +610,9 @@ def knot_candidates(word: Sequence[int], over: Sequence[bool], sign: Sequence[in
     return tuple(table.entries[i][0] for i in idxs if table.entries[i][2] == alex)
 
 
-def knot_type(word: Sequence[int], over: Sequence[bool], sign: Sequence[int],
-              max_crossings: int = 7) -> KnotType | None:
+def knot_type(
+    word: Sequence[int], over: Sequence[bool], sign: Sequence[int], max_crossings: int = 7
+) -> KnotType | None:
     """Identify the closure's knot type, or None if not in the table (or ambiguous).
 
     Exact for diagrams with at most ``max_crossings`` crossings after kink removal; for larger

@@ -89,8 +89,13 @@ class Laurent:
                 mono = ""
             else:
                 ex = str(e) if self.scale == 1 else f"{e}/{self.scale}"
-                mono = self.var if ex == "1" else f"{self.var}^({ex})" if "-" in ex or "/" in ex \
+                mono = (
+                    self.var
+                    if ex == "1"
+                    else f"{self.var}^({ex})"
+                    if "-" in ex or "/" in ex
                     else f"{self.var}^{ex}"
+                )
             mag = abs(c)
             body = str(mag) if not mono else mono if mag == 1 else f"{mag}*{mono}"
             out.append(("-" if c < 0 else "+") + body)
@@ -263,8 +268,18 @@ def _make_type(factors: Iterable[str]) -> KnotType:
         return KnotType("0_1", (), 0, True, "0_1")
     primes = _primes(max(_name_crossings(f) for f in fs))
     mirror = tuple(
-        sorted((f if primes[f.removeprefix("m")].amphichiral else
-                f[1:] if f.startswith("m") else "m" + f for f in fs), key=_factor_key))
+        sorted(
+            (
+                f
+                if primes[f.removeprefix("m")].amphichiral
+                else f[1:]
+                if f.startswith("m")
+                else "m" + f
+                for f in fs
+            ),
+            key=_factor_key,
+        )
+    )
     cn = sum(primes[f.removeprefix("m")].crossing_number for f in fs)
     return KnotType("#".join(fs), fs, cn, mirror == fs, "#".join(mirror))
 
@@ -303,16 +318,20 @@ class KnotTable:
     by_jones: dict[Terms, tuple[int, ...]]
 
 
-def _products(chiral: list[tuple[str, int, Terms, Terms]], start: int,
-              budget: int) -> Iterator[tuple[tuple[int, ...], Terms, Terms]]:
+def _products(
+    chiral: list[tuple[str, int, Terms, Terms]], start: int, budget: int
+) -> Iterator[tuple[tuple[int, ...], Terms, Terms]]:
     """Multisets of chiral[start:] with crossing sum <= budget and their polynomial products."""
     yield (), ((0, 1),), ((0, 1),)
     for i in range(start, len(chiral)):
         if chiral[i][1] > budget:
             break
         for rest, jones, alex in _products(chiral, i, budget - chiral[i][1]):
-            yield ((i, *rest), multiply_terms(chiral[i][2], jones),
-                   multiply_terms(chiral[i][3], alex))
+            yield (
+                (i, *rest),
+                multiply_terms(chiral[i][2], jones),
+                multiply_terms(chiral[i][3], alex),
+            )
 
 
 @functools.lru_cache(maxsize=8)
@@ -330,10 +349,11 @@ def knot_table(max_crossings: int = 7) -> KnotTable:
         chiral.append((name, p.crossing_number, jones, alex))
         if not p.amphichiral:
             chiral.append(("m" + name, p.crossing_number, mirror_terms(jones), alex))
-    entries = [(_make_type(chiral[i][0] for i in combo), jones, alex)
-               for combo, jones, alex in _products(chiral, 0, max_crossings)]
+    entries = [
+        (_make_type(chiral[i][0] for i in combo), jones, alex)
+        for combo, jones, alex in _products(chiral, 0, max_crossings)
+    ]
     by_jones: dict[Terms, list[int]] = {}
     for idx, (_, jones, _) in enumerate(entries):
         by_jones.setdefault(jones, []).append(idx)
-    return KnotTable(max_crossings, tuple(entries),
-                     {k: tuple(v) for k, v in by_jones.items()})
+    return KnotTable(max_crossings, tuple(entries), {k: tuple(v) for k, v in by_jones.items()})

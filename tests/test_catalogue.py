@@ -134,17 +134,22 @@ def test_stats_and_query(cat4):
     assert s["shadows_by_crossings"] == {str(n): c for n, c in enumerate(SHADOWS[:5])}
     assert s["settings"]["max_crossings"] == 4
     assert s["settings"]["moves"] == ["R_I+", "C_I+", "C_T+"]
-    oo = conn.execute("SELECT crossings, COUNT(*) FROM shadows WHERE i_outer AND t_outer "
-                      "GROUP BY crossings ORDER BY crossings").fetchall()
+    oo = conn.execute(
+        "SELECT crossings, COUNT(*) FROM shadows WHERE i_outer AND t_outer "
+        "GROUP BY crossings ORDER BY crossings"
+    ).fetchall()
     assert [c for _n, c in oo] == A054993[:5]
     assert s["by_endpoints"]["I outer, T outer"] == sum(c << n for n, c in oo)
     assert {"0_1", "3_1", "m3_1", "4_1"} <= set(s["by_knot"])
     rows = query(conn, crossings=3, knot="m3_1", limit=None)
     assert rows and all(r["knot"] == "m3_1" and r["crossings"] == 3 for r in rows)
     rows = query(conn, crossings=2, i_face="outer", t_face="inner", limit=None)
-    assert len(rows) == conn.execute(
-        "SELECT COUNT(*) FROM state_info WHERE crossings=2 AND i_outer AND NOT t_outer"
-    ).fetchone()[0]
+    assert (
+        len(rows)
+        == conn.execute(
+            "SELECT COUNT(*) FROM state_info WHERE crossings=2 AND i_outer AND NOT t_outer"
+        ).fetchone()[0]
+    )
 
 
 def test_generic_settings_small(tmp_path):
@@ -173,10 +178,13 @@ def test_interrupted_build_leaves_previous_catalogue(tmp_path, sig):
     env = {**os.environ, "KNOTPLAN_CATALOG": str(path)}
     # A shell that starts jobs in the background hands them SIGINT ignored; the test needs the
     # default disposition (what a terminal's Ctrl-C meets).
-    proc = subprocess.Popen([sys.executable, "-m", "knotplan.cli", "build", "--max-crossings", "6",
-                             "--json"], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "knotplan.cli", "build", "--max-crossings", "6", "--json"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     part = partial_path(path)
     deadline = time.time() + 60
     while time.time() < deadline and not (part.exists() and part.stat().st_size > 0):
@@ -199,8 +207,11 @@ def test_interrupted_build_leaves_previous_catalogue(tmp_path, sig):
 def _producers_of(pid: int) -> list[str]:
     """Processes whose parent is ``pid`` or that were re-parented from it (same command line)."""
     out = subprocess.run(["ps", "-eo", "pid,ppid,args"], capture_output=True, text=True).stdout
-    return [line for line in out.splitlines()[1:]
-            if "knotplan.cli build --max-crossings 6" in line and line.split()[0] != str(pid)]
+    return [
+        line
+        for line in out.splitlines()[1:]
+        if "knotplan.cli build --max-crossings 6" in line and line.split()[0] != str(pid)
+    ]
 
 
 def test_damaged_and_foreign_files(tmp_path, cat4):
@@ -231,8 +242,21 @@ def test_cli_build_stats_query_export(tmp_path):
     assert s["by_crossings"] == {"0": 1, "1": 8, "2": 120} and s["total"] == 129
     assert s["settings"]["edges"] is True and s["edges"] > 0
     assert run(main, ["stats", "--catalog", path]).exit_code == 0
-    r = run(main, ["query", "--catalog", path, "--crossings", "2", "--ends-outer", "--limit", "0",
-                   "--plan", "--json"])
+    r = run(
+        main,
+        [
+            "query",
+            "--catalog",
+            path,
+            "--crossings",
+            "2",
+            "--ends-outer",
+            "--limit",
+            "0",
+            "--plan",
+            "--json",
+        ],
+    )
     rows = json.loads(r.output)["states"]
     assert len(rows) == 8 * 4 and all(x["i_outer"] and x["t_outer"] for x in rows)
     assert all(len(x["plan"]) == 2 for x in rows)
@@ -248,8 +272,9 @@ def test_cli_build_stats_query_export(tmp_path):
     assert sum(x["type"] == "state" for x in lines) == 129
     assert sum(x["type"] == "edge" for x in lines) == s["edges"]
     csv_file = tmp_path / "c.csv"
-    r = run(main, ["export", "--catalog", path, "--format", "csv", "-o", str(csv_file),
-                   "--no-edges"])
+    r = run(
+        main, ["export", "--catalog", path, "--format", "csv", "-o", str(csv_file), "--no-edges"]
+    )
     assert r.exit_code == 0 and len(csv_file.read_text().splitlines()) == 130
     r = run(main, ["build", "--max-crossings", "1", "--moves", "R_X", "--catalog", path])
     assert r.exit_code == 1 and "unknown move kind" in r.output
