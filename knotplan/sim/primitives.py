@@ -90,6 +90,10 @@ LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
 LIFT_OTHER_UNDER_CLEAR = 0.06
 #: How far short of segment k an end too far for lift-other is laid first.
 LIFT_OTHER_APPROACH = 0.035
+#: How far along the upper strand from the crossing a retract of an end lying under it grasps
+#: that strand (on the side clearer of other rope): grasped at the crossing, the 2 cm wide
+#: fingers pinched the end's tail under it as well and carried it along.
+RETRACT_UNDER_GRASP = 0.03
 #: How far past the tip the open hand slides after laying an end there (see _retreat).
 SLIDE_OFF = 0.04
 #: An end this close to its approach point is moved there directly, whatever the route ``t``.
@@ -477,6 +481,13 @@ def resample_dense(points: np.ndarray, step: float = 0.004) -> np.ndarray:
 
 
 def _plan_retract(points: np.ndarray, end: str) -> HandPlan:
+    """Undo the end's crossing nearest to it: an end on top is carried back 4 cm past the
+    crossing; an end underneath stays, and the strand over it is carried 4 cm past the end.
+
+    That strand is held :data:`RETRACT_UNDER_GRASP` to one side of the crossing, not at it
+    (figure-eight seeds 120..149: every under-retract grasp left 0.1-1.2 cm between the
+    fingers' centre and other rope, and 9 of 24 left the rope unchanged; 2.5 to 3.7 cm
+    held so)."""
     crossings = find_crossings(points)
     if not crossings:
         raise PrimitiveError("no crossing to retract through")
@@ -494,9 +505,19 @@ def _plan_retract(points: np.ndarray, end: str) -> HandPlan:
         target = x + 0.04 * back
         yaw = _yaw_at(points, gi)
         return HandPlan(gi, yaw, _carry([x, target], yaw, LIFT, 0.012), f"retract end {end} over")
-    # end under: move the upper strand past the endpoint
+    # end under: move the upper strand past the endpoint, grasped RETRACT_UNDER_GRASP from
+    # the crossing and carried as the crossing point itself would be
     s_other = c.s_second if end == "I" else c.s_first
-    gi = _index_at(points, s_other)
+    s = arclength(points)
+    xy = points[:, :2]
+
+    def room(s_grasp: float) -> float:
+        g = point_at(points, s_grasp)[0][:2]
+        return float(np.min(np.linalg.norm(xy[np.abs(s - s_grasp) > 0.04] - g, axis=1)))
+
+    s_grasp = max((s_other - RETRACT_UNDER_GRASP, s_other + RETRACT_UNDER_GRASP), key=room)
+    g = point_at(points, s_grasp)[0][:2]
+    gi = _index_at(points, s_grasp)
     e_xy = points[0, :2] if end == "I" else points[-1, :2]
     u = (e_xy - x) / (np.linalg.norm(e_xy - x) + 1e-9)
     target = e_xy + 0.04 * u
@@ -504,7 +525,7 @@ def _plan_retract(points: np.ndarray, end: str) -> HandPlan:
     return HandPlan(
         gi,
         yaw,
-        _carry([x, target], yaw, 0.045, 0.012),
+        _carry([g, target + (g - x)], yaw, 0.045, 0.012),
         f"retract end {end} by moving the upper strand",
     )
 
