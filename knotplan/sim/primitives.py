@@ -484,10 +484,11 @@ def _plan_retract(points: np.ndarray, end: str) -> HandPlan:
     """Undo the end's crossing nearest to it: an end on top is carried back 4 cm past the
     crossing; an end underneath stays, and the strand over it is carried 4 cm past the end.
 
-    That strand is held :data:`RETRACT_UNDER_GRASP` to one side of the crossing, not at it
-    (figure-eight seeds 120..149: every under-retract grasp left 0.1-1.2 cm between the
-    fingers' centre and other rope, and 9 of 24 left the rope unchanged; 2.5 to 3.7 cm
-    held so)."""
+    That strand is held :data:`RETRACT_UNDER_GRASP` to one side of the crossing, not at it.
+    On figure-eight seeds 120..179, held at the crossing, the fingers' centre was 0.1-1.2 cm
+    from other rope, and 10 of 56 under-retracts worked (19 left the rope unchanged); held
+    so, 0.2-3.7 cm (median 2.1) as planned on the same ropes, and in its own runs 12 of 31
+    worked (3 unchanged)."""
     crossings = find_crossings(points)
     if not crossings:
         raise PrimitiveError("no crossing to retract through")

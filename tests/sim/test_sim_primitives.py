@@ -202,9 +202,9 @@ def test_retreat_slides_off_the_tip_only_when_asked() -> None:
 def test_closed_loop_run(tmp_path, target, seed) -> None:
     """Full closed-loop run with the real recogniser, as `knotplan execute` does.
 
-    The figure-eight ties in about half the seeds (docs/performance.md); seed 2 is one that
-    ties, with one failed step, since the under-retract holds the strand clear of the end
-    (seed 0, used before, no longer ties)."""
+    The figure-eight ties in about half the seeds (docs/performance.md); seed 2 ties, with
+    one failed step. Seed 0, used before, no longer ties since the under-retract grasps the
+    strand clear of the crossing (a416403)."""
     from knotplan.sim.run import run
 
     res = run(None, target, seed=seed, log_path=tmp_path / "run.mcap", images=False)
@@ -378,7 +378,6 @@ def test_an_under_retract_holds_the_upper_strand_clear_of_the_end(monkeypatch) -
     pts = _recorded("figure-eight-seed120-T-end-under.json")
     assert passage_code(pts) == "1U- 2U- 3U+ 1L- 3L+ 2L-"
     s = arclength(pts)
-
     crossing = np.array(max(find_crossings(pts), key=lambda c: c.s_second).xy)
 
     def grasp() -> tuple[float, float]:
