@@ -16,6 +16,8 @@ straight instead (one target; replanning as usual). Seeds vary the rope/table fr
 images unless ``--log-dir`` is given. ``--stop-after N`` ends every run after N executed
 moves: the rates of those first attempts are exactly what full runs give (the later moves
 still shape each primitive), at a fraction of the time; no success rate is printed then.
+Every attempt that failed is counted as one that left the rope in the state before it (the
+same move is then tried again) or one that changed it to another state (replanned from there).
 """
 
 from __future__ import annotations
@@ -57,10 +59,12 @@ def main() -> None:
         raise SystemExit("--moves needs exactly one --target")
     if args.log_dir:
         args.log_dir.mkdir(parents=True, exist_ok=True)
+    straight = canonical_code(resolve_state("straight"))
     for target in targets:
         ok = 0
         tried: Counter[str] = Counter()
         passed: Counter[str] = Counter()
+        unchanged: Counter[str] = Counter()
         walls = []
         within: Counter[int] = Counter()
         for seed in range(args.first_seed, args.first_seed + args.seeds):
@@ -78,9 +82,12 @@ def main() -> None:
             )
             walls.append(time.perf_counter() - t0)
             ok += res.success
+            before = straight
             for st in res.steps:
                 tried[st.move] += 1
                 passed[st.move] += st.ok
+                unchanged[st.move] += not st.ok and st.recognized == before
+                before = st.recognized
             trace = " ".join(f"{st.move}{'+' if st.ok else 'x'}" for st in res.steps)
             failed = sum(not st.ok for st in res.steps)
             # the simulation is deterministic, so a run with at most R failed steps is also
@@ -100,7 +107,11 @@ def main() -> None:
             for r in range(args.max_retries):
                 print(f"  with --max-retries {r}: {sum(within[f] for f in range(r + 1))}/{n}")
         for move in tried:
-            print(f"  step {move}: {passed[move]}/{tried[move]} attempts recognised as expected")
+            print(
+                f"  step {move}: {passed[move]}/{tried[move]} attempts recognised as expected, "
+                f"{unchanged[move]} left the rope in the state before it, "
+                f"{tried[move] - passed[move] - unchanged[move]} changed it to another"
+            )
 
 
 if __name__ == "__main__":
