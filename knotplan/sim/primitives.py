@@ -18,8 +18,8 @@ Strategies (``d`` = side, looking forward along I->T, left = ``z x tangent``):
   pass under with one hand, so a point of segment ``k`` is lifted 3 cm and laid 1.2-3 cm
   beyond the endpoint's own segment, 1.5-4.5 cm from the end (see :func:`_plan_lift_other`),
   so that the end is left on the other side of segment ``k`` (same state, spec note). An end
-  too far for that is first carried next to segment ``k``, held by its end link
-  (:func:`perform_move`).
+  too far for that is first carried next to segment ``k``, held by its end link, the hand
+  turning so that the end goes tip first (:func:`perform_move`, :func:`_carry_tip_first`).
 * ``R_I+(k,d,s[,t])`` on an end segment — **self-cross with the end**: the end of segment
   ``k`` is carried out 10 cm to side ``d`` of its own segment, 0.45 m along it, and laid
   across it. The I end makes the earlier strand the upper one (``s = eps``), the T end the
@@ -96,6 +96,9 @@ LIFT_OTHER_APPROACH = 0.035
 RETRACT_UNDER_GRASP = 0.03
 #: How far past the tip the open hand slides after laying an end there (see _retreat).
 SLIDE_OFF = 0.04
+#: Largest turn of the hand between two carry poses of :func:`_carry_tip_first` (under the
+#: quarter turn beyond which the motion layer would read the yaw the other way round).
+TURN_STEP = math.radians(60)
 #: An end this close to its approach point is moved there directly, whatever the route ``t``.
 NUDGE = 0.15
 #: Least distance from that lay point to rope other than segment k there and the end's own,
@@ -357,10 +360,46 @@ def _plan_endpoint_over(
         # C_T+(2,r,L,cw) 39/60 against 26/60, full runs 25/60 against 10/60)
         gi = 0 if end == "I" else len(points) - 1
     yaw = _yaw_at(points, gi)
-    carry = _carry(best[2], yaw, LIFT, 0.012)
     if stop is None:
+        carry = _carry(best[2], yaw, LIFT, 0.012)
         return HandPlan(gi, yaw, carry, f"carry end {end} over segment {k}")
+    carry = _carry_tip_first(points[gi, :2], best[2], yaw, end, LIFT, 0.012)
     return HandPlan(gi, yaw, carry, f"carry end {end} next to segment {k}", SLIDE_OFF)
+
+
+def _carry_tip_first(
+    grasp: np.ndarray,
+    waypoints: Sequence[np.ndarray],
+    yaw0: float,
+    end: str,
+    lift: float,
+    lay_z: float,
+) -> tuple[HandPose, ...]:
+    """Carry poses through ``waypoints`` that turn the held end link (grasped at ``grasp``
+    with yaw ``yaw0``) to point along each leg, tip first, the way a towed rope's end lies.
+
+    Held at its grasp yaw instead, the end link kept pointing where the tail had pointed
+    before the carry, across the last leg, and the rope behind it was laid in a hook past the
+    hand and back (figure-eight seed 219 at 8e18cdc); the lift across that end then crossed
+    the tail twice. The hand turns in steps of at most :data:`TURN_STEP` along each leg: the
+    motion layer reads yaws modulo half turns (:func:`knotplan.sim.motion.unwrap_yaws`).
+    """
+    flip = math.pi if end == "I" else 0.0  # the I end's tip points against its tangent
+    poses: list[HandPose] = []
+    yaw, here = yaw0, np.asarray(grasp, dtype=float)
+    for w in waypoints:
+        w = np.asarray(w, dtype=float)
+        leg = w - here
+        turn = 0.0
+        if np.linalg.norm(leg) > 1e-6:
+            turn = (math.atan2(leg[1], leg[0]) + flip - yaw + math.pi) % (2 * math.pi) - math.pi
+        n = max(1, math.ceil(abs(turn) / TURN_STEP))
+        for i in range(1, n + 1):
+            q = here + leg * i / n
+            poses.append(HandPose(float(q[0]), float(q[1]), lift, yaw + turn * i / n))
+        yaw, here = yaw + turn, w
+    poses.append(HandPose(float(here[0]), float(here[1]), lay_z, yaw))
+    return tuple(poses)
 
 
 def _plan_self_cross(points: np.ndarray, end: str, d: str, slide: bool) -> HandPlan:

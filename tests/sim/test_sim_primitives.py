@@ -396,3 +396,67 @@ def test_an_under_retract_holds_the_upper_strand_clear_of_the_end(monkeypatch) -
     assert past == pytest.approx(0.04, abs=0.005)  # the crossing point is carried past the end
     monkeypatch.setattr(prim, "RETRACT_UNDER_GRASP", 0.0)
     assert grasp()[0] < 0.01  # held at the crossing, they pinch the T tail as well
+
+
+def test_an_approach_turns_the_hand_to_carry_the_end_tip_first() -> None:
+    import math
+
+    import knotplan.sim.primitives as prim
+    from knotplan.sim.motion import unwrap_yaws
+
+    pts = _recorded("figure-eight-seed219-after-kink.json")
+    plan = prim._plan_endpoint_over(pts, "T", 2, "r", "cw", stop=prim.LIFT_OTHER_APPROACH)
+    yaws = [plan.yaw, *(c.yaw for c in plan.carry)]
+    steps = np.abs(np.diff(yaws))
+    assert steps.max() <= prim.TURN_STEP + 1e-9
+    assert abs(yaws[-1] - yaws[0]) > math.pi  # round the hull: more than a half turn
+    # the motion layer keeps every yaw as planned (no half turn read the other way)
+    assert [c.yaw for c in unwrap_yaws(plan.yaw, plan.carry)] == pytest.approx(yaws[1:])
+    leg = _last_leg(plan)
+    assert math.cos(plan.carry[-1].yaw - math.atan2(leg[1], leg[0])) > 0.99  # tip first
+
+
+def _last_leg(hand) -> np.ndarray:
+    """The last leg (over 2 cm) of a hand plan's carry."""
+    legs = [np.array([c.x, c.y]) for c in hand.carry]
+    return legs[-1] - next(q for q in reversed(legs) if np.linalg.norm(q - legs[-1]) > 0.02)
+
+
+@pytest.mark.slow
+def test_an_approach_lays_the_end_tip_first(monkeypatch) -> None:
+    """Carried next to a segment, the T end points along the last leg of the carry; held at
+    its grasp yaw it lay across that leg, hooked back past the hand. Four seeded replays of
+    the approach on the rope of figure-eight seed 219 after its kink (the laid end is
+    sensitive to the last digit of the start, hence several and their mean)."""
+    import math
+
+    import knotplan.sim.primitives as prim
+
+    pts0 = _recorded("figure-eight-seed219-after-kink.json")
+
+    def end_angle(seed: int) -> float:
+        """Degrees between the laid end link and the carry's last leg."""
+        client = p.connect(p.DIRECT)
+        try:
+            sim = create_world(client, pts0, rng=np.random.default_rng(seed))
+            sim.settle(1.0)
+            hand = prim._plan_endpoint_over(
+                rope_points(sim.rope), "T", 2, "r", "cw", stop=prim.LIFT_OTHER_APPROACH
+            )
+            run_hand_plan(sim, hand)
+            after = rope_points(sim.rope)
+        finally:
+            p.disconnect(client)
+        leg, tail = _last_leg(hand), after[-1, :2] - after[-2, :2]
+        cos = np.dot(leg, tail) / np.linalg.norm(leg) / np.linalg.norm(tail)
+        return math.degrees(math.acos(float(np.clip(cos, -1, 1))))
+
+    assert np.mean([end_angle(seed) for seed in range(4)]) < 60
+    monkeypatch.setattr(
+        prim,
+        "_carry_tip_first",
+        lambda grasp, waypoints, yaw0, end, lift, lay_z: prim._carry(
+            list(waypoints), yaw0, lift, lay_z
+        ),
+    )
+    assert np.mean([end_angle(seed) for seed in range(4)]) > 75  # across the leg
