@@ -202,9 +202,9 @@ def test_retreat_slides_off_the_tip_only_when_asked() -> None:
 def test_closed_loop_run(tmp_path, target, seed) -> None:
     """Full closed-loop run with the real recogniser, as `knotplan execute` does.
 
-    The figure-eight ties in about half the seeds (docs/performance.md); seed 2 ties, with
-    one failed step. Seed 0, used before, no longer ties since the under-retract grasps the
-    strand clear of the crossing (a416403)."""
+    The figure-eight ties in about half the seeds (docs/performance.md); seed 2 ties (with
+    one failed step before the approach went tip first, none since). Seed 0, used before, no
+    longer ties since the under-retract grasps the strand clear of the crossing (a416403)."""
     from knotplan.sim.run import run
 
     res = run(None, target, seed=seed, log_path=tmp_path / "run.mcap", images=False)
@@ -399,6 +399,8 @@ def test_an_under_retract_holds_the_upper_strand_clear_of_the_end(monkeypatch) -
 
 
 def test_an_approach_turns_the_hand_to_carry_the_end_tip_first() -> None:
+    """The planned yaws of an approach round the hull: steps of at most TURN_STEP, read by
+    the motion layer as planned, the last along the last leg (T end: its tangent)."""
     import math
 
     import knotplan.sim.primitives as prim
