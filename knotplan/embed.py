@@ -838,16 +838,18 @@ def _rope_layout(
     """The first rope candidate that reads back and meets ``ROPE_CLEARANCE``/``ROPE_BEND_RADIUS``
     (grown once up to ``ROPE_MAX_LENGTH`` within ``ROPE_BOX`` if that is what it takes); else,
     if ``max_length`` allows more, the shortest layout that meets both found by
-    :func:`_rope_grow`; else the best one that reads back; if none does, B-splines of the last
-    faired polyline with closer control points (``ROPE_SPLINE_FALLBACK``); ``base`` only if
-    none of those reads back either."""
+    :func:`_rope_grow`; else the best one that reads back; if none does, the best of the
+    B-splines of every faired polyline with closer control points (``ROPE_SPLINE_FALLBACK``);
+    ``base`` (whose corners can bend at a fraction of a millimetre) only if none of those
+    reads back either."""
     if g0 is None or pos0 is None:
         return base
-    best, best_q, poly = None, -math.inf, pos0[g0.poly]
+    best, best_q = None, -math.inf
+    polys: list[np.ndarray] = []  # the faired polylines, for the spline fallback below
     fits: list[tuple[float, np.ndarray]] = []  # (length the candidate needs, its curve)
     top = min(ROPE_MAX_LENGTH, max_length)
     for cand, curve, lay, q in _rope_candidates(d, g0, pos0, spacing, length, top):
-        poly = cand  # the spline fallback below refines the last candidate
+        polys.append(cand)
         if q >= 1.0:
             return lay
         if lay is not None:
@@ -859,7 +861,10 @@ def _rope_layout(
         if lay is not None and (q >= 1.0 or q > best_q):
             return lay
     for step in ROPE_SPLINE_FALLBACK if best is None else ():
-        best, _ = _rope_fit(d, _bspline(_resample(poly, step), 4), spacing, length)
+        for poly in polys or [pos0[g0.poly]]:
+            lay, q = _rope_fit(d, _bspline(_resample(poly, step), 4), spacing, length)
+            if lay is not None and q > best_q:
+                best, best_q = lay, q
         if best is not None:
             break
     return base if best is None else best

@@ -169,6 +169,32 @@ def test_constraint_repair_meets_bounds(monkeypatch):
         E._layout_cached.cache_clear()
 
 
+def test_with_no_rope_candidate_read_back_every_polyline_is_refined(monkeypatch):
+    """When none of the rope candidates reads back, B-splines with closer control points are
+    tried for every faired polyline, and the best kept. On this 4-crossing shadow only the
+    first candidate reads back, so were it lost (floating point differs between machines:
+    CI at 3c64c55 found a 4-crossing layout bending at 1.0 mm where this machine's worst is
+    4.4 mm), the last polyline's splines alone would not read back either and the plain
+    layout, bending at 0.04 mm, would be returned."""
+    import knotplan.embed as E
+
+    key = ((0, 0, 1, 2, 2, 1, 3, 3), (-1, 1, 1, -1), 9)
+    d = next(x for x in shadows(LEVELS[4]) if (x.word, x.eps, x.outer) == key)
+    real = E._rope_candidates
+
+    def none_read_back(*args, **kwargs):
+        for poly, curve, _, _ in real(*args, **kwargs):
+            yield poly, curve, None, -np.inf
+
+    E._layout_cached.cache_clear()
+    try:
+        monkeypatch.setattr(E, "_rope_candidates", none_read_back)
+        chain, q = embed_with_quality(d)  # checks that it reads back
+        assert q.bend_radius >= SMOOTH_FLOOR and q.clearance >= SMOOTH_FLOOR, q
+    finally:
+        E._layout_cached.cache_clear()
+
+
 def test_max_length_grows_until_the_bounds_hold():
     """With a longer rope allowed, a 4-crossing shadow that misses the bounds at 1.0 m is laid
     out at the length it needs (measured 1.097 m), meets both and reads back; a state that meets
@@ -207,8 +233,9 @@ def test_sphere_state():
     assert recognize(embed(d), surface="sphere") == d
 
 
-def _sweep_shadows(groups: list[list]) -> list[tuple[object, float, list[str]]]:
-    """For each shadow's states: (rope quality, layout seconds, states not read back)."""
+def _sweep_shadows(groups: list[list]) -> list[tuple[object, float, list[str], str]]:
+    """For each shadow's states: (rope quality, layout seconds, states not read back, the
+    first state)."""
     out = []
     for states in groups:
         t1 = time.perf_counter()
@@ -218,7 +245,7 @@ def _sweep_shadows(groups: list[list]) -> list[tuple[object, float, list[str]]]:
             quality = quality or q
             if recognize(chain, surface=d.surface) != d:
                 bad.append(str(d))
-        out.append((quality, time.perf_counter() - t1, bad))
+        out.append((quality, time.perf_counter() - t1, bad, str(states[0])))
     return out
 
 
@@ -245,12 +272,12 @@ def test_full_sweep_through_four_crossings():
             groups = list(by.values())
             chunks = [groups[i::workers] for i in range(workers)]
             results = [r for part in pool.map(_sweep_shadows, chunks) for r in part]
-            bad = [s for _, _, b in results for s in b]
+            bad = [s for _, _, b, _ in results for s in b]
             assert not bad, bad[:5]
-            met = sum(q.rope_like for q, _, _ in results)
-            took = [t for _, t, _ in results]
-            clear = [q.clearance * 1e3 for q, _, _ in results]
-            bend = [q.bend_radius * 1e3 for q, _, _ in results]
+            met = sum(q.rope_like for q, _, _, _ in results)
+            took = [t for _, t, _, _ in results]
+            clear = [q.clearance * 1e3 for q, _, _, _ in results]
+            bend = [q.bend_radius * 1e3 for q, _, _, _ in results]
             print(
                 f"{n} crossings: {met}/{len(groups)} shadows meet both bounds "
                 f"(clearance >= 12 mm: {sum(c >= 12 for c in clear)}, bend >= 15 mm: "
@@ -263,7 +290,11 @@ def test_full_sweep_through_four_crossings():
             if n and met < floor[n]:
                 short.append(f"{n} crossings: {met} meet the bounds, floor {floor[n]}")
             if n and min(bend + clear) < SMOOTH_FLOOR * 1e3:
-                short.append(f"{n} crossings: bend {min(bend):.1f}, clearance {min(clear):.1f} mm")
+                worst = min(results, key=lambda r: min(r[0].bend_radius, r[0].clearance))
+                short.append(
+                    f"{n} crossings: bend {min(bend):.1f}, clearance {min(clear):.1f} mm"
+                    f" (worst: {worst[3]}, {worst[0]})"
+                )
     print(f"sweep: {sum(map(len, LEVELS))} states, {time.perf_counter() - t0:.0f} s")
     assert not short, short
 
