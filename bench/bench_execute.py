@@ -17,7 +17,10 @@ images unless ``--log-dir`` is given. ``--stop-after N`` ends every run after N 
 moves: the rates of those first attempts are exactly what full runs give (the later moves
 still shape each primitive), at a fraction of the time; no success rate is printed then.
 Every attempt that failed is counted as one that left the rope in the state before it (the
-same move is then tried again) or one that changed it to another state (replanned from there).
+same move is then tried again) or one that changed it to another state (replanned from there);
+of the first, those refused before the hand moved (no plan or no joint path: replanned around,
+not retried) are counted apart. In a run's trace a step is ``+`` (as expected), ``x`` (failed)
+or ``r`` (refused).
 """
 
 from __future__ import annotations
@@ -65,6 +68,7 @@ def main() -> None:
         tried: Counter[str] = Counter()
         passed: Counter[str] = Counter()
         unchanged: Counter[str] = Counter()
+        refused: Counter[str] = Counter()
         walls = []
         within: Counter[int] = Counter()
         for seed in range(args.first_seed, args.first_seed + args.seeds):
@@ -87,8 +91,9 @@ def main() -> None:
                 tried[st.move] += 1
                 passed[st.move] += st.ok
                 unchanged[st.move] += not st.ok and st.recognized == before
+                refused[st.move] += st.error.startswith("MoveRefused")
                 before = st.recognized
-            trace = " ".join(f"{st.move}{'+' if st.ok else 'x'}" for st in res.steps)
+            trace = " ".join(f"{st.move}{_mark(st)}" for st in res.steps)
             failed = sum(not st.ok for st in res.steps)
             # the simulation is deterministic, so a run with at most R failed steps is also
             # what --max-retries R would have given
@@ -109,9 +114,15 @@ def main() -> None:
         for move in tried:
             print(
                 f"  step {move}: {passed[move]}/{tried[move]} attempts recognised as expected, "
-                f"{unchanged[move]} left the rope in the state before it, "
+                f"{unchanged[move]} left the rope in the state before it "
+                f"({refused[move]} refused before the hand moved), "
                 f"{tried[move] - passed[move] - unchanged[move]} changed it to another"
             )
+
+
+def _mark(st) -> str:
+    """``+`` as expected, ``r`` refused before the hand moved, ``x`` failed otherwise."""
+    return "+" if st.ok else "r" if st.error.startswith("MoveRefused") else "x"
 
 
 if __name__ == "__main__":

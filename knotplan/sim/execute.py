@@ -4,7 +4,10 @@ The loop is generic: after every primitive the rope's point chain (link centres 
 tips: :func:`~knotplan.sim.rope.rope_chain`) is handed to the injected
 ``recognize_fn(points) -> code`` and compared with the expected state code; on a
 mismatch the move is retried when the rope is still in the state before it (e.g. a failed
-grasp), otherwise ``replan_fn(code)`` (if given) supplies new moves from the recognised state.
+grasp), otherwise ``replan_fn(code, refused)`` (if given) supplies new moves from the
+recognised state. A move refused before the hand moved (:class:`MoveRefused`: no plan or no
+joint path on this rope) is not retried, as it would be refused again: the replanner is asked
+for a plan that does not start with it.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from knotplan.mcaplog import LOG_ERROR, LOG_WARNING, McapLogger
 from knotplan.sim.camera import render_jpeg
 from knotplan.sim.gripper import GraspError
 from knotplan.sim.motion import HandPose, MotionError, move_hand, park
-from knotplan.sim.primitives import PrimitiveError, perform_move
+from knotplan.sim.primitives import MoveRefused, PrimitiveError, perform_move
 from knotplan.sim.rope import RopeParams, rope_chain, rope_points
 from knotplan.sim.rv6sl import IKError
 from knotplan.sim.world import Sim, connect, create_world
@@ -38,7 +41,8 @@ __all__ = [
 ]
 
 RecognizeFn = Callable[[np.ndarray], str]
-ReplanFn = Callable[[str], "Sequence[str] | tuple[Sequence[str], Sequence[str]]"]
+#: (recognised code, moves refused on the rope as it lies) -> new moves, or (moves, codes).
+ReplanFn = Callable[[str, frozenset[str]], "Sequence[str] | tuple[Sequence[str], Sequence[str]]"]
 
 WORK_CENTRE = (0.55, 0.0)
 PARK = HandPose(0.30, 0.0, 0.35, 0.0)
@@ -181,7 +185,8 @@ def execute_plan(
         seed: seeds the friction and start-pose variation (``numpy.random.default_rng``).
         log_path: MCAP file to write, or None for no log.
         recognize_fn: rope points (N,3) -> state code; exceptions count as recognised "".
-        replan_fn: recognised code -> new moves (or ``(moves, expected_codes)``) from it.
+        replan_fn: (recognised code, moves refused there) -> new moves (or
+            ``(moves, expected_codes)``) from it, not starting with a refused move.
         max_retries: failed attempts allowed in total before giving up.
         start_code: code of the start state (default: ``recognize_fn`` of the start chain).
         is_goal: recognised code -> goal reached? (default: equals the last expected code).
@@ -232,15 +237,16 @@ def execute_plan(
         plan, expected = list(moves), list(expected_codes)
         steps: list[StepResult] = []
         i, failures, attempt = 0, 0, 0
+        refused: set[str] = set()  # moves refused on the rope as it lies since it last changed
         final = code
         while i < len(plan):
             move, exp = plan[i], expected[i]
-            error = ""
+            error, refusal = "", False
             try:
                 perform_move(sim, move, plan[i + 1 :])
                 _park(sim)
             except (PrimitiveError, GraspError, IKError, MotionError) as exc:
-                error = f"{type(exc).__name__}: {exc}"
+                error, refusal = f"{type(exc).__name__}: {exc}", isinstance(exc, MoveRefused)
                 _safe_park(sim)
             pts = rope_chain(sim.rope)
             final = _recognize(recognize_fn, pts)
@@ -291,16 +297,21 @@ def execute_plan(
                 break
             if ok:
                 before, i, attempt = final, i + 1, 0
+                refused.clear()
                 continue
             failures += 1
             if failures > max_retries:
                 break
-            if final == before:
+            if final == before and not refusal:
                 attempt += 1  # nothing changed: try the same move again
                 continue
+            if final == before:
+                refused.add(move)
+            else:
+                refused.clear()
             if replan_fn is None or not final:
                 break
-            new = replan_fn(final)
+            new = replan_fn(final, frozenset(refused))
             if isinstance(new, tuple):
                 new_moves, new_expected = list(new[0]), list(new[1])
             else:

@@ -35,6 +35,7 @@ The result is judged afterwards from the recognised state, never assumed.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 from collections.abc import Sequence
@@ -50,6 +51,7 @@ from knotplan.sim.world import Sim
 
 __all__ = [
     "HandPlan",
+    "MoveRefused",
     "MoveSpec",
     "PrimitiveError",
     "execute_plan",
@@ -108,6 +110,11 @@ APPROACH_ROOMS = (0.05, 0.035, 0.025)
 
 class PrimitiveError(ValueError):
     """The move cannot be planned on this rope (unsupported case or bad geometry)."""
+
+
+class MoveRefused(PrimitiveError):
+    """The move failed before the hand moved (no plan, or no joint path for it): the rope is
+    untouched, so on the same rope the same move would fail the same way again."""
 
 
 @dataclass(frozen=True)
@@ -680,6 +687,10 @@ def perform_move(
     the segment (no crossing made), then the strand is lifted across it; if the approach
     changed the rope's crossings anyway, :class:`PrimitiveError` is raised instead of
     lifting. ``later`` as in :func:`plan_move`. Returns the hand plans executed.
+
+    Raises :class:`MoveRefused` when the move fails before the hand first moves (planning or
+    inverse kinematics): retrying it on the same rope is futile (figure-eight 210..239 at
+    ccc3e53 and 8e18cdc: 24 of 24 such retries failed the same way).
     """
     from knotplan.sim.rope import rope_points
 
@@ -691,10 +702,12 @@ def perform_move(
         except PrimitiveError:
             end = spec.kind[2]
             pts = rope_points(sim.rope)
-            approach = _plan_endpoint_over(
-                pts, end, spec.k, spec.d, spec.t, stop=LIFT_OTHER_APPROACH
-            )
-            execute_plan(sim, approach, speed_scale=speed_scale)
+            with _refusal(spec):
+                approach = _plan_endpoint_over(
+                    pts, end, spec.k, spec.d, spec.t, stop=LIFT_OTHER_APPROACH
+                )
+                paths = hand_paths(sim, approach)
+            run_hand_plan(sim, approach, paths, speed_scale=speed_scale)
             done.append(approach)
             after = rope_points(sim.rope)
             if passage_code(after) != passage_code(pts):
@@ -706,9 +719,21 @@ def perform_move(
                 ) from None
             first = _plan_lift_other(after, end, spec.k, tip=True)
     else:
-        first = plan_move(rope_points(sim.rope), spec, later)
-    execute_plan(sim, first, speed_scale=speed_scale)
+        with _refusal(spec):
+            first = plan_move(rope_points(sim.rope), spec, later)
+    with _refusal(spec) if not done else contextlib.nullcontext():
+        paths = hand_paths(sim, first)
+    run_hand_plan(sim, first, paths, speed_scale=speed_scale)
     return [*done, first]
+
+
+@contextlib.contextmanager
+def _refusal(spec: MoveSpec):
+    """Turn a planning or inverse-kinematics failure of ``spec`` into :class:`MoveRefused`."""
+    try:
+        yield
+    except (PrimitiveError, IKError, MotionError) as exc:
+        raise MoveRefused(f"{spec.text} refused ({type(exc).__name__}: {exc})") from exc
 
 
 def execute_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None:
@@ -718,17 +743,33 @@ def execute_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None
         knotplan.sim.gripper.GraspError, knotplan.sim.rv6sl.IKError,
         knotplan.sim.motion.MotionError: the physical execution failed.
     """
-    from knotplan.sim.rope import relax_bending, rope_points
+    run_hand_plan(sim, plan, hand_paths(sim, plan), speed_scale=speed_scale)
+
+
+def hand_paths(sim: Sim, plan: HandPlan) -> list[np.ndarray]:
+    """The joint paths of ``plan`` (to the grasp, then each held leg), all planned from the
+    arm's commanded pose before the hand moves (:func:`_wrist_paths`)."""
+    from knotplan.sim.rope import rope_points
 
     g = rope_points(sim.rope)[plan.grasp_index]
-    open_fingers(sim, 0.015)
     approach = [
         HandPose(g[0], g[1], CLEAR_Z, plan.yaw),
         HandPose(g[0], g[1], GRASP_Z + 0.03, plan.yaw),
         HandPose(g[0], g[1], GRASP_Z, plan.yaw),
     ]
     lift = [HandPose(g[0], g[1], plan.carry[0].z, plan.yaw)]
-    to_grasp, *held = _wrist_paths(sim.q_cmd, [approach, lift, list(plan.carry)])
+    return _wrist_paths(sim.q_cmd, [approach, lift, list(plan.carry)])
+
+
+def run_hand_plan(
+    sim: Sim, plan: HandPlan, paths: list[np.ndarray], *, speed_scale: float = 0.15
+) -> None:
+    """Execute ``plan`` along its joint ``paths`` (:func:`hand_paths`): grasp, carry, lay,
+    release, retreat, settle."""
+    from knotplan.sim.rope import relax_bending, rope_points
+
+    open_fingers(sim, 0.015)
+    to_grasp, *held = paths
     run_joint_path(sim, to_grasp, speed_scale=speed_scale)
     grasp = close_on_link(sim, plan.grasp_index)
     try:

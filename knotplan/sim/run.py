@@ -129,15 +129,20 @@ def _plan_moves(
     kinds: Sequence[str],
     k: int = K_BEST,
     need_feasible: bool = False,
+    avoid: frozenset[str] = frozenset(),
 ) -> PlannedRun:
     """The cheapest of the ``k`` cheapest plans that the simulator can execute.
 
     The paper's cost model does not know which R_I+ cases have a primitive, so the planner's
     k best plans are filtered (same target state, next-cheapest executable plan; among equally
     cheap ones the fewest :func:`crossings_under_carries`); with none executable the cheapest
-    plan is returned (or, with ``need_feasible``, NoPlanError).
+    plan is returned (or, with ``need_feasible``, NoPlanError). Plans whose first move is in
+    ``avoid`` are left out (NoPlanError if that leaves none).
     """
     plans = plan(start, goal, cost=cost, moves=tuple(kinds), max_crossings=max_crossings, k=k)
+    plans = [p for p in plans if not (p.steps and str(p.steps[0].move) in avoid)]
+    if not plans:
+        raise NoPlanError(f"every one of the {k} cheapest plans starts with a refused move")
     executable = [p for p in plans if feasible(p)]
     if executable:
         best = _fewest_carries(executable)
@@ -181,8 +186,9 @@ def initial_plan(start: Diagram, goal, cost: CostModel) -> PlannedRun:
     raise RunError(f"no plan from {canonical_code(start)} to the goal with moves {SIM_MOVES}")
 
 
-def replan(code: str, goal, cost: CostModel) -> PlannedRun:
-    """Cheapest executable plan from a recognised state back to the goal.
+def replan(code: str, goal, cost: CostModel, avoid: frozenset[str] = frozenset()) -> PlannedRun:
+    """Cheapest executable plan from a recognised state back to the goal, not starting with
+    a move in ``avoid`` (moves refused on the rope as it lies).
 
     Below the goal's crossing number the paper's increasing moves are tried first.
     The crossing bound is the larger of the recognised and the goal crossing numbers (the
@@ -195,22 +201,29 @@ def replan(code: str, goal, cost: CostModel) -> PlannedRun:
     if d.n < _goal_n(goal):
         # the paper's increasing moves alone: milliseconds, where inverse moves take minutes
         try:
-            return _plan_moves(d, goal, cost, None, INCREASING, need_feasible=True)
+            return _plan_moves(d, goal, cost, None, INCREASING, need_feasible=True, avoid=avoid)
         except NoPlanError:
             pass
     top = max(d.n, _goal_n(goal))
     try:
-        return _plan_moves(d, goal, cost, top, SIM_MOVES, k=1, need_feasible=True)
+        return _plan_moves(d, goal, cost, top, SIM_MOVES, k=1, need_feasible=True, avoid=avoid)
     except NoPlanError:
         pass
-    return _plan_moves(d, goal, cost, top, SIM_MOVES, k=K_BEST)
+    return _plan_moves(d, goal, cost, top, SIM_MOVES, k=K_BEST, avoid=avoid)
 
 
-def retract_first(d: Diagram, goal, cost: CostModel, depth: int | None = None) -> PlannedRun | None:
+def retract_first(
+    d: Diagram,
+    goal,
+    cost: CostModel,
+    depth: int | None = None,
+    avoid: frozenset[str] = frozenset(),
+) -> PlannedRun | None:
     """The cheapest executable plan that first retracts an endpoint (``C_I-``/``C_T-``, up to
     ``depth`` times, default as many as ``d`` has crossings, i.e. back to straight if need be)
     and then uses only the paper's increasing moves; None if there is none. Among equally
-    cheap plans, the fewest :func:`crossings_under_carries`, as for the first plan.
+    cheap plans, the fewest :func:`crossings_under_carries`, as for the first plan. The first
+    retract is not one in ``avoid``.
 
     Not the cheapest plan overall (that needs the inverse-move search), but found in
     milliseconds: the fallback when that search runs out of time. Failed steps typically
@@ -229,6 +242,8 @@ def retract_first(d: Diagram, goal, cost: CostModel, depth: int | None = None) -
         nxt: dict = {}
         for moves, codes, segs, spent, state in frontier.values():
             for step, w in successors(state, ("C_I-", "C_T-"), cost):
+                if not moves and str(step.move) in avoid:
+                    continue
                 code = canonical_code(step.state)
                 if code not in nxt or spent + w < nxt[code][3]:
                     nxt[code] = (
@@ -265,32 +280,39 @@ def retract_first(d: Diagram, goal, cost: CostModel, depth: int | None = None) -
     return None if best is None else best[2]
 
 
-def _replan_child(conn, code: str, goal, cost: CostModel) -> None:
+def _replan_child(conn, code: str, goal, cost: CostModel, avoid: frozenset[str]) -> None:
     try:
-        conn.send(replan(code, goal, cost))
+        conn.send(replan(code, goal, cost, avoid))
     except KnotplanError:
         conn.send(None)
     finally:
         conn.close()
 
 
-def replan_with_timeout(code: str, goal, cost: CostModel, seconds: float) -> PlannedRun | None:
+def replan_with_timeout(
+    code: str, goal, cost: CostModel, seconds: float, avoid: frozenset[str] = frozenset()
+) -> PlannedRun | None:
     """:func:`replan` in a forked child process, abandoned after ``seconds``; when that
     finds no plan in time, :func:`retract_first` (milliseconds). None if neither has one.
+    Neither plan starts with a move in ``avoid``.
 
     The planner with inverse moves can take minutes on a tangled state; the closed loop
     must not hang on it, nor give up while a few retracts lead back to the paper's moves.
     """
     if not code:
         return None
-    found = _replan_in_child(code, goal, cost, seconds)
-    return found if found is not None else retract_first(from_code(code)[0], goal, cost)
+    found = _replan_in_child(code, goal, cost, seconds, avoid)
+    if found is not None:
+        return found
+    return retract_first(from_code(code)[0], goal, cost, avoid=avoid)
 
 
-def _replan_in_child(code: str, goal, cost: CostModel, seconds: float) -> PlannedRun | None:
+def _replan_in_child(
+    code: str, goal, cost: CostModel, seconds: float, avoid: frozenset[str]
+) -> PlannedRun | None:
     ctx = mp.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_replan_child, args=(child, code, goal, cost), daemon=True)
+    proc = ctx.Process(target=_replan_child, args=(child, code, goal, cost, avoid), daemon=True)
     proc.start()
     child.close()
     try:
@@ -343,8 +365,8 @@ def run(
     g = resolve_goal(goal, knot)
     todo = planned if planned is not None else initial_plan(s, g, cost)
 
-    def replan_fn(code: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
-        new = replan_with_timeout(code, g, cost, replan_seconds)
+    def replan_fn(code: str, refused: frozenset[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        new = replan_with_timeout(code, g, cost, replan_seconds, refused)
         return (new.moves, new.expected) if new is not None else ((), ())
 
     return execute_plan(

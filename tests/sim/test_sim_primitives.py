@@ -462,3 +462,59 @@ def test_an_approach_lays_the_end_tip_first(monkeypatch) -> None:
         ),
     )
     assert np.mean([end_angle(seed) for seed in range(4)]) > 75  # across the leg
+
+
+def test_a_refused_move_is_replanned_around_not_retried() -> None:
+    """A move that fails before the hand moves is refused (:class:`MoveRefused`): here the
+    arm cannot reach the rope laid at the far edge of the table, then the replanned move names
+    a segment the rope does not have. Neither is retried on the same rope; the replanner is
+    asked each time for a plan that starts with none of the moves refused so far."""
+    calls: list[tuple[str, frozenset[str]]] = []
+
+    def replan_fn(code: str, refused: frozenset[str]):
+        calls.append((code, refused))
+        return (["C_T+(3,l,U)"], ["1U- 1L-"]) if len(calls) == 1 else ((), ())
+
+    far = straight_rope() + np.array([0.43, 0.0, 0.0])  # x = 0.98 m, beyond the arm's reach
+    res = execute_plan(
+        far,
+        ["C_T+(1,r,U,ccw)"],
+        ["1L- 1U-"],
+        seed=1,
+        log_path=None,
+        recognize_fn=lambda pts: passage_code(pts) or "straight",
+        replan_fn=replan_fn,
+        images=False,
+    )
+    assert not res.success
+    assert [(s.move, s.attempt, s.recognized) for s in res.steps] == [
+        ("C_T+(1,r,U,ccw)", 0, "straight"),
+        ("C_T+(3,l,U)", 0, "straight"),
+    ]
+    assert res.steps[0].error.startswith("MoveRefused: C_T+(1,r,U,ccw) refused (IKError")
+    assert "PrimitiveError: segment 3 does not exist" in res.steps[1].error
+    assert calls == [
+        ("straight", frozenset({"C_T+(1,r,U,ccw)"})),
+        ("straight", frozenset({"C_T+(1,r,U,ccw)", "C_T+(3,l,U)"})),
+    ]
+
+
+def test_replanning_around_a_refused_move() -> None:
+    """The replanner leaves out plans that start with a refused move: at two crossings of the
+    figure-eight the other end makes the next crossing instead, at the same cost (figure-eight
+    seed 232 at ccc3e53 lost its run to four IK failures of ``C_T+(2,l,U)`` there); a retract
+    first is not the refused one."""
+    from knotplan.canonical import from_code
+    from knotplan.costs import load_costs
+    from knotplan.sim.run import replan, retract_first
+    from knotplan.targets import resolve_state
+
+    goal, cost, code = resolve_state("figure-eight"), load_costs(), "po:1U2U1L2L:-+:2b"
+    assert replan(code, goal, cost).moves == ("C_T+(2,l,U)", "C_I+(5,r,L)")
+    assert replan(code, goal, cost, frozenset({"C_T+(2,l,U)"})).moves == (
+        "C_I+(4,r,L)",
+        "C_T+(3,l,U)",
+    )
+    first = retract_first(from_code(code)[0], goal, cost)
+    other = retract_first(from_code(code)[0], goal, cost, avoid=frozenset({first.moves[0]}))
+    assert other is not None and other.moves[0] != first.moves[0]
