@@ -55,10 +55,12 @@ __all__ = [
     "MoveSpec",
     "PrimitiveError",
     "execute_plan",
+    "hand_paths",
     "parse_move",
     "perform_move",
     "plan_is_executable",
     "plan_move",
+    "run_hand_plan",
     "self_crossing_end",
     "supported",
 ]
@@ -689,8 +691,8 @@ def perform_move(
     lifting. ``later`` as in :func:`plan_move`. Returns the hand plans executed.
 
     Raises :class:`MoveRefused` when the move fails before the hand first moves (planning or
-    inverse kinematics): retrying it on the same rope is futile (figure-eight 210..239 at
-    ccc3e53 and 8e18cdc: 24 of 24 such retries failed the same way).
+    inverse kinematics): retrying it on the same rope is futile (session 11's figure-eight
+    logs, seeds 210..239: 24 of 24 such retries failed the same way).
     """
     from knotplan.sim.rope import rope_points
 
@@ -721,7 +723,8 @@ def perform_move(
     else:
         with _refusal(spec):
             first = plan_move(rope_points(sim.rope), spec, later)
-    with _refusal(spec) if not done else contextlib.nullcontext():
+    # after an approach the hand has moved: a failure to plan the lift is no refusal
+    with contextlib.nullcontext() if done else _refusal(spec):
         paths = hand_paths(sim, first)
     run_hand_plan(sim, first, paths, speed_scale=speed_scale)
     return [*done, first]
