@@ -91,7 +91,7 @@ def main() -> None:
                 tried[st.move] += 1
                 passed[st.move] += st.ok
                 unchanged[st.move] += not st.ok and st.recognized == before
-                refused[st.move] += st.error.startswith("MoveRefused")
+                refused[st.move] += _refused(st)
                 before = st.recognized
             trace = " ".join(f"{st.move}{_mark(st)}" for st in res.steps)
             failed = sum(not st.ok for st in res.steps)
@@ -120,9 +120,14 @@ def main() -> None:
             )
 
 
+def _refused(st) -> bool:
+    """The step's move was refused before the hand moved (its error is a ``MoveRefused``)."""
+    return st.error.startswith("MoveRefused")
+
+
 def _mark(st) -> str:
     """``+`` as expected, ``r`` refused before the hand moved, ``x`` failed otherwise."""
-    return "+" if st.ok else "r" if st.error.startswith("MoveRefused") else "x"
+    return "+" if st.ok else "r" if _refused(st) else "x"
 
 
 if __name__ == "__main__":

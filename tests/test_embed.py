@@ -282,9 +282,9 @@ def test_full_sweep_through_four_crossings():
             met = sum(r[0].rope_like for r in results)
             took = [r[1] for r in results]
             plain = [r for r in results if not r[4]]  # no rope candidate read back
-            results = [r for r in results if r[4]]
-            clear = [r[0].clearance * 1e3 for r in results] or [np.inf]
-            bend = [r[0].bend_radius * 1e3 for r in results] or [np.inf]
+            roped = [r for r in results if r[4]]
+            clear = [r[0].clearance * 1e3 for r in roped] or [np.inf]
+            bend = [r[0].bend_radius * 1e3 for r in roped] or [np.inf]
             print(
                 f"{n} crossings: {met}/{len(groups)} shadows meet both bounds "
                 f"(clearance >= 12 mm: {sum(c >= 12 for c in clear)}, bend >= 15 mm: "
@@ -299,7 +299,7 @@ def test_full_sweep_through_four_crossings():
             if n and met < floor[n]:
                 short.append(f"{n} crossings: {met} meet the bounds, floor {floor[n]}")
             if n and min(bend + clear) < SMOOTH_FLOOR * 1e3:
-                worst = min(results, key=lambda r: min(r[0].bend_radius, r[0].clearance))
+                worst = min(roped, key=lambda r: min(r[0].bend_radius, r[0].clearance))
                 short.append(
                     f"{n} crossings: bend {min(bend):.1f}, clearance {min(clear):.1f} mm"
                     f" (worst: {worst[3]}, {worst[0]})"
