@@ -13,7 +13,9 @@ Strategies (``d`` = side, looking forward along I->T, left = ``z x tangent``):
   ``k`` is chosen among its interior points as the one with the shortest collision-free hand
   path from the end; when the end is in the outer face and ``t`` is given, the path goes
   round the string's convex hull (inflated by 8 cm) counter-clockwise for ``ccw`` (string on
-  the left of the motion) or clockwise for ``cw``.
+  the left of the motion) or clockwise for ``cw``. A direct path may also go straight from
+  the end over segment ``k`` (:func:`_from_the_end`); direct paths pay for turning away
+  from where the tip points (:data:`TOW_TURN`).
 * ``C_I+(k,d,L[,t])`` / ``C_T+(k,d,L[,t])`` — **lift the other strand**: the endpoint cannot
   pass under with one hand, so a point of segment ``k`` is lifted 3 cm and laid 1.2-3 cm
   beyond the endpoint's own segment, 1.5-4.5 cm from the end (see :func:`_plan_lift_other`),
@@ -103,6 +105,9 @@ SLIDE_OFF = 0.04
 #: Largest turn of the hand between two carry poses of :func:`_carry_tip_first` (under the
 #: quarter turn beyond which the motion layer would read the yaw the other way round).
 TURN_STEP = math.radians(60)
+#: Cost (m of hand path) per radian the towed end's path turns, from where its tip points, in an
+#: over-crossing carried straight (see :func:`_from_the_end`).
+TOW_TURN = 0.05
 #: An end this close to its approach point is moved there directly, whatever the route ``t``.
 NUDGE = 0.15
 #: Least distance from that lay point to rope other than segment k there and the end's own,
@@ -307,6 +312,8 @@ def _plan_endpoint_over(
     # the anchor crossing (the segment k piece at x is crossed on purpose, after A)
     keep = (s < tail[0] - 0.03) | (s > tail[1] + 0.03)
     rest = xy[keep]
+    back = point_at(points, 0.03 if end == "I" else s_end - 0.03)[0][:2]
+    heading = e_xy - back  # where the tip points
     best: tuple[int, float, list[np.ndarray]] | None = None
     for frac in np.linspace(0.15, 0.85, 15):
         sx = s0 + frac * (s1 - s0)
@@ -327,28 +334,18 @@ def _plan_endpoint_over(
         # with a crossing behind the end, go round the hull even when the direct line is free:
         # the dragged strand then bends in a wide U instead of landing on its own lying part;
         # an end already next to the segment (a retried approach) is only nudged
-        if t and len(bounds) > 1 and not nudge:
-            path = [e_xy, *_hull_path(e_xy, a, others, t), a]
-            if any(_segments_cross(p, q, others) for p, q in zip(path[1:], path[2:], strict=False)):
-                continue
-        elif not direct_free:
+        routed = bool(t and len(bounds) > 1 and not nudge) or not direct_free
+        if routed:
             if not t:
                 continue
             path = [e_xy, *_hull_path(e_xy, a, others, t), a]
             if any(_segments_cross(p, q, others) for p, q in zip(path[1:], path[2:], strict=False)):
                 continue
-        # prefer crossing where the face beyond is wide (the laid end keeps clear of its edge)
-        cost = _path_len(path) - 2.0 * min(w, 0.12)
-        # the dragged strand lies roughly along anchor -> via points -> A: penalise every
-        # other piece of rope it would cross (the crossing at x is the only one wanted)
-        strand = [anchor, *path[1:]]
-        extra = sum(
-            _segments_cross(q0, q1, rest) for q0, q1 in zip(strand, strand[1:], strict=False)
-        )
-        cost += 1.0 * extra
         tier = 0
         if stop is None:
-            finish = [x, b]
+            options = [(path, [x, b])]
+            if not routed:
+                options += _from_the_end(e_xy, x, -start, xy, others, s, sx)
         else:
             # the strand will be lifted across the laid end: keep other rope out of the way
             lay = x + stop * start
@@ -357,9 +354,22 @@ def _plan_endpoint_over(
             tier = next((i for i, r in enumerate(APPROACH_ROOMS) if room >= r), -1)
             if tier < 0:
                 continue
-            finish = [lay]
-        if best is None or (tier, cost) < best[:2]:
-            best = (tier, cost, [*path[1:], *finish])
+            options = [(path, [lay])]
+        for path, finish in options:
+            # prefer crossing where the face beyond is wide (the laid end keeps clear of its
+            # edge); the length is the travel to the approach point, none when carried
+            # straight from the end (measured so: the straight carry wins unless it turns)
+            cost = _path_len(path) - 2.0 * min(w, 0.12)
+            # the dragged strand lies roughly along anchor -> via points -> A: penalise every
+            # other piece of rope it would cross (the crossing at x is the only one wanted)
+            strand = [anchor, *path[1:]]
+            cost += 1.0 * sum(
+                _segments_cross(q0, q1, rest) for q0, q1 in zip(strand, strand[1:], strict=False)
+            )
+            if stop is None and not routed:
+                cost += TOW_TURN * _turning(heading, [*path, *finish])
+            if best is None or (tier, cost) < best[:2]:
+                best = (tier, cost, [*path[1:], *finish])
     if best is None:
         raise PrimitiveError(f"no collision-free approach to segment {k} from end {end}")
     if stop is not None:
@@ -374,6 +384,50 @@ def _plan_endpoint_over(
         return HandPlan(gi, yaw, carry, f"carry end {end} over segment {k}")
     carry = _carry_tip_first(points[gi, :2], best[2], yaw, end, LIFT, 0.012)
     return HandPlan(gi, yaw, carry, f"carry end {end} next to segment {k}", SLIDE_OFF)
+
+
+def _from_the_end(
+    e_xy: np.ndarray,
+    x: np.ndarray,
+    beyond: np.ndarray,
+    xy: np.ndarray,
+    others: np.ndarray,
+    s: np.ndarray,
+    sx: float,
+) -> list[tuple[list[np.ndarray], list[np.ndarray]]]:
+    """The over-crossing at ``x`` carried straight from the end, without the approach point:
+    ``[(path, finish)]`` when the end lies on the start side and the line from it to ``x``
+    meets segment k there at no more than 60 degrees off square, else ``[]``.
+
+    With only the approach point 6 cm off the segment, an end lying next to it was backed
+    up first, and on the issue's figure-eight seeds 0, 3, 4, 6, 9 (c7432f4) then carried to
+    the far side of the loop, its 6-8 cm tail dragging the loop over the I tail.
+    """
+    v = x - e_xy
+    dist = float(np.linalg.norm(v))
+    if dist < 0.01 or float(np.dot(e_xy - x, -beyond)) < 0.01:
+        return []
+    u = v / dist
+    if float(np.dot(u, beyond)) < 0.5:
+        return []
+    if dist > 0.035 and _segments_cross(e_xy + 0.02 * u, x - 0.015 * u, others):
+        return []
+    w = _free_width(x, u, xy, 0.03, s, sx)
+    return [([e_xy], [x, x + u * min(OVER_DEPTH, 0.4 * w)])]
+
+
+def _turning(heading: np.ndarray, poly: Sequence[np.ndarray]) -> float:
+    """Total turn (rad) of the polyline ``poly`` entered along ``heading`` (legs under 5 mm
+    are skipped): how far the towed end's tail must fold."""
+    total, prev = 0.0, np.asarray(heading, dtype=float)
+    for q0, q1 in zip(poly, poly[1:], strict=False):
+        leg = np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float)
+        if np.linalg.norm(leg) < 0.005:
+            continue
+        cos = float(np.dot(prev, leg) / (np.linalg.norm(prev) * np.linalg.norm(leg) + 1e-12))
+        total += math.acos(max(-1.0, min(1.0, cos)))
+        prev = leg
+    return total
 
 
 def _carry_tip_first(

@@ -326,6 +326,27 @@ def test_after_an_approach_the_lift_may_sweep_past_a_hooked_tip() -> None:
     assert 0.012 - 1e-9 <= np.linalg.norm(lay - tip) <= 0.03 + 1e-9
 
 
+def test_an_over_crossing_tows_the_end_on_instead_of_backing_it_up(monkeypatch) -> None:
+    """The T end lies inside the lower loop, its tip pointing at segment 2: the end is carried
+    straight on over it, not first backed up to an approach point 6 cm off the segment and
+    then carried across the loop (the path that failed on figure-eight seed 9)."""
+    import knotplan.sim.primitives as prim
+
+    pts = _recorded("figure-eight-seed9-before-step3.json")
+    assert passage_code(pts) == "1U- 2U+ 1L- 2L+"
+    heading = pts[-1, :2] - pts[-3, :2]
+
+    def turning() -> float:
+        plan = plan_move(pts, "C_T+(2,l,U)")
+        path = [pts[-1, :2]] + [np.array([c.x, c.y]) for c in plan.carry]
+        return prim._turning(heading, path)
+
+    assert turning() < 0.6  # within about 35 degrees of where the tip points
+    monkeypatch.setattr(prim, "_from_the_end", lambda *args: [])
+    monkeypatch.setattr(prim, "TOW_TURN", 0.0)
+    assert turning() > 2.0  # backed up to the approach point behind the tip first
+
+
 def test_the_lift_follows_an_approach_only_if_that_kept_the_crossings(monkeypatch) -> None:
     import knotplan.sim.primitives as prim
 
