@@ -399,9 +399,9 @@ def _from_the_end(
     ``[(path, finish)]`` when the end lies on the start side and the line from it to ``x``
     meets segment k there at no more than 60 degrees off square, else ``[]``.
 
-    With only the approach point 6 cm off the segment, an end lying next to it was backed
-    up first, and on the issue's figure-eight seeds 0, 3, 4, 6, 9 (c7432f4) then carried to
-    the far side of the loop, its 6-8 cm tail dragging the loop over the I tail.
+    With only the approach point 6 cm off the segment, the end of the issue's figure-eight
+    seeds 0, 3, 4, 6, 9 (c7432f4), lying inside the lower loop, was carried to the loop's
+    far side, its 6-8 cm tail dragging the loop over the I tail.
     """
     v = x - e_xy
     dist = float(np.linalg.norm(v))

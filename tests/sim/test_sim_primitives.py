@@ -329,7 +329,8 @@ def test_after_an_approach_the_lift_may_sweep_past_a_hooked_tip() -> None:
 def test_an_over_crossing_tows_the_end_on_instead_of_backing_it_up(monkeypatch) -> None:
     """The T end lies inside the lower loop, its tip pointing at segment 2: the end is carried
     straight on over it, not first backed up to an approach point 6 cm off the segment and
-    then carried across the loop (the path that failed on figure-eight seed 9)."""
+    then carried across the loop (the path that failed on figure-eight seed 9).
+    Recorded as the link centres, the chain the run plans on."""
     import knotplan.sim.primitives as prim
 
     pts = _recorded("figure-eight-seed9-before-step3.json")
