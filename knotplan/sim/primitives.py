@@ -355,21 +355,21 @@ def _plan_endpoint_over(
             if tier < 0:
                 continue
             options = [(path, [lay])]
-        for path, finish in options:
+        for route, finish in options:
             # prefer crossing where the face beyond is wide (the laid end keeps clear of its
             # edge); the length is the travel to the approach point, none when carried
             # straight from the end (measured so: the straight carry wins unless it turns)
-            cost = _path_len(path) - 2.0 * min(w, 0.12)
+            cost = _path_len(route) - 2.0 * min(w, 0.12)
             # the dragged strand lies roughly along anchor -> via points -> A: penalise every
             # other piece of rope it would cross (the crossing at x is the only one wanted)
-            strand = [anchor, *path[1:]]
+            strand = [anchor, *route[1:]]
             cost += 1.0 * sum(
                 _segments_cross(q0, q1, rest) for q0, q1 in zip(strand, strand[1:], strict=False)
             )
             if stop is None and not routed:
-                cost += TOW_TURN * _turning(heading, [*path, *finish])
+                cost += TOW_TURN * _turning(heading, [*route, *finish])
             if best is None or (tier, cost) < best[:2]:
-                best = (tier, cost, [*path[1:], *finish])
+                best = (tier, cost, [*route[1:], *finish])
     if best is None:
         raise PrimitiveError(f"no collision-free approach to segment {k} from end {end}")
     if stop is not None:
