@@ -64,6 +64,7 @@ __all__ = [
     "plan_move",
     "run_hand_plan",
     "self_crossing_end",
+    "stand_in",
     "supported",
 ]
 
@@ -149,11 +150,49 @@ def parse_move(text: str) -> MoveSpec:
     args = [a.strip() for a in (m.group(2) or "").split(",") if a.strip()]
     if kind in ("C_I-", "C_T-"):
         return MoveSpec(kind, text=text)
+    if args and not args[0].isdigit():
+        raise PrimitiveError(f"{text!r}: the segment must be a whole number")
     if kind == "R_I-":
-        return MoveSpec(kind, k=int(args[0]) if args else 0, text=text)
+        if len(args) != 1:
+            raise PrimitiveError(f"{text!r}: expected R_I-(k)")
+        return MoveSpec(kind, k=int(args[0]), text=text)
     if len(args) < 3:
         raise PrimitiveError(f"{text!r}: expected (k,d,{'s' if kind == 'R_I+' else 'v'}[,t])")
     return MoveSpec(kind, int(args[0]), args[1], args[2], args[3] if len(args) > 3 else "", text)
+
+
+def stand_in(spec: MoveSpec, n_segments: int) -> MoveSpec:
+    """The move whose motion realises ``spec`` on a state with ``n_segments`` segments.
+
+    An ``R_I`` move at an end gives the same state as an end's Cross there (on every state
+    of up to three crossings; ``tests/sim/test_sim_primitives.py`` checks up to two), so it
+    is done by that Cross's motion:
+
+    * ``R_I+(k,d,s[,t])`` on the I end's segment (``k = 1``) with the I end underneath
+      (``s = -eps``) is ``C_I+(1,d,L[,t'])``, ``t'`` the other turn; on the T end's
+      (``k = n_segments``) with ``s = eps`` it is ``C_T+(k,d,L[,t])``. With the end on top
+      the self-cross does it (:func:`_plan_self_cross`), so ``spec`` is returned as is.
+    * ``R_I-(2)`` (a kink at the I end) is ``C_I-``, ``R_I-(n_segments - 1)`` is ``C_T-``.
+
+    Every other move is its own stand-in.
+
+    >>> stand_in(parse_move("R_I+(1,r,-,cw)"), 3).text
+    'C_I+(1,r,L,ccw)'
+    >>> stand_in(parse_move("R_I-(4)"), 5).text
+    'C_T-'
+    """
+    if spec.kind == "R_I-" and n_segments > 1:
+        if spec.k == 2:
+            return MoveSpec("C_I-", text="C_I-")
+        if spec.k == n_segments - 1:
+            return MoveSpec("C_T-", text="C_T-")
+    if spec.kind == "R_I+" and _kink_end(spec, n_segments) is None:
+        end = "I" if spec.k == 1 else "T" if spec.k == n_segments else ""
+        if end:
+            t = {"cw": "ccw", "ccw": "cw"}.get(spec.t, "") if end == "I" else spec.t
+            text = f"C_{end}+({spec.k},{spec.d},L{',' + t if t else ''})"
+            return MoveSpec(f"C_{end}+", spec.k, spec.d, "L", t, text)
+    return spec
 
 
 @dataclass(frozen=True)
@@ -465,21 +504,35 @@ def _carry_tip_first(
     return tuple(poses)
 
 
-def _plan_self_cross(points: np.ndarray, end: str, d: str, slide: bool) -> HandPlan:
+def _plan_self_cross(
+    points: np.ndarray, end: str, d: str, slide: bool, stop: float | None = None
+) -> HandPlan:
+    """Carry the end out to side ``d`` of its own segment, 0.45 m along it, and lay it
+    across (the end on top); with ``stop``, lay it that far short on side ``d`` instead:
+    the approach of a kink with the end underneath, whose strand is then lifted across."""
     gi, s_end, e_xy = _end_info(points, end)
     bounds = segment_bounds(points)
     s0, s1 = bounds[0] if end == "I" else bounds[-1]
-    reach = min(0.45, 0.7 * (s1 - s0))
+    reach = _self_cross_reach(points, end)
     sx = s0 + reach if end == "I" else s1 - reach
     x3, tan = point_at(points, sx)
     x = x3[:2]
     side = _left(tan) * (1 if d == "l" else -1)
     a = x + 0.10 * side
-    b = x - SELF_CROSS_TAIL * side
     yaw = _yaw_at(points, gi)
     mid = e_xy + 0.5 * (a - e_xy) + 0.05 * side
+    if stop is not None:
+        carry = _carry([mid, a, x + stop * side], yaw, LIFT, 0.012)
+        return HandPlan(gi, yaw, carry, f"bring end {end} round beside its segment")
+    b = x - SELF_CROSS_TAIL * side
     carry = _carry([mid, a, x, b], yaw, LIFT, 0.012)
     return HandPlan(gi, yaw, carry, f"self-cross end {end}", SLIDE_OFF if slide else 0.0)
+
+
+def _self_cross_reach(points: np.ndarray, end: str) -> float:
+    """How far along its own segment (m) a self-cross lays the end: 0.45 m, at most 70%."""
+    s0, s1 = segment_bounds(points)[0 if end == "I" else -1]
+    return min(0.45, 0.7 * (s1 - s0))
 
 
 def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -490,7 +543,9 @@ def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> 
     return ((s1 >= 0) & (s2 >= 0) & (s3 >= 0)) | ((s1 <= 0) & (s2 <= 0) & (s3 <= 0))
 
 
-def _plan_lift_other(points: np.ndarray, end: str, k: int, tip: bool = False) -> HandPlan:
+def _plan_lift_other(
+    points: np.ndarray, end: str, k: int, tip: bool = False, own_clear: float = OWN_CLEAR
+) -> HandPlan:
     """Lift a point X of segment k and lay it across the end's tail so the end changes side.
 
     The strand near X is dragged along into a V whose tip is the lay point L; the V sweeps
@@ -502,7 +557,8 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int, tip: bool = False) ->
     sweeps cleanly, beyond the tip itself, the tail then allowed in the triangle up to where
     it first leaves it (:func:`_tip_sweeps`): the approach can leave a hook at the tip that
     no point of the tail clears (figure-eight seeds 12, 15, 16, 18, 19: "no clean sweep"
-    after the approach, the attempt wasted).
+    after the approach, the attempt wasted). On the end's own segment X is at least
+    ``own_clear`` along the string from the end: not a point of the tail itself.
     """
     bounds = segment_bounds(points)
     if not 1 <= k <= len(bounds):
@@ -520,6 +576,9 @@ def _plan_lift_other(points: np.ndarray, end: str, k: int, tip: bool = False) ->
     )
     from_tip = np.argsort(np.abs(sd - e_s), kind="stable")  # dense points, tip first
     xs = np.linspace(s0 + 0.1 * (s1 - s0), s1 - 0.1 * (s1 - s0), 40)
+    if k == (1 if end == "I" else len(bounds)):
+        # the end's own segment (a kink under the end): not the tail that was brought round
+        xs = xs[np.abs(xs - e_s) > own_clear]
     best: tuple[float, np.ndarray, np.ndarray, float] | None = None
     for tip_based in (False, True) if tip else (False,):
         for sx in xs:
@@ -636,12 +695,13 @@ def _plan_retract(points: np.ndarray, end: str) -> HandPlan:
 def supported(move: str, n_segments: int) -> bool:
     """Whether a primitive exists for ``move`` on a state with ``n_segments`` segments.
 
-    R_I+ is realised only on an end segment with the end's strand on top (the I end on
-    segment 1 with ``s = eps``, the T end on the last segment with ``s = -eps``); every
-    ``C_I+``/``C_T+`` (U and L, with or without ``t``) and ``C_I-``/``C_T-`` is realised.
+    Every ``C_I+``/``C_T+`` (U and L, with or without ``t``) and ``C_I-``/``C_T-`` is
+    realised; ``R_I+`` on an end segment (the end on top or underneath) and ``R_I-`` of a
+    kink at an end (:func:`stand_in`). A kink on an inner segment has no primitive: it
+    would be made or undone away from both ends, by a hand holding the string mid-way.
     """
     try:
-        spec = parse_move(move)
+        spec = stand_in(parse_move(move), n_segments)
     except PrimitiveError:
         return False
     if spec.kind in ("C_I+", "C_T+"):
@@ -660,7 +720,7 @@ def self_crossing_end(move: str, n_segments: int) -> str | None:
     it over another strand afterwards pulls the kink apart (0 of 11 attempts in the
     figure-eight benchmark), see :func:`plan_is_executable`.
     """
-    spec = parse_move(move)
+    spec = stand_in(parse_move(move), n_segments)
     if spec.kind == "R_I+":
         return _kink_end(spec, n_segments)
     if spec.kind in ("C_I+", "C_T+"):
@@ -688,7 +748,7 @@ def plan_is_executable(moves: Sequence[str], n_segments: Sequence[int]) -> bool:
     for move, n in zip(moves, n_segments, strict=True):
         if not supported(move, n):
             return False
-        spec = parse_move(move)
+        spec = stand_in(parse_move(move), n)
         if spec.kind in ("C_I+", "C_T+") and spec.vs == "U" and spec.kind[2] in kinked:
             return False
         end = self_crossing_end(move, n)
@@ -708,6 +768,7 @@ def plan_move(points: np.ndarray, move: MoveSpec | str, later: Sequence[str] = (
     spec = parse_move(move) if isinstance(move, str) else move
     pts = np.asarray(points, dtype=float)
     n_seg = len(segment_bounds(pts))
+    spec = stand_in(spec, n_seg)
     if spec.kind in ("C_I+", "C_T+"):
         end = spec.kind[2]
         if spec.vs == "U":
@@ -720,12 +781,12 @@ def plan_move(points: np.ndarray, move: MoveSpec | str, later: Sequence[str] = (
         if end:
             again = any(m.strip().startswith(f"C_{end}+") for m in later)
             return _plan_self_cross(pts, end, spec.d, slide=again)
-        raise PrimitiveError(
-            f"{spec.text}: R_I+ is only realised on an end segment with the end's strand on top"
-        )
+        raise PrimitiveError(f"{spec.text}: R_I+ is only realised on an end segment")
     if spec.kind in ("C_I-", "C_T-"):
         return _plan_retract(pts, spec.kind[2])
-    raise PrimitiveError(f"{spec.text}: no physical primitive for {spec.kind} yet")
+    if spec.kind == "R_I-":
+        raise PrimitiveError(f"{spec.text}: R_I- is only realised for a kink at an end")
+    raise PrimitiveError(f"{spec.text}: no physical primitive for {spec.kind}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -750,18 +811,26 @@ def perform_move(
     """
     from knotplan.sim.rope import rope_points
 
-    spec = parse_move(move) if isinstance(move, str) else move
+    named = parse_move(move) if isinstance(move, str) else move
+    spec = stand_in(named, len(segment_bounds(rope_points(sim.rope))))
     done = []
     if spec.kind in ("C_I+", "C_T+") and spec.vs == "L":
-        try:
-            first = plan_move(rope_points(sim.rope), spec)
-        except PrimitiveError:
+        first = None
+        # a kink under the end (R_I+ on its own segment) always starts with the approach:
+        # that brings the end round beside the segment, making the loop
+        if named.kind != "R_I+":
+            with contextlib.suppress(PrimitiveError):
+                first = plan_move(rope_points(sim.rope), spec)
+        if first is None:
             end = spec.kind[2]
             pts = rope_points(sim.rope)
-            with _refusal(spec):
-                approach = _plan_endpoint_over(
-                    pts, end, spec.k, spec.d, spec.t, stop=LIFT_OTHER_APPROACH
-                )
+            with _refusal(named):
+                if named.kind == "R_I+":
+                    approach = _plan_self_cross(pts, end, spec.d, False, LIFT_OTHER_APPROACH)
+                else:
+                    approach = _plan_endpoint_over(
+                        pts, end, spec.k, spec.d, spec.t, stop=LIFT_OTHER_APPROACH
+                    )
                 paths = hand_paths(sim, approach)
             run_hand_plan(sim, approach, paths, speed_scale=speed_scale)
             done.append(approach)
@@ -773,12 +842,17 @@ def perform_move(
                 raise PrimitiveError(
                     f"the approach to segment {spec.k} changed the crossings"
                 ) from None
-            first = _plan_lift_other(after, end, spec.k, tip=True)
+            if named.kind == "R_I+":
+                # the strand the end now lies beside, not the tail dragged round into the loop
+                clear = 0.6 * _self_cross_reach(pts, end)
+                first = _plan_lift_other(after, end, spec.k, tip=True, own_clear=clear)
+            else:
+                first = _plan_lift_other(after, end, spec.k, tip=True)
     else:
-        with _refusal(spec):
+        with _refusal(named):
             first = plan_move(rope_points(sim.rope), spec, later)
     # after an approach the hand has moved: a failure to plan the lift is no refusal
-    with contextlib.nullcontext() if done else _refusal(spec):
+    with contextlib.nullcontext() if done else _refusal(named):
         paths = hand_paths(sim, first)
     run_hand_plan(sim, first, paths, speed_scale=speed_scale)
     return [*done, first]

@@ -108,6 +108,39 @@ def test_stop_after_runs_the_first_moves_as_the_full_plan_would() -> None:
     assert first[0].time > alone[0].time
 
 
+def test_a_kink_at_an_end_is_undone() -> None:
+    """``R_I-(2)`` on the kink the overhand starts with: the I end retracted through it."""
+    res = execute_plan(
+        "straight",
+        ["R_I+(1,l,-,ccw)", "R_I-(2)"],
+        ["1U- 1L-", ""],
+        seed=0,
+        log_path=None,
+        recognize_fn=passage_code,
+        images=False,
+        max_retries=0,
+    )
+    assert res.success and [s.recognized for s in res.steps] == ["1U- 1L-", ""]
+
+
+@pytest.mark.slow
+def test_a_kink_under_the_end_is_made() -> None:
+    """``R_I+(3,l,-,ccw)`` after the first kink: the T end is brought round beside its own
+    segment (:func:`~knotplan.sim.primitives._plan_self_cross` with ``stop``), then that
+    segment is lifted across it; one attempt, no retry."""
+    res = execute_plan(
+        "straight",
+        ["R_I+(1,l,-,ccw)", "R_I+(3,l,-,ccw)"],
+        ["1U- 1L-", "1U- 1L- 2U- 2L-"],
+        seed=0,
+        log_path=None,
+        recognize_fn=passage_code,
+        images=False,
+        max_retries=0,
+    )
+    assert res.success, res.steps
+
+
 @pytest.mark.slow
 def test_overhand_plan_realised(tmp_path) -> None:
     res = execute_plan(
@@ -127,10 +160,43 @@ def test_supported_moves() -> None:
 
     assert supported("R_I+(1,l,-,ccw)", 1) and supported("R_I+(3,r,-)", 3)
     assert supported("R_I+(1,l,+,ccw)", 1)  # straight: done with the T end on top
-    assert not supported("R_I+(1,l,+,ccw)", 3)  # I end under its own segment: no primitive
+    assert supported("R_I+(1,l,+,ccw)", 3)  # the I end under its own segment: C_I+(1,l,L,cw)
     assert not supported("R_I+(2,r,+,cw)", 3)  # inner segment
+    assert supported("R_I-(2)", 3) and supported("R_I-(4)", 5)  # kinks at the ends
+    assert not supported("R_I-(3)", 5) and not supported("R_I-(x)", 5)  # inner; not a move
     assert supported("C_T+(3,l,L)", 5) and supported("C_I-", 3) and not supported("C_I-", 1)
     assert not supported("R_II+(1,l,2,r,U)", 5)
+
+
+def test_an_end_kink_is_made_or_undone_as_an_end_cross() -> None:
+    """On every state of up to two crossings, an R_I move at an end and the Cross that
+    :func:`stand_in` does instead give the same state; every such move has a stand-in."""
+    from knotplan.canonical import canonical_code
+    from knotplan.diagram import Diagram
+    from knotplan.moves import apply_move, legal_steps
+    from knotplan.notation import parse_move as parse_notation
+    from knotplan.sim.primitives import stand_in
+
+    level, seen, checked = [Diagram.straight()], set(), 0
+    for _ in range(3):
+        nxt = []
+        for d in level:
+            for st in legal_steps(d, kinds=("R_I+", "R_I-")):
+                m, k = str(st.move), st.move.segs[0]
+                sub = stand_in(parse_move(m), d.nsegments)
+                ends = (1, d.nsegments) if st.move.kind == "R_I+" else (2, d.nsegments - 1)
+                if k not in ends:
+                    assert sub.text == m  # an inner kink has no stand-in
+                    continue
+                checked += sub.text != m  # (the end on top is its own primitive)
+                other = apply_move(d, parse_notation(sub.text)).state
+                assert canonical_code(other) == canonical_code(st.state), (d, m, sub.text)
+            for st in legal_steps(d, kinds=("R_I+", "C_I+", "C_T+")):
+                if (c := canonical_code(st.state)) not in seen:
+                    seen.add(c)
+                    nxt.append(st.state)
+        level = nxt
+    assert checked > 500
 
 
 def test_run_plans_executable_figure_eight() -> None:
