@@ -110,16 +110,7 @@ def test_stop_after_runs_the_first_moves_as_the_full_plan_would() -> None:
 
 def test_a_kink_at_an_end_is_undone() -> None:
     """``R_I-(2)`` on the kink the overhand starts with: the I end retracted through it."""
-    res = execute_plan(
-        "straight",
-        ["R_I+(1,l,-,ccw)", "R_I-(2)"],
-        ["1U- 1L-", ""],
-        seed=0,
-        log_path=None,
-        recognize_fn=passage_code,
-        images=False,
-        max_retries=0,
-    )
+    res = _first_attempts(["R_I+(1,l,-,ccw)", "R_I-(2)"], ["1U- 1L-", ""])
     assert res.success and [s.recognized for s in res.steps] == ["1U- 1L-", ""]
 
 
@@ -128,17 +119,22 @@ def test_a_kink_under_the_end_is_made() -> None:
     """``R_I+(3,l,-,ccw)`` after the first kink: the T end is brought round beside its own
     segment (:func:`~knotplan.sim.primitives._plan_self_cross` with ``stop``), then that
     segment is lifted across it; one attempt, no retry."""
-    res = execute_plan(
+    res = _first_attempts(["R_I+(1,l,-,ccw)", "R_I+(3,l,-,ccw)"], ["1U- 1L-", "1U- 1L- 2U- 2L-"])
+    assert res.success, res.steps
+
+
+def _first_attempts(moves: list[str], codes: list[str]):
+    """``moves`` from straight on seed 0, each tried once (no retry, no replanning)."""
+    return execute_plan(
         "straight",
-        ["R_I+(1,l,-,ccw)", "R_I+(3,l,-,ccw)"],
-        ["1U- 1L-", "1U- 1L- 2U- 2L-"],
+        moves,
+        codes,
         seed=0,
         log_path=None,
         recognize_fn=passage_code,
         images=False,
         max_retries=0,
     )
-    assert res.success, res.steps
 
 
 @pytest.mark.slow
