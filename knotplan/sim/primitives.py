@@ -26,11 +26,14 @@ Strategies (``d`` = side, looking forward along I->T, left = ``z x tangent``):
   ``k`` is carried out 10 cm to side ``d`` of its own segment, 0.45 m along it, and laid
   across it. The I end makes the earlier strand the upper one (``s = eps``), the T end the
   later one (``s = -eps``); ``eps = -1`` for ``l``, ``+1`` for ``r``. Dragging the end
-  forward folds the dragged rope into a hairpin that becomes the loop. Inner segments and the
-  other sign are not supported (:class:`PrimitiveError`).
+  forward folds the dragged rope into a hairpin that becomes the loop. With the end
+  underneath, the move is the end's Cross of its own segment under it (:func:`stand_in`):
+  the end is brought round on the self-cross path but laid short of its segment, which is
+  then lifted across it. Kinks on inner segments are not supported (:class:`PrimitiveError`).
 * ``C_I-`` / ``C_T-`` — **retract the endpoint** through the crossing nearest to it: if the
   end passes over there it is lifted and carried back across the strand (4 cm beyond);
-  if under, the upper strand is lifted and moved past the endpoint.
+  if under, the upper strand is lifted and moved past the endpoint. ``R_I-`` of a kink at
+  an end is that end's retract (:func:`stand_in`); inner kinks are not supported.
 
 The result is judged afterwards from the recognised state, never assumed.
 """

@@ -46,8 +46,9 @@ __all__ = [
     "start_points",
 ]
 
-#: Move kinds with a physical primitive (used when planning and replanning).
-SIM_MOVES: tuple[str, ...] = ("R_I+", "C_I+", "C_T+", "C_I-", "C_T-")
+#: Move kinds with a physical primitive (used when planning and replanning; ``R_I+`` and
+#: ``R_I-`` only at the ends, :func:`knotplan.sim.primitives.supported`).
+SIM_MOVES: tuple[str, ...] = ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")
 #: The paper's moves, which only add crossings (tried first when planning and replanning).
 INCREASING: tuple[str, ...] = ("R_I+", "C_I+", "C_T+")
 #: How many of the cheapest plans are searched for one the simulator can execute.
