@@ -276,6 +276,30 @@ def test_closed_loop_run(tmp_path, target, seed) -> None:
         assert all(s.ok for s in res.steps), trace
 
 
+@pytest.mark.slow
+def test_an_overhand_tied_in_the_simulator_is_untied() -> None:
+    """The overhand's plan, then the planner's plan back to straight from it
+    (``C_T- C_T- R_I-(2)``, the last move a kink at the I end removed): seed 2 runs all six
+    moves as planned."""
+    from knotplan.canonical import canonical_code
+    from knotplan.moves import apply_moves
+    from knotplan.notation import parse_moves
+    from knotplan.planner import plan
+    from knotplan.sim.run import PlannedRun, run
+    from knotplan.targets import resolve_state
+
+    untie = plan(resolve_state("overhand"), resolve_state("straight"), moves="inverse")[0]
+    moves = [*OVERHAND, *(str(st.move) for st in untie.steps)]
+    assert moves[3:] == ["C_T-", "C_T-", "R_I-(2)"]
+    steps = apply_moves(resolve_state("straight"), parse_moves(moves))
+    planned = PlannedRun(tuple(moves), tuple(canonical_code(st.state) for st in steps))
+    res = run(None, "straight", seed=2, log_path=None, images=False, planned=planned)
+    trace = [(s.move, s.recognized, s.ok) for s in res.steps]
+    assert res.success and [s.move for s in res.steps] == moves and all(s.ok for s in res.steps), (
+        trace
+    )
+
+
 def test_self_cross_slides_off_only_when_its_end_crosses_again() -> None:
     from knotplan.sim.primitives import plan_move
 
