@@ -695,6 +695,57 @@ def _plan_retract(points: np.ndarray, end: str) -> HandPlan:
     )
 
 
+def _nearest_crossing(pts: np.ndarray, end: str):
+    """The crossing nearest ``end`` along the chain ``pts`` and its distance from that end
+    (``(None, inf)`` without crossings)."""
+    cs = find_crossings(pts)
+    if not cs:
+        return None, math.inf
+    if end == "I":
+        c = min(cs, key=lambda c: c.s_first)
+        return c, c.s_first
+    c = max(cs, key=lambda c: c.s_second)
+    return c, float(arclength(pts)[-1]) - c.s_second
+
+
+def _retract_reaches(chain: np.ndarray, points: np.ndarray, end: str) -> bool:
+    """Whether the crossing nearest ``end`` in the recognised ``chain`` (link centres and
+    tips) is the one a retract planned on the link centres ``points`` finds (within 2 cm,
+    measured from that end).
+
+    A crossing on the end link itself shows in the chain only, and the retract would undo
+    the next crossing instead (figure-eight seed 8 at c96a22f: the T tip curled back over
+    its own link, 7 mm from the tip, the link centres' nearest crossing 5 cm from it; seen
+    after 21 of 380 steps of this session's runs, all in the failing seeds)."""
+    seen, reached = _nearest_crossing(chain, end)[1], _nearest_crossing(points, end)[1]
+    return seen == reached or abs(seen - reached) <= 0.02
+
+
+def _plan_tip_retract(chain: np.ndarray, points: np.ndarray, end: str) -> HandPlan:
+    """Undo a crossing on the end link (see :func:`_retract_reaches`): held by its end link,
+    a tip curled back onto its own rope is laid straight on 5 cm beyond the second link;
+    a tip lying across other rope is drawn back 3 cm along the links behind it."""
+    c, _ = _nearest_crossing(chain, end)
+    if c is None:
+        raise PrimitiveError(f"no crossing to retract end {end} through")
+    s = arclength(chain)
+    gi, second, back = (0, 1, 3) if end == "I" else (len(points) - 1, len(points) - 2, -4)
+    own = (c.s_second < 0.05) if end == "I" else (c.s_first > s[-1] - 0.05)
+    along = points[second, :2] - points[back, :2]  # outwards, towards the tip
+    along = along / (np.linalg.norm(along) + 1e-12)
+    if own:
+        target = points[second, :2] + 0.05 * along
+    else:
+        target = points[gi, :2] - 0.03 * along
+    yaw = _yaw_at(points, gi)
+    return HandPlan(
+        gi,
+        yaw,
+        _carry([points[gi, :2], target], yaw, 0.03, 0.012),
+        f"{'straighten' if own else 'draw back'} the tip of end {end}",
+    )
+
+
 def supported(move: str, n_segments: int) -> bool:
     """Whether a primitive exists for ``move`` on a state with ``n_segments`` segments.
 
@@ -812,10 +863,21 @@ def perform_move(
     inverse kinematics): retrying it on the same rope is futile (session 11's figure-eight
     logs, seeds 210..239: 24 of 24 such retries failed the same way).
     """
-    from knotplan.sim.rope import rope_points
+    from knotplan.sim.rope import rope_chain, rope_points
 
     named = parse_move(move) if isinstance(move, str) else move
-    spec = stand_in(named, len(segment_bounds(rope_points(sim.rope))))
+    # the segments of the state the move was planned on: those of the chain the recogniser
+    # read (with both tips), which the link centres alone can miss at a tip
+    chain = rope_chain(sim.rope)
+    spec = stand_in(named, len(segment_bounds(chain)))
+    if spec.kind in ("C_I-", "C_T-"):
+        pts = rope_points(sim.rope)
+        if not _retract_reaches(chain, pts, spec.kind[2]):
+            with _refusal(named):
+                first = _plan_tip_retract(chain, pts, spec.kind[2])
+                paths = hand_paths(sim, first)
+            run_hand_plan(sim, first, paths, speed_scale=speed_scale)
+            return [first]
     done = []
     if spec.kind in ("C_I+", "C_T+") and spec.vs == "L":
         first = None
