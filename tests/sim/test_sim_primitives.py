@@ -108,6 +108,40 @@ def test_stop_after_runs_the_first_moves_as_the_full_plan_would() -> None:
     assert first[0].time > alone[0].time
 
 
+def _curled_tip_chain() -> tuple[np.ndarray, np.ndarray]:
+    """A straight rope whose T tip is curled back across its own link before the last: the
+    recogniser's chain (centres and tips) crosses 1 cm from the tip, the centres do not."""
+    xs = np.arange(59) * 0.016
+    centres = np.stack([xs, np.zeros(59), np.full(59, 0.006)], axis=1)
+    last = np.array([[xs[-1] + 0.004, 0.014, 0.012]])  # the end link turned back up
+    centres = np.concatenate([centres, last])
+    tips = np.array([[-0.008, 0.0, 0.006]]), np.array([[xs[-1] - 0.006, -0.004, 0.018]])
+    return np.concatenate([tips[0], centres, tips[1]]), centres
+
+
+def test_a_crossing_on_the_end_link_is_retracted_by_that_link() -> None:
+    from knotplan.sim.primitives import _plan_tip_retract, _retract_reaches
+
+    chain, centres = _curled_tip_chain()
+    assert len(segment_bounds(chain)) == 3 and len(segment_bounds(centres)) == 1
+    assert not _retract_reaches(chain, centres, "T")
+    assert _retract_reaches(chain[:-2], centres[:-1], "T")  # without the curl: nothing to miss
+    hp = _plan_tip_retract(chain, centres, "T")
+    assert hp.grasp_index == len(centres) - 1 and hp.strategy.startswith("straighten")
+    assert hp.carry[-1].x == pytest.approx(centres[-2, 0] + 0.05)  # on, beyond the second link
+    # a T tip just across the I tail (only its last 4 mm) is drawn back instead
+    legs = [((0.5, -0.06), (0.5, 0.06)), ((0.5, 0.06), (0.3, 0.06)), ((0.3, 0.06), (0.3, 0.0))]
+    legs.append(((0.3, 0.0), (0.496, 0.0)))
+    xy = np.concatenate(
+        [np.linspace(a, b, 9)[:-1] for a, b in legs[:-1]] + [np.linspace(*legs[-1], 13)]
+    )
+    centres = np.column_stack([xy, np.full(len(xy), 0.006)])
+    chain = np.concatenate([[[0.5, -0.068, 0.006]], centres, [[0.504, 0.0, 0.018]]])
+    assert len(segment_bounds(chain)) == 3 and not _retract_reaches(chain, centres, "T")
+    hp = _plan_tip_retract(chain, centres, "T")
+    assert hp.strategy.startswith("draw back") and hp.carry[-1].x == pytest.approx(0.466)
+
+
 def test_a_kink_at_an_end_is_undone() -> None:
     """``R_I-(2)`` on the kink the overhand starts with: the I end retracted through it."""
     res = _first_attempts(["R_I+(1,l,-,ccw)", "R_I-(2)"], ["1U- 1L-", ""])
