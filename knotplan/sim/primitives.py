@@ -716,33 +716,38 @@ def _retract_reaches(chain: np.ndarray, points: np.ndarray, end: str) -> bool:
     A crossing on the end link itself shows in the chain only, and the retract would undo
     the next crossing instead (figure-eight seed 8 at c96a22f: the T tip curled back over
     its own link, 7 mm from the tip, the link centres' nearest crossing 5 cm from it; seen
-    after 21 of 380 steps of this session's runs, all in the failing seeds)."""
+    after 21 of 380 steps of figure-eight and overhand runs on seeds 0..9, all in the
+    seeds that failed)."""
     seen, reached = _nearest_crossing(chain, end)[1], _nearest_crossing(points, end)[1]
     return seen == reached or abs(seen - reached) <= 0.02
 
 
-def _plan_tip_retract(chain: np.ndarray, points: np.ndarray, end: str) -> HandPlan:
-    """Undo a crossing on the end link (see :func:`_retract_reaches`): held by its end link,
-    a tip curled back onto its own rope is laid straight on 5 cm beyond the second link;
-    a tip lying across other rope is drawn back 3 cm along the links behind it."""
+def _curled_tip(chain: np.ndarray, points: np.ndarray, end: str) -> bool:
+    """Whether the crossing nearest ``end`` is the tip curled back onto its own rope (the
+    crossing's other passage within 5 cm of that end), out of the link centres' sight
+    (:func:`_retract_reaches`)."""
+    if _retract_reaches(chain, points, end):
+        return False
     c, _ = _nearest_crossing(chain, end)
     if c is None:
-        raise PrimitiveError(f"no crossing to retract end {end} through")
-    s = arclength(chain)
+        return False
+    return c.s_second < 0.05 if end == "I" else c.s_first > float(arclength(chain)[-1]) - 0.05
+
+
+def _plan_straighten_tip(points: np.ndarray, end: str) -> HandPlan:
+    """Undo a tip curled back onto its own rope (:func:`_curled_tip`): held by its end link,
+    the tip is laid straight on, 5 cm beyond the second link.
+
+    Only for a curl: a tip whose last millimetres lie across other rope is retracted as
+    usual. Drawn back 3 cm by its end link instead, it came out as planned in 1 of 6 tries
+    (figure-eight seeds 270..299 at 6b5d39f), and seed 273, which the usual retract had
+    led on to the knot, was lost."""
     gi, second, back = (0, 1, 3) if end == "I" else (len(points) - 1, len(points) - 2, -4)
-    own = (c.s_second < 0.05) if end == "I" else (c.s_first > s[-1] - 0.05)
     along = points[second, :2] - points[back, :2]  # outwards, towards the tip
-    along = along / (np.linalg.norm(along) + 1e-12)
-    if own:
-        target = points[second, :2] + 0.05 * along
-    else:
-        target = points[gi, :2] - 0.03 * along
+    target = points[second, :2] + 0.05 * along / (np.linalg.norm(along) + 1e-12)
     yaw = _yaw_at(points, gi)
     return HandPlan(
-        gi,
-        yaw,
-        _carry([points[gi, :2], target], yaw, 0.03, 0.012),
-        f"{'straighten' if own else 'draw back'} the tip of end {end}",
+        gi, yaw, _carry([points[gi, :2], target], yaw, 0.03, 0.012), f"straighten end {end}"
     )
 
 
@@ -753,10 +758,15 @@ def supported(move: str, n_segments: int) -> bool:
     realised; ``R_I+`` on an end segment (the end on top or underneath) and ``R_I-`` of a
     kink at an end (:func:`stand_in`). A kink on an inner segment has no primitive: it
     would be made or undone away from both ends, by a hand holding the string mid-way.
+    Neither kink motion makes a loop round the rest of the string, so ``R_I+`` with the
+    ``t`` of that (class ``RM_I+(out)``: ``cw`` on the left, ``ccw`` on the right) has none.
     """
     try:
-        spec = stand_in(parse_move(move), n_segments)
+        named = parse_move(move)
+        spec = stand_in(named, n_segments)
     except PrimitiveError:
+        return False
+    if named.kind == "R_I+" and named.t == ("cw" if named.d == "l" else "ccw"):
         return False
     if spec.kind in ("C_I+", "C_T+"):
         return spec.vs in ("U", "L")
@@ -872,9 +882,9 @@ def perform_move(
     spec = stand_in(named, len(segment_bounds(chain)))
     if spec.kind in ("C_I-", "C_T-"):
         pts = rope_points(sim.rope)
-        if not _retract_reaches(chain, pts, spec.kind[2]):
+        if _curled_tip(chain, pts, spec.kind[2]):
             with _refusal(named):
-                first = _plan_tip_retract(chain, pts, spec.kind[2])
+                first = _plan_straighten_tip(pts, spec.kind[2])
                 paths = hand_paths(sim, first)
             run_hand_plan(sim, first, paths, speed_scale=speed_scale)
             return [first]

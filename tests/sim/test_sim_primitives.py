@@ -108,28 +108,22 @@ def test_stop_after_runs_the_first_moves_as_the_full_plan_would() -> None:
     assert first[0].time > alone[0].time
 
 
-def _curled_tip_chain() -> tuple[np.ndarray, np.ndarray]:
-    """A straight rope whose T tip is curled back across its own link before the last: the
-    recogniser's chain (centres and tips) crosses 1 cm from the tip, the centres do not."""
+def test_a_tip_curled_onto_its_own_link_is_laid_straight() -> None:
+    """The T tip curled back across its own link before the last: the recogniser's chain
+    (centres and tips) crosses 1 cm from the tip, the centres do not."""
+    from knotplan.sim.primitives import _curled_tip, _plan_straighten_tip, _retract_reaches
+
     xs = np.arange(59) * 0.016
     centres = np.stack([xs, np.zeros(59), np.full(59, 0.006)], axis=1)
-    last = np.array([[xs[-1] + 0.004, 0.014, 0.012]])  # the end link turned back up
-    centres = np.concatenate([centres, last])
-    tips = np.array([[-0.008, 0.0, 0.006]]), np.array([[xs[-1] - 0.006, -0.004, 0.018]])
-    return np.concatenate([tips[0], centres, tips[1]]), centres
-
-
-def test_a_crossing_on_the_end_link_is_retracted_by_that_link() -> None:
-    from knotplan.sim.primitives import _plan_tip_retract, _retract_reaches
-
-    chain, centres = _curled_tip_chain()
+    centres = np.concatenate([centres, [[xs[-1] + 0.004, 0.014, 0.012]]])  # end link turned up
+    chain = np.concatenate([[[-0.008, 0.0, 0.006]], centres, [[xs[-1] - 0.006, -0.004, 0.018]]])
     assert len(segment_bounds(chain)) == 3 and len(segment_bounds(centres)) == 1
-    assert not _retract_reaches(chain, centres, "T")
+    assert not _retract_reaches(chain, centres, "T") and _curled_tip(chain, centres, "T")
     assert _retract_reaches(chain[:-2], centres[:-1], "T")  # without the curl: nothing to miss
-    hp = _plan_tip_retract(chain, centres, "T")
-    assert hp.grasp_index == len(centres) - 1 and hp.strategy.startswith("straighten")
+    hp = _plan_straighten_tip(centres, "T")
+    assert hp.grasp_index == len(centres) - 1
     assert hp.carry[-1].x == pytest.approx(centres[-2, 0] + 0.05)  # on, beyond the second link
-    # a T tip just across the I tail (only its last 4 mm) is drawn back instead
+    # a T tip only its last 4 mm across the I tail is out of reach too, but no curl
     legs = [((0.5, -0.06), (0.5, 0.06)), ((0.5, 0.06), (0.3, 0.06)), ((0.3, 0.06), (0.3, 0.0))]
     legs.append(((0.3, 0.0), (0.496, 0.0)))
     xy = np.concatenate(
@@ -138,8 +132,7 @@ def test_a_crossing_on_the_end_link_is_retracted_by_that_link() -> None:
     centres = np.column_stack([xy, np.full(len(xy), 0.006)])
     chain = np.concatenate([[[0.5, -0.068, 0.006]], centres, [[0.504, 0.0, 0.018]]])
     assert len(segment_bounds(chain)) == 3 and not _retract_reaches(chain, centres, "T")
-    hp = _plan_tip_retract(chain, centres, "T")
-    assert hp.strategy.startswith("draw back") and hp.carry[-1].x == pytest.approx(0.466)
+    assert not _curled_tip(chain, centres, "T")
 
 
 def test_a_kink_at_an_end_is_undone() -> None:
@@ -190,6 +183,7 @@ def test_supported_moves() -> None:
 
     assert supported("R_I+(1,l,-,ccw)", 1) and supported("R_I+(3,r,-)", 3)
     assert supported("R_I+(1,l,+,ccw)", 1)  # straight: done with the T end on top
+    assert not supported("R_I+(1,l,+,cw)", 1) and not supported("R_I+(3,r,-,ccw)", 3)  # out
     assert supported("R_I+(1,l,+,ccw)", 3)  # the I end under its own segment: C_I+(1,l,L,cw)
     assert not supported("R_I+(2,r,+,cw)", 3)  # inner segment
     assert supported("R_I-(2)", 3) and supported("R_I-(4)", 5)  # kinks at the ends
