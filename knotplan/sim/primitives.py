@@ -869,6 +869,12 @@ def perform_move(
     changed the rope's crossings anyway, :class:`PrimitiveError` is raised instead of
     lifting. ``later`` as in :func:`plan_move`. Returns the hand plans executed.
 
+    The move is done by its :func:`stand_in`, counting segments on the recogniser's chain
+    (with tips); a kink under an end is always made in two (the self-cross path stopped
+    short, then the lift). A retract whose nearest crossing is the tip curled back onto its
+    own rope, which the link centres do not show, straightens the tip instead
+    (:func:`_curled_tip`, :func:`_plan_straighten_tip`).
+
     Raises :class:`MoveRefused` when the move fails before the hand first moves (planning or
     inverse kinematics): retrying it on the same rope is futile (session 11's figure-eight
     logs, seeds 210..239: 24 of 24 such retries failed the same way).
