@@ -653,15 +653,10 @@ def _plan_retract(points: np.ndarray, end: str) -> HandPlan:
     from other rope, and 10 of 56 under-retracts worked (19 left the rope unchanged); held
     so, 0.2-3.7 cm (median 2.1) as planned on the same ropes, and in its own runs 12 of 31
     worked (3 unchanged)."""
-    crossings = find_crossings(points)
-    if not crossings:
+    c, _ = _nearest_crossing(points, end)
+    if c is None:
         raise PrimitiveError("no crossing to retract through")
-    if end == "I":
-        c = min(crossings, key=lambda c: c.s_first)
-        s_c, end_over = c.s_first, c.first_over
-    else:
-        c = max(crossings, key=lambda c: c.s_second)
-        s_c, end_over = c.s_second, not c.first_over
+    s_c, end_over = (c.s_first, c.first_over) if end == "I" else (c.s_second, not c.first_over)
     x3, tan = point_at(points, s_c)
     x = x3[:2]
     back = -tan if end == "T" else tan  # from the crossing, away from the end's side
