@@ -81,6 +81,14 @@ OVER_DEPTH = 0.05
 #: How far beyond its own segment the end is laid by R_I+ (the kink's tail; a long tail is
 #: not pulled out of the crossing by later moves of that end).
 SELF_CROSS_TAIL = 0.09
+#: How far along its own segment a self-cross lays the end: this, or this share of the
+#: segment when shorter (:func:`_self_cross_reach`).
+SELF_CROSS_REACH = 0.45
+SELF_CROSS_SHARE = 0.7
+#: Least distance along its own segment at which a kink at an end lays the end (the
+#: self-cross reach): a self-cross from straight made the kink on 0 of 16 seeds at 0.06-0.2 m,
+#: 1 of 4 at 0.25 m, 3 of 4 at 0.3 m, 4 of 4 at 0.35 m (docs/simulation.md).
+KINK_MIN_REACH = 0.3
 #: Rope next to the carried end that it does not cross (its own free part).
 OWN_CLEAR = 0.1
 #: Lift-other (under-crossing) geometry: carry height of the lifted strand, preferred distance
@@ -512,11 +520,18 @@ def _plan_self_cross(
 ) -> HandPlan:
     """Carry the end out to side ``d`` of its own segment, 0.45 m along it, and lay it
     across (the end on top); with ``stop``, lay it that far short on side ``d`` instead:
-    the approach of a kink with the end underneath, whose strand is then lifted across."""
+    the approach of a kink with the end underneath, whose strand is then lifted across.
+    An end segment too short for :data:`KINK_MIN_REACH` is refused (:class:`PrimitiveError`).
+    """
     gi, s_end, e_xy = _end_info(points, end)
     bounds = segment_bounds(points)
     s0, s1 = bounds[0] if end == "I" else bounds[-1]
     reach = _self_cross_reach(points, end)
+    if reach < KINK_MIN_REACH:
+        raise PrimitiveError(
+            f"end {end}'s segment ({s1 - s0:.2f} m) is too short for a kink"
+            f" ({KINK_MIN_REACH / SELF_CROSS_SHARE:.2f} m at least)"
+        )
     sx = s0 + reach if end == "I" else s1 - reach
     x3, tan = point_at(points, sx)
     x = x3[:2]
@@ -535,7 +550,7 @@ def _plan_self_cross(
 def _self_cross_reach(points: np.ndarray, end: str) -> float:
     """How far along its own segment (m) a self-cross lays the end: 0.45 m, at most 70%."""
     s0, s1 = segment_bounds(points)[0 if end == "I" else -1]
-    return min(0.45, 0.7 * (s1 - s0))
+    return min(SELF_CROSS_REACH, SELF_CROSS_SHARE * (s1 - s0))
 
 
 def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:

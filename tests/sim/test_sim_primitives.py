@@ -337,6 +337,23 @@ def test_self_cross_slides_off_only_when_its_end_crosses_again() -> None:
     assert plan_move(pts, "R_I+(1,l,-,ccw)", later).slide_off > 0
 
 
+def test_a_kink_needs_a_long_enough_end_segment() -> None:
+    """Too short a self-cross makes no loop (0 of 16 seeds at 0.2 m or less), so it is refused
+    before the hand moves; on or under the end alike."""
+    from knotplan.sim.geometry import arclength
+    from knotplan.sim.primitives import KINK_MIN_REACH, SELF_CROSS_SHARE, _plan_self_cross
+
+    pts = straight_rope()
+    s = arclength(pts)
+    long_enough = pts[s <= KINK_MIN_REACH / SELF_CROSS_SHARE + 0.03]
+    assert plan_move(long_enough, "R_I+(1,l,-,ccw)").strategy == "self-cross end I"
+    short = pts[s <= KINK_MIN_REACH / SELF_CROSS_SHARE - 0.03]
+    with pytest.raises(PrimitiveError, match="too short for a kink"):
+        plan_move(short, "R_I+(1,l,-,ccw)")
+    with pytest.raises(PrimitiveError, match="too short for a kink"):
+        _plan_self_cross(short, "T", "l", False, stop=0.035)
+
+
 def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
     """From a state on the way (a retried step) the remaining plan comes back at once."""
     from knotplan.costs import load_costs
