@@ -10,17 +10,17 @@ Usage::
 
 Each run is :func:`knotplan.sim.run.run` (straight start, the planner's cheapest executable
 plan, the real recogniser after every step compared by canonical code, replanning on a
-mismatch, ``--max-retries`` failed steps allowed); ``--moves`` runs the given plan from
-straight instead (one target; replanning as usual). Seeds vary the rope/table friction by
-+-10% and the start pose by up to 5 mm / 1 degree. Runs are headless and write no camera
-images unless ``--log-dir`` is given. ``--stop-after N`` ends every run after N executed
-moves: the rates of those first attempts are exactly what full runs give (the later moves
-still shape each primitive), at a fraction of the time; no success rate is printed then.
-Every attempt that failed is counted as one that left the rope in the state before it (the
-same move is then tried again) or one that changed it to another state (replanned from there);
-of the first, those refused before the hand moved (no plan or no joint path: replanned around,
-not retried) are counted apart. In a run's trace a step is ``+`` (as expected), ``x`` (failed)
-or ``r`` (refused).
+mismatch, ``--max-retries`` failed attempts allowed, refusals not counted); ``--moves`` runs
+the given plan from straight instead (one target; replanning as usual). Seeds vary the
+rope/table friction by +-10% and the start pose by up to 5 mm / 1 degree. Runs are headless
+and write no camera images unless ``--log-dir`` is given. ``--stop-after N`` ends every run
+after N executed moves: the rates of those first attempts are exactly what full runs give
+(the later moves still shape each primitive), at a fraction of the time; no success rate is
+printed then. Every attempt that failed is counted as one that left the rope in the state
+before it (the same move is then tried again) or one that changed it to another state
+(replanned from there); of the first, those refused before the hand moved (no plan or no
+joint path: replanned around, not retried) are counted apart. In a run's trace a step is
+``+`` (as expected), ``x`` (failed) or ``r`` (refused).
 """
 
 from __future__ import annotations
@@ -86,16 +86,17 @@ def main() -> None:
             )
             walls.append(time.perf_counter() - t0)
             ok += res.success
-            before = straight
+            before, failed = straight, 0
             for st in res.steps:
                 tried[st.move] += 1
                 passed[st.move] += st.ok
                 unchanged[st.move] += not st.ok and st.recognized == before
                 refused[st.move] += _refused(st)
+                # a refusal on an unchanged rope is no attempt (execute_plan)
+                failed += not st.ok and not (_refused(st) and st.recognized == before)
                 before = st.recognized
             trace = " ".join(f"{st.move}{_mark(st)}" for st in res.steps)
-            failed = sum(not st.ok for st in res.steps)
-            # the simulation is deterministic, so a run with at most R failed steps is also
+            # the simulation is deterministic, so a run with at most R failed attempts is also
             # what --max-retries R would have given
             within[failed] += res.success
             print(

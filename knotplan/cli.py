@@ -697,7 +697,8 @@ def _planned_from_json(path: str, start):
     type=click.IntRange(0, 20),
     default=5,
     show_default=True,
-    help="Failed steps allowed (each followed by a retry or a replan).",
+    help="Failed attempts allowed (each followed by a retry or a replan); a move refused "
+    "before the arm moves is replanned around without counting.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 @domain_errors

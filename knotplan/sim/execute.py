@@ -7,7 +7,8 @@ mismatch the move is retried when the rope is still in the state before it (e.g.
 grasp), otherwise ``replan_fn(code, refused)`` (if given) supplies new moves from the
 recognised state. A move refused before the hand moved (:class:`MoveRefused`: no plan or no
 joint path on this rope) is not retried, as it would be refused again: the replanner is asked
-for a plan that does not start with it.
+for a plan that does not start with it. Such a refusal is no attempt on the rope and does not
+count against ``max_retries`` (:data:`MAX_REFUSALS` bounds them).
 """
 
 from __future__ import annotations
@@ -47,6 +48,10 @@ ReplanFn = Callable[[str, frozenset[str]], "Sequence[str] | tuple[Sequence[str],
 WORK_CENTRE = (0.55, 0.0)
 PARK = HandPose(0.30, 0.0, 0.35, 0.0)
 LOG_PERIOD = 0.1  # s of simulated time between /tf and /rope messages
+#: Moves refused before the hand moved (no plan, no joint path) that are replanned around on
+#: the rope as it lies before the run gives up. Refusals cost no attempt on the rope, only a
+#: replan each, so they are bounded apart from ``max_retries``.
+MAX_REFUSALS = 4
 
 
 class ExecutionError(KnotplanError, ValueError):
@@ -187,7 +192,9 @@ def execute_plan(
         recognize_fn: rope points (N,3) -> state code; exceptions count as recognised "".
         replan_fn: (recognised code, moves refused there) -> new moves (or
             ``(moves, expected_codes)``) from it, not starting with a refused move.
-        max_retries: failed attempts allowed in total before giving up.
+        max_retries: failed attempts allowed in total before giving up. A move refused
+            before the hand moved (:class:`MoveRefused`) is no attempt; it is replanned
+            around, up to :data:`MAX_REFUSALS` moves on the rope as it lies.
         start_code: code of the start state (default: ``recognize_fn`` of the start chain).
         is_goal: recognised code -> goal reached? (default: equals the last expected code).
         metadata: extra string-valued entries for the log's ``knotplan`` metadata record.
@@ -299,15 +306,18 @@ def execute_plan(
                 before, i, attempt = final, i + 1, 0
                 refused.clear()
                 continue
-            failures += 1
-            if failures > max_retries:
-                break
-            if final == before and not refusal:
-                attempt += 1  # nothing changed: try the same move again
-                continue
-            if final == before:
+            if refusal and final == before:
+                # the hand never moved: no attempt on the rope, but the move is replanned around
                 refused.add(move)
+                if len(refused) > MAX_REFUSALS:
+                    break
             else:
+                failures += 1
+                if failures > max_retries:
+                    break
+                if final == before:
+                    attempt += 1  # nothing changed: try the same move again
+                    continue
                 refused.clear()
             if replan_fn is None or not final:
                 break

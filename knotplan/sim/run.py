@@ -351,7 +351,8 @@ def run(
         seed: seeds the friction and start-pose variation of the simulation.
         log_path: MCAP log to write (None: no log).
         costs: a cost model or the path of a cost TOML (default: the paper's Table I).
-        max_retries: failed steps allowed in total (each followed by a retry or a replan).
+        max_retries: failed attempts allowed in total (each followed by a retry or a replan;
+            a move refused before the hand moved does not count, see ``execute_plan``).
         planned: moves and expected codes to execute first (e.g. from ``knotplan plan --json``);
             default: the planner's cheapest plan.
         replan_seconds: time limit of one replanning search (it runs in a child process).

@@ -652,6 +652,34 @@ def test_a_refused_move_is_replanned_around_not_retried() -> None:
     ]
 
 
+def test_refusals_are_no_attempts_but_are_bounded() -> None:
+    """A refused move costs no attempt on the rope (``max_retries=0`` still replans around
+    it); :data:`MAX_REFUSALS` different refusals on the same rope end the run."""
+    from knotplan.sim.execute import MAX_REFUSALS
+
+    calls: list[frozenset[str]] = []
+
+    def replan_fn(code: str, refused: frozenset[str]):
+        calls.append(refused)
+        return [f"C_T+({3 + len(calls)},l,U)"], ["never"]
+
+    res = execute_plan(
+        straight_rope(),
+        ["C_T+(3,l,U)"],
+        ["never"],
+        seed=0,
+        log_path=None,
+        recognize_fn=lambda pts: passage_code(pts) or "straight",
+        replan_fn=replan_fn,
+        max_retries=0,
+        images=False,
+    )
+    assert not res.success
+    assert [s.move for s in res.steps] == [f"C_T+({k},l,U)" for k in range(3, 4 + MAX_REFUSALS)]
+    assert all(s.error.startswith("MoveRefused") for s in res.steps)
+    assert len(calls) == MAX_REFUSALS and len(calls[-1]) == MAX_REFUSALS
+
+
 def test_replanning_around_a_refused_move() -> None:
     """The replanner leaves out plans that start with a refused move: at two crossings of the
     figure-eight the other end makes the next crossing instead, at the same cost (figure-eight
