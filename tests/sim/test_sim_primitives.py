@@ -617,6 +617,22 @@ def test_an_approach_lays_the_end_tip_first(monkeypatch) -> None:
     assert np.mean([end_angle(seed) for seed in range(4)]) > 75  # across the leg
 
 
+def _run_replanning(points, move: str, expected: str, replan_fn, seed: int = 0, **kw):
+    """One move on ``points``, recognised by its passage code alone, replanned by
+    ``replan_fn``: the closed loop's bookkeeping without the planner."""
+    return execute_plan(
+        points,
+        [move],
+        [expected],
+        seed=seed,
+        log_path=None,
+        recognize_fn=lambda pts: passage_code(pts) or "straight",
+        replan_fn=replan_fn,
+        images=False,
+        **kw,
+    )
+
+
 def test_a_refused_move_is_replanned_around_not_retried() -> None:
     """A move that fails before the hand moves is refused (:class:`MoveRefused`): here the
     arm cannot reach the rope laid at the far edge of the table, then the replanned move names
@@ -629,16 +645,7 @@ def test_a_refused_move_is_replanned_around_not_retried() -> None:
         return (["C_T+(3,l,U)"], ["1U- 1L-"]) if len(calls) == 1 else ((), ())
 
     far = straight_rope() + np.array([0.43, 0.0, 0.0])  # x = 0.98 m, beyond the arm's reach
-    res = execute_plan(
-        far,
-        ["C_T+(1,r,U,ccw)"],
-        ["1L- 1U-"],
-        seed=1,
-        log_path=None,
-        recognize_fn=lambda pts: passage_code(pts) or "straight",
-        replan_fn=replan_fn,
-        images=False,
-    )
+    res = _run_replanning(far, "C_T+(1,r,U,ccw)", "1L- 1U-", replan_fn, seed=1)
     assert not res.success
     assert [(s.move, s.attempt, s.recognized) for s in res.steps] == [
         ("C_T+(1,r,U,ccw)", 0, "straight"),
@@ -663,17 +670,7 @@ def test_refusals_are_no_attempts_but_are_bounded() -> None:
         calls.append(refused)
         return [f"C_T+({3 + len(calls)},l,U)"], ["never"]
 
-    res = execute_plan(
-        straight_rope(),
-        ["C_T+(3,l,U)"],
-        ["never"],
-        seed=0,
-        log_path=None,
-        recognize_fn=lambda pts: passage_code(pts) or "straight",
-        replan_fn=replan_fn,
-        max_retries=0,
-        images=False,
-    )
+    res = _run_replanning(straight_rope(), "C_T+(3,l,U)", "never", replan_fn, max_retries=0)
     assert not res.success
     assert [s.move for s in res.steps] == [f"C_T+({k},l,U)" for k in range(3, 4 + MAX_REFUSALS)]
     assert all(s.error.startswith("MoveRefused") for s in res.steps)
