@@ -706,14 +706,26 @@ def execute_cmd(
     plan_path, target, knot, start, log_path, seed, gui, costs_path, max_retries, as_json
 ) -> None:
     """Execute a plan on the simulated RV-6SL, recognising the rope after every step."""
-    from knotplan.sim.run import RunError, run
+    from knotplan.sim.run import RunError, planned_problems, run
 
     if sum(x is not None for x in (plan_path, target, knot)) != 1:
         raise RunError("give exactly one of --plan PLAN.json, --to TARGET or --knot TYPE")
-    planned = None
+    planned, warnings = None, []
     if plan_path is not None:
         s, planned, target = _planned_from_json(plan_path, start)
         start = s
+        warnings = [
+            {"step": i + 1, "move": planned.moves[i], "reason": why}
+            for i, why in planned_problems(s, planned)
+        ]
+        if not as_json:
+            err = Console(stderr=True, highlight=False)
+            for w in warnings:
+                err.print(
+                    f"[yellow]warning:[/yellow] step {w['step']} {w['move']}: {w['reason']};"
+                    " the run replans from where it stops",
+                    soft_wrap=True,
+                )
     res = run(
         start,
         target,
@@ -747,6 +759,7 @@ def execute_cmd(
                 "log": res.log_path,
                 "sim_time": round(res.sim_time, 3),
                 "wall_time": round(res.wall_time, 3),
+                "warnings": warnings,
             }
         )
     else:
@@ -762,16 +775,22 @@ def execute_cmd(
         )
         for i, st in enumerate(steps, 1):
             rec = st["recognized"] or f"[red]{st['error'] or 'unrecognised'}[/red]"
+            ok = "[green]yes[/green]" if st["ok"] else "[red]no[/red]"
+            if st["error"].startswith("MoveRefused"):
+                ok = "[yellow]refused[/yellow]"  # the hand never moved
             table.add_row(
                 str(i),
                 st["move"],
                 st["expected"],
                 rec,
-                "[green]yes[/green]" if st["ok"] else "[red]no[/red]",
+                ok,
                 f"{st['time']:.1f}",
                 f"{st['wall_time']:.1f}",
             )
         console.print(table)
+        for i, st in enumerate(steps, 1):
+            if st["error"] and st["recognized"]:
+                console.print(f"step {i}: {st['error']}", soft_wrap=True)
         verdict = "[green]success[/green]" if res.success else "[red]FAILED[/red]"
         console.print(f"{verdict}: final state {res.final_code}  log {res.log_path}")
     if not res.success:

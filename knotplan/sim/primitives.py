@@ -29,7 +29,9 @@ Strategies (``d`` = side, looking forward along I->T, left = ``z x tangent``):
   forward folds the dragged rope into a hairpin that becomes the loop. With the end
   underneath, the move is the end's Cross of its own segment under it (:func:`stand_in`):
   the end is brought round on the self-cross path but laid short of its segment, which is
-  then lifted across it. Kinks on inner segments are not supported (:class:`PrimitiveError`).
+  then lifted across it. Kinks on inner segments, and kinks whose loop goes round the rest of
+  the string (``RM_I+(out)``), have no primitive: :func:`perform_move` refuses them
+  (:class:`MoveRefused`, :func:`unsupported_reason`).
 * ``C_I-`` / ``C_T-`` — **retract the endpoint** through the crossing nearest to it: if the
   end passes over there it is lifted and carried back across the strand (4 cm beyond);
   if under, the upper strand is lifted and moved past the endpoint. ``R_I-`` of a kink at
@@ -65,10 +67,12 @@ __all__ = [
     "perform_move",
     "plan_is_executable",
     "plan_move",
+    "plan_problems",
     "run_hand_plan",
     "self_crossing_end",
     "stand_in",
     "supported",
+    "unsupported_reason",
 ]
 
 GRASP_Z = 0.008  # TCP height when grasping a link lying on the table
@@ -766,25 +770,43 @@ def supported(move: str, n_segments: int) -> bool:
 
     Every ``C_I+``/``C_T+`` (U and L, with or without ``t``) and ``C_I-``/``C_T-`` is
     realised; ``R_I+`` on an end segment (the end on top or underneath) and ``R_I-`` of a
-    kink at an end (:func:`stand_in`). A kink on an inner segment has no primitive: it
-    would be made or undone away from both ends, by a hand holding the string mid-way.
-    Neither kink motion makes a loop round the rest of the string, so ``R_I+`` with the
-    ``t`` of that (class ``RM_I+(out)``: ``cw`` on the left, ``ccw`` on the right) has none.
+    kink at an end (:func:`stand_in`). :func:`unsupported_reason` says why any other move
+    has none.
+    """
+    return unsupported_reason(move, n_segments) is None
+
+
+def unsupported_reason(move: str, n_segments: int) -> str | None:
+    """Why ``move`` has no primitive on a state with ``n_segments`` segments (None: it has).
+
+    A kink on an inner segment would be made or undone away from both ends, by a hand
+    holding the string mid-way. Neither kink motion makes a loop round the rest of the
+    string, so ``R_I+`` with the ``t`` of that (class ``RM_I+(out)``: ``cw`` on the left,
+    ``ccw`` on the right) has none (docs/simulation.md: the motions tried).
+
+    >>> unsupported_reason("R_I+(2,r,+,cw)", 3)
+    'a kink on an inner segment has no primitive'
+    >>> unsupported_reason("C_T+(3,l,L)", 5) is None
+    True
     """
     try:
         named = parse_move(move)
         spec = stand_in(named, n_segments)
-    except PrimitiveError:
-        return False
+    except PrimitiveError as exc:
+        return str(exc)
     if named.kind == "R_I+" and named.t == ("cw" if named.d == "l" else "ccw"):
-        return False
+        return "a kink whose loop goes round the rest of the string (RM_I+(out)) has no primitive"
     if spec.kind in ("C_I+", "C_T+"):
-        return spec.vs in ("U", "L")
+        return None if spec.vs in ("U", "L") else f"{move}: v must be U or L"
     if spec.kind in ("C_I-", "C_T-"):
-        return n_segments > 1
+        return None if n_segments > 1 else "there is no crossing to retract an end through"
     if spec.kind == "R_I+":
-        return _kink_end(spec, n_segments) is not None
-    return False
+        if _kink_end(spec, n_segments) is not None:
+            return None
+        return "a kink on an inner segment has no primitive"
+    if spec.kind == "R_I-":
+        return "removing a kink on an inner segment has no primitive"
+    return f"{spec.kind} has no primitive"
 
 
 def self_crossing_end(move: str, n_segments: int) -> str | None:
@@ -818,17 +840,37 @@ def _kink_end(spec: MoveSpec, n_segments: int) -> str | None:
 def plan_is_executable(moves: Sequence[str], n_segments: Sequence[int]) -> bool:
     """Whether every move has a primitive (:func:`supported`) and no end that crossed its
     own segment is carried over a strand later (``n_segments``: before each move)."""
-    kinked: set[str] = set()
-    for move, n in zip(moves, n_segments, strict=True):
-        if not supported(move, n):
-            return False
+    return not plan_problems(moves, n_segments)
+
+
+def plan_problems(moves: Sequence[str], n_segments: Sequence[int]) -> list[tuple[int, str]]:
+    """``(index, reason)`` for every move of a plan the simulator cannot be expected to do:
+    one with no primitive (:func:`unsupported_reason`), or an end carried over a strand
+    (``v = U``) after it crossed its own segment (``n_segments``: before each move).
+
+    >>> plan_problems(["R_I+(1,l,+,ccw)", "R_I+(2,r,+,cw)"], [1, 3])
+    [(1, 'a kink on an inner segment has no primitive')]
+    """
+    problems: list[tuple[int, str]] = []
+    kinked: dict[str, int] = {}
+    for i, (move, n) in enumerate(zip(moves, n_segments, strict=True)):
+        reason = unsupported_reason(move, n)
+        if reason is not None:
+            problems.append((i, reason))
+            continue
         spec = stand_in(parse_move(move), n)
-        if spec.kind in ("C_I+", "C_T+") and spec.vs == "U" and spec.kind[2] in kinked:
-            return False
-        end = self_crossing_end(move, n)
-        if end:
-            kinked.add(end)
-    return True
+        carried = spec.kind[2] if spec.kind in ("C_I+", "C_T+") and spec.vs == "U" else None
+        if carried in kinked:
+            problems.append(
+                (
+                    i,
+                    f"end {carried} crossed its own segment at step {kinked[carried] + 1};"
+                    " carried over a strand it pulls that kink apart (0 of 11 attempts)",
+                )
+            )
+        if end := self_crossing_end(move, n):
+            kinked.setdefault(end, i)
+    return problems
 
 
 def plan_move(points: np.ndarray, move: MoveSpec | str, later: Sequence[str] = ()) -> HandPlan:
@@ -885,8 +927,9 @@ def perform_move(
     own rope, which the link centres do not show, straightens the tip instead
     (:func:`_curled_tip`, :func:`_plan_straighten_tip`).
 
-    Raises :class:`MoveRefused` when the move fails before the hand first moves (planning or
-    inverse kinematics): retrying it on the same rope is futile (session 11's figure-eight
+    Raises :class:`MoveRefused` when the move has no primitive (:func:`unsupported_reason`)
+    or fails before the hand first moves (planning or inverse kinematics): retrying it on the
+    same rope is futile (session 11's figure-eight
     logs, seeds 210..239: 24 of 24 such retries failed the same way).
     """
     from knotplan.sim.rope import rope_chain, rope_points
@@ -895,7 +938,11 @@ def perform_move(
     # the segments of the state the move was planned on: those of the chain the recogniser
     # read (with both tips), which the link centres alone can miss at a tip
     chain = rope_chain(sim.rope)
-    spec = stand_in(named, len(segment_bounds(chain)))
+    n_seg = len(segment_bounds(chain))
+    if (reason := unsupported_reason(named.text, n_seg)) is not None:
+        # the stand-in alone would run some other move's motion (an R_I+(out) the in-kink's)
+        raise MoveRefused(f"{named.text} refused ({reason})")
+    spec = stand_in(named, n_seg)
     if spec.kind in ("C_I-", "C_T-"):
         pts = rope_points(sim.rope)
         if _curled_tip(chain, pts, spec.kind[2]):

@@ -27,7 +27,7 @@ from knotplan.errors import KnotplanError, NoPlanError
 from knotplan.planner import KnotGoal, Plan, knot_goal, plan, successors
 from knotplan.recognize import recognize
 from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
-from knotplan.sim.primitives import plan_is_executable
+from knotplan.sim.primitives import plan_is_executable, plan_problems
 from knotplan.targets import resolve_state
 
 __all__ = [
@@ -40,6 +40,7 @@ __all__ = [
     "recognize_code",
     "feasible",
     "initial_plan",
+    "planned_problems",
     "replan",
     "resolve_goal",
     "run",
@@ -103,6 +104,14 @@ def feasible(p: Plan) -> bool:
     """The simulator can execute ``p`` (:func:`knotplan.sim.primitives.plan_is_executable`)."""
     states = [p.start, *(st.state for st in p.steps)]
     return plan_is_executable([str(st.move) for st in p.steps], [d.nsegments for d in states[:-1]])
+
+
+def planned_problems(start: Diagram, planned: PlannedRun) -> list[tuple[int, str]]:
+    """``(index, reason)`` for the moves of a given plan that the simulator cannot be expected
+    to do (:func:`knotplan.sim.primitives.plan_problems`): ``run`` still starts on it, and
+    such a move is refused (or fails) when reached and the run replanned from there."""
+    states = [start, *(from_code(code)[0] for code in planned.expected[:-1])]
+    return plan_problems(list(planned.moves), [d.nsegments for d in states])
 
 
 def crossings_under_carries(p: Plan) -> int:

@@ -96,3 +96,37 @@ def test_execute_bad_plan_files(tmp_path) -> None:
         main, ["execute", "--plan", str(good), "--from", KINK, "--log", "x.mcap"]
     )
     assert res.exit_code == 1 and "differs from the plan's start" in res.output
+    steps = json.loads(plan.output)["steps"]
+    steps[0]["state"]["code"] = "zz"
+    bad.write_text(json.dumps({"start": {"code": "po:::1"}, "steps": steps}))
+    res = CliRunner().invoke(main, ["execute", "--plan", str(bad), "--log", "x.mcap"])
+    assert res.exit_code == 1 and "not a state code: 'zz'" in res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
+def test_execute_warns_of_and_refuses_a_move_without_primitive(tmp_path) -> None:
+    """A given plan's move that the arm has no motion for is named before the run, refused
+    when reached (the rope untouched) and marked so in the table; the run then replans."""
+    from knotplan.canonical import canonical_code
+    from knotplan.diagram import Diagram
+    from knotplan.moves import apply_move
+    from knotplan.notation import parse_move as parse_notation
+
+    move = "R_I+(1,l,+,cw)"  # its loop would go round the rest of the string: RM_I+(out)
+    code = canonical_code(apply_move(Diagram.straight(), parse_notation(move)).state)
+    plan = tmp_path / "out.json"
+    plan.write_text(
+        json.dumps(
+            {"start": {"code": "po:::1"}, "steps": [{"move": move, "state": {"code": code}}]}
+        )
+    )
+    log = tmp_path / "out.mcap"
+    res = CliRunner().invoke(
+        main, ["execute", "--plan", str(plan), "--log", str(log), "--max-retries", "0"]
+    )
+    assert res.exit_code in (0, 1), res.output
+    assert f"warning: step 1 {move}: a kink whose loop goes round the rest" in res.stderr
+    row = next(line for line in res.stdout.splitlines() if line.startswith("│ 1 "))
+    assert "refused" in row and "po:::1" in row
+    assert f"step 1: MoveRefused: {move} refused" in res.stdout
+    assert "Traceback" not in res.output

@@ -271,6 +271,37 @@ def test_a_kinked_end_is_not_carried_over_again() -> None:
     assert not plan_is_executable(["R_I+(2,r,+,cw)"], [3])
 
 
+def test_plan_problems_name_each_move_the_arm_cannot_do() -> None:
+    from knotplan.sim.primitives import plan_problems, unsupported_reason
+
+    assert plan_problems(OVERHAND, [1, 3, 5]) == []
+    ((i, why),) = plan_problems(["R_I+(1,l,+,ccw)", "R_I+(2,r,+,cw)"], [1, 3])
+    assert i == 1 and "inner segment" in why
+    ((i, why),) = plan_problems(["R_I+(1,l,+,cw)"], [1])  # the loop round the rest: out
+    assert i == 0 and "RM_I+(out)" in why
+    ((i, why),) = plan_problems(["R_I+(1,r,+,cw)", "C_I+(2,l,U,cw)", "C_T+(2,l,U)"], [1, 3, 5])
+    assert i == 1 and "end I crossed its own segment at step 1" in why
+    assert "inner segment" in unsupported_reason("R_I-(3)", 5)
+    assert unsupported_reason("C_I-", 1) and unsupported_reason("C_T+(9,l,U)", 5) is None
+    assert "not a move" in unsupported_reason("X(1)", 3)
+
+
+def test_a_given_plan_is_checked_against_the_states_it_expects() -> None:
+    from knotplan.canonical import canonical_code
+    from knotplan.costs import load_costs
+    from knotplan.diagram import Diagram
+    from knotplan.planner import plan
+    from knotplan.sim.run import PlannedRun, planned_problems
+    from knotplan.targets import resolve_state
+
+    (p18,) = plan(Diagram.straight(), resolve_state("figure-eight"), cost=load_costs())
+    assert p18.total == 18
+    moves = tuple(str(st.move) for st in p18.steps)
+    codes = tuple(canonical_code(st.state) for st in p18.steps)
+    # the paper-cost cheapest figure-eight: its second move kinks the loop, an inner segment
+    assert [i for i, _ in planned_problems(Diagram.straight(), PlannedRun(moves, codes))] == [1]
+
+
 def test_retreat_slides_off_the_tip_only_when_asked() -> None:
     from knotplan.sim.motion import HandPose
     from knotplan.sim.primitives import HandPlan, _retreat
