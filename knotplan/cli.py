@@ -681,6 +681,20 @@ def _planned_from_json(path: str, start):
     return s, PlannedRun(moves, codes), goal
 
 
+def _ok_cell(ok: bool, error: str) -> str:
+    """The ``ok`` column of a step: yes, no, or refused (failed before the hand moved)."""
+    if ok:
+        return "[green]yes[/green]"
+    return "[yellow]refused[/yellow]" if error.startswith("MoveRefused") else "[red]no[/red]"
+
+
+def _print_step_errors(steps: list[dict]) -> None:
+    """One line per step that raised an error, under its table (numbered as in the table)."""
+    for i, st in enumerate(steps, 1):
+        if st["error"]:
+            console.print(f"step {i}: {st['error']}", soft_wrap=True, markup=False)
+
+
 @main.command(name="execute")
 @click.option("--plan", "plan_path", type=click.Path(dir_okay=False), help="knotplan plan --json.")
 @click.option("--to", "target", help="Target state (name or code).")
@@ -775,22 +789,17 @@ def execute_cmd(
         )
         for i, st in enumerate(steps, 1):
             rec = st["recognized"] or f"[red]{st['error'] or 'unrecognised'}[/red]"
-            ok = "[green]yes[/green]" if st["ok"] else "[red]no[/red]"
-            if st["error"].startswith("MoveRefused"):
-                ok = "[yellow]refused[/yellow]"  # the hand never moved
             table.add_row(
                 str(i),
                 st["move"],
                 st["expected"],
                 rec,
-                ok,
+                _ok_cell(st["ok"], st["error"]),
                 f"{st['time']:.1f}",
                 f"{st['wall_time']:.1f}",
             )
         console.print(table)
-        for i, st in enumerate(steps, 1):
-            if st["error"] and st["recognized"]:
-                console.print(f"step {i}: {st['error']}", soft_wrap=True)
+        _print_step_errors(steps)
         verdict = "[green]success[/green]" if res.success else "[red]FAILED[/red]"
         console.print(f"{verdict}: final state {res.final_code}  log {res.log_path}")
     if not res.success:
@@ -840,6 +849,7 @@ def replay_cmd(log_file, frames_dir, as_json) -> None:
                 "consistent": re_code == st.recognized,
                 "ok": st.ok,
                 "time": round(st.time, 3),
+                "error": st.error,
             }
         )
     start = next((again(p) for k, p in log.rope_points if k == -1), None)
@@ -882,10 +892,11 @@ def replay_cmd(log_file, frames_dir, as_json) -> None:
                 r["expected"],
                 r["recognized"],
                 same,
-                "yes" if r["ok"] else "[red]no[/red]",
+                _ok_cell(r["ok"], r["error"]),
                 f"{r['time']:.1f}",
             )
         console.print(table)
+        _print_step_errors(rows)
         if finished:
             console.print(finished)
         if frames:

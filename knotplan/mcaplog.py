@@ -431,6 +431,7 @@ class LoggedStep:
     ok: bool
     time: float
     points: np.ndarray = field(repr=False)
+    error: str = ""  # why the move failed, as execute reported it ("MoveRefused: ...")
 
 
 @dataclass(frozen=True)
@@ -550,6 +551,7 @@ def _collect(
                 ok=bool(msg["ok"]),
                 time=t,
                 points=np.array(msg.get("points", []), dtype=float),
+                error=str(msg.get("error", "")),
             )
         )
     elif topic == "/rope_points":

@@ -130,3 +130,9 @@ def test_execute_warns_of_and_refuses_a_move_without_primitive(tmp_path) -> None
     assert "refused" in row and "po:::1" in row
     assert f"step 1: MoveRefused: {move} refused" in res.stdout
     assert "Traceback" not in res.output
+    # the log keeps why: replay marks the step the same way
+    replay = CliRunner().invoke(main, ["replay", str(log)])
+    row = next(line for line in replay.stdout.splitlines() if line.startswith("│ 1 "))
+    assert "refused" in row and f"step 1: MoveRefused: {move} refused" in replay.stdout
+    rows = json.loads(CliRunner().invoke(main, ["replay", str(log), "--json"]).stdout)["steps"]
+    assert rows[0]["error"].startswith("MoveRefused") and not rows[0]["ok"]
