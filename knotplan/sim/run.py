@@ -13,6 +13,7 @@ Only moves the simulator can perform are planned (:data:`SIM_MOVES`).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -28,7 +29,7 @@ from knotplan.planner import KnotGoal, Plan, knot_goal, plan, successors
 from knotplan.recognize import recognize
 from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
 from knotplan.sim.primitives import plan_is_executable, plan_problems
-from knotplan.targets import resolve_state
+from knotplan.targets import load_target, resolve_state, target_names
 
 __all__ = [
     "INCREASING",
@@ -41,6 +42,7 @@ __all__ = [
     "feasible",
     "initial_plan",
     "planned_problems",
+    "planning_goal",
     "replan",
     "resolve_goal",
     "run",
@@ -141,6 +143,24 @@ def _plan_moves(
     need_feasible: bool = False,
     avoid: frozenset[str] = frozenset(),
 ) -> PlannedRun:
+    """The cheapest of the ``k`` cheapest plans that the simulator can execute
+    (:func:`_best_plan`), as moves and expected codes."""
+    best = _best_plan(start, goal, cost, max_crossings, kinds, k, need_feasible, avoid)
+    return PlannedRun(
+        tuple(str(s.move) for s in best.steps), tuple(canonical_code(s.state) for s in best.steps)
+    )
+
+
+def _best_plan(
+    start: Diagram,
+    goal,
+    cost: CostModel,
+    max_crossings: int | None,
+    kinds: Sequence[str],
+    k: int = K_BEST,
+    need_feasible: bool = False,
+    avoid: frozenset[str] = frozenset(),
+) -> Plan:
     """The cheapest of the ``k`` cheapest plans that the simulator can execute.
 
     The paper's cost model does not know which R_I+ cases have a primitive, so the planner's
@@ -155,14 +175,10 @@ def _plan_moves(
         raise NoPlanError(f"every one of the {k} cheapest plans starts with a refused move")
     executable = [p for p in plans if feasible(p)]
     if executable:
-        best = _fewest_carries(executable)
-    elif need_feasible:
+        return _fewest_carries(executable)
+    if need_feasible:
         raise NoPlanError("none of the cheapest plans is executable")
-    else:
-        best = plans[0]
-    return PlannedRun(
-        tuple(str(s.move) for s in best.steps), tuple(canonical_code(s.state) for s in best.steps)
-    )
+    return plans[0]
 
 
 def _fewest_carries(plans: Sequence[Plan]) -> Plan:
@@ -338,6 +354,45 @@ def _replan_in_child(
         parent.close()
 
 
+def _setup(start, goal, knot, costs, planned):
+    """(start state, goal, goal planned to, cost model, plan to start on) from :func:`run`'s
+    arguments; the goal planned to is :func:`planning_goal`'s."""
+    cost = costs if isinstance(costs, CostModel) else load_costs(costs)
+    s = start if isinstance(start, Diagram) else resolve_state(start)
+    g = resolve_goal(goal, knot)
+    if planned is not None:
+        return s, g, g, cost, planned
+    to, todo = planning_goal(s, g, cost)
+    return s, g, to, cost, todo
+
+
+def planning_goal(start: Diagram, goal, cost: CostModel) -> tuple[object, PlannedRun]:
+    """The goal to plan (and replan) to, and the first plan to it.
+
+    A knot type (:class:`~knotplan.planner.KnotGoal`) is planned to as such when one of its
+    cheapest plans is executable. Otherwise it is planned to the cheapest shipped target of
+    that type (``catalog/targets``) that has an executable plan: for ``4_1`` none of the 100
+    cheapest plans to any of its states (cost 18-25) is executable (84 kink an inner segment,
+    68 carry a kinked end over a strand), while the ``figure-eight`` target has one (cost 30).
+    The run still ends on any state of that knot type."""
+    first = initial_plan(start, goal, cost)
+    if not isinstance(goal, KnotGoal) or not planned_problems(start, first):
+        return goal, first
+    options = []
+    for name in target_names():
+        state = load_target(name)
+        if goal(state):
+            with contextlib.suppress(NoPlanError):
+                p = _best_plan(start, state, cost, None, INCREASING, need_feasible=True)
+                options.append((p.total, name, state, p))
+    if not options:
+        return goal, first
+    _, _, state, p = min(options, key=lambda o: o[:2])
+    return state, PlannedRun(
+        tuple(str(st.move) for st in p.steps), tuple(canonical_code(st.state) for st in p.steps)
+    )
+
+
 def run(
     start: str | Diagram | None = None,
     goal: str | Diagram | KnotGoal | None = None,
@@ -371,13 +426,10 @@ def run(
     Returns the :class:`~knotplan.sim.execute.ExecutionResult` (``success`` when the
     recognised final state is the goal).
     """
-    cost = costs if isinstance(costs, CostModel) else load_costs(costs)
-    s = start if isinstance(start, Diagram) else resolve_state(start)
-    g = resolve_goal(goal, knot)
-    todo = planned if planned is not None else initial_plan(s, g, cost)
+    s, g, to, cost, todo = _setup(start, goal, knot, costs, planned)
 
     def replan_fn(code: str, refused: frozenset[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
-        new = replan_with_timeout(code, g, cost, replan_seconds, refused)
+        new = replan_with_timeout(code, to, cost, replan_seconds, refused)
         return (new.moves, new.expected) if new is not None else ((), ())
 
     return execute_plan(
@@ -397,6 +449,7 @@ def run(
         is_goal=_is_goal(g),
         metadata={
             "goal": g.name if isinstance(g, KnotGoal) else canonical_code(g),
+            "planned_to": to.name if isinstance(to, KnotGoal) else canonical_code(to),
             "start_code": canonical_code(s),
         },
     )

@@ -236,6 +236,26 @@ def test_run_plans_executable_figure_eight() -> None:
     assert p.moves == FIGURE_EIGHT_PLAN
 
 
+def test_a_knot_type_without_executable_plan_is_planned_to_its_shipped_target() -> None:
+    from knotplan.costs import load_costs
+    from knotplan.diagram import Diagram
+    from knotplan.planner import knot_goal
+    from knotplan.sim.run import planned_problems, planning_goal
+    from knotplan.targets import resolve_state
+
+    cost = load_costs()
+    # 4_1: the 12 cheapest plans to any of its states kink an inner segment or carry a
+    # kinked end over; the figure-eight target has the executable plan --to takes
+    to, first = planning_goal(Diagram.straight(), knot_goal("4_1"), cost)
+    assert to == resolve_state("figure-eight") and first.moves == FIGURE_EIGHT_PLAN
+    # 3_1 has an executable cheapest plan of its own: it is planned to as a knot type
+    goal = knot_goal("3_1")
+    to, first = planning_goal(Diagram.straight(), goal, cost)
+    assert (
+        to is goal and len(first.moves) == 3 and planned_problems(Diagram.straight(), first) == []
+    )
+
+
 def test_equally_cheap_plans_prefer_the_over_crossing_made_early() -> None:
     from knotplan.costs import load_costs
     from knotplan.diagram import Diagram
@@ -333,6 +353,18 @@ def test_closed_loop_run(tmp_path, target, seed) -> None:
     assert res.success, trace
     if target == "overhand":  # the issue's headline run: every step recognised as expected
         assert all(s.ok for s in res.steps), trace
+
+
+@pytest.mark.slow
+def test_a_knot_type_is_tied_through_its_shipped_target(tmp_path) -> None:
+    """``knotplan execute --knot 4_1``: none of the cheapest plans to a 4_1 state is
+    executable, so the run plans to the figure-eight target (seed 0 ties it, as
+    ``--to figure-eight`` does); before, it started on an inner kink and ended in 3 moves."""
+    from knotplan.sim.run import run
+
+    res = run(None, knot="4_1", seed=0, log_path=tmp_path / "run.mcap", images=False)
+    assert res.success, [(s.move, s.recognized, s.ok) for s in res.steps]
+    assert res.steps[0].move == FIGURE_EIGHT_PLAN[0]
 
 
 @pytest.mark.slow
