@@ -929,8 +929,8 @@ def perform_move(
 
     Raises :class:`MoveRefused` when the move has no primitive (:func:`unsupported_reason`)
     or fails before the hand first moves (planning or inverse kinematics): retrying it on the
-    same rope is futile (session 11's figure-eight
-    logs, seeds 210..239: 24 of 24 such retries failed the same way).
+    same rope is futile (session 11's figure-eight logs, seeds 210..239: 24 of 24 such
+    retries failed the same way).
     """
     from knotplan.sim.rope import rope_chain, rope_points
 
