@@ -133,21 +133,10 @@ def crossings_under_carries(p: Plan) -> int:
     )
 
 
-def _plan_moves(
-    start: Diagram,
-    goal,
-    cost: CostModel,
-    max_crossings: int | None,
-    kinds: Sequence[str],
-    k: int = K_BEST,
-    need_feasible: bool = False,
-    avoid: frozenset[str] = frozenset(),
-) -> PlannedRun:
-    """The cheapest of the ``k`` cheapest plans that the simulator can execute
-    (:func:`_best_plan`), as moves and expected codes."""
-    best = _best_plan(start, goal, cost, max_crossings, kinds, k, need_feasible, avoid)
+def _as_run(p: Plan) -> PlannedRun:
+    """A plan's moves and the canonical codes expected after each."""
     return PlannedRun(
-        tuple(str(s.move) for s in best.steps), tuple(canonical_code(s.state) for s in best.steps)
+        tuple(str(st.move) for st in p.steps), tuple(canonical_code(st.state) for st in p.steps)
     )
 
 
@@ -206,7 +195,7 @@ def initial_plan(start: Diagram, goal, cost: CostModel) -> PlannedRun:
     """The cheapest plan under the paper's increasing moves (falling back to :data:`SIM_MOVES`)."""
     for kinds, bound in ((INCREASING, None), (SIM_MOVES, None)):
         try:
-            return _plan_moves(start, goal, cost, bound, kinds)
+            return _as_run(_best_plan(start, goal, cost, bound, kinds))
         except NoPlanError:
             continue
     raise RunError(f"no plan from {canonical_code(start)} to the goal with moves {SIM_MOVES}")
@@ -227,15 +216,19 @@ def replan(code: str, goal, cost: CostModel, avoid: frozenset[str] = frozenset()
     if d.n < _goal_n(goal):
         # the paper's increasing moves alone: milliseconds, where inverse moves take minutes
         try:
-            return _plan_moves(d, goal, cost, None, INCREASING, need_feasible=True, avoid=avoid)
+            return _as_run(
+                _best_plan(d, goal, cost, None, INCREASING, need_feasible=True, avoid=avoid)
+            )
         except NoPlanError:
             pass
     top = max(d.n, _goal_n(goal))
     try:
-        return _plan_moves(d, goal, cost, top, SIM_MOVES, k=1, need_feasible=True, avoid=avoid)
+        return _as_run(
+            _best_plan(d, goal, cost, top, SIM_MOVES, k=1, need_feasible=True, avoid=avoid)
+        )
     except NoPlanError:
         pass
-    return _plan_moves(d, goal, cost, top, SIM_MOVES, k=K_BEST, avoid=avoid)
+    return _as_run(_best_plan(d, goal, cost, top, SIM_MOVES, k=K_BEST, avoid=avoid))
 
 
 def retract_first(
@@ -297,11 +290,8 @@ def retract_first(
             chosen = _fewest_carries(executable)
             key = (spent + chosen.total, crossings_under_carries(chosen))
             if best is None or key < best[:2]:
-                run_ = PlannedRun(
-                    (*moves, *(str(st.move) for st in chosen.steps)),
-                    (*codes, *(canonical_code(st.state) for st in chosen.steps)),
-                )
-                best = (*key, run_)
+                rest = _as_run(chosen)
+                best = (*key, PlannedRun((*moves, *rest.moves), (*codes, *rest.expected)))
         frontier = nxt
     return None if best is None else best[2]
 
@@ -388,9 +378,7 @@ def planning_goal(start: Diagram, goal, cost: CostModel) -> tuple[object, Planne
     if not options:
         return goal, first
     _, _, state, p = min(options, key=lambda o: o[:2])
-    return state, PlannedRun(
-        tuple(str(st.move) for st in p.steps), tuple(canonical_code(st.state) for st in p.steps)
-    )
+    return state, _as_run(p)
 
 
 def run(
