@@ -5,6 +5,7 @@ Usage::
     python bench/bench_execute.py --target figure-eight --seeds 20 --log-dir runs/
     python bench/bench_step.py runs/ --move "C_I+(5,r,L)" --retries 3
     python bench/bench_step.py runs/ --move C_T- --every-attempt --retries 0
+    python bench/bench_step.py --from po:1U2U2L1L:-+:1 --cases 4 --move "R_I-(3)" --retries 0
 
 Full runs are chaotic: a change to one primitive changes every later step of every seed, so
 20 seeds resolve about +-2 runs per 10. This screens a primitive on fixed rope states
@@ -17,7 +18,9 @@ end's free length (to its nearest crossing) in the start state, which decides mo
 endpoint moves. With ``--every-attempt``, every logged attempt of the move is a case
 instead, started from the rope at the step boundary before it and judged against that
 attempt's expected state: the way to screen moves that only replanning makes, such as the
-retracts ``C_I-`` and ``C_T-``.
+retracts ``C_I-`` and ``C_T-``. With ``--from STATE`` (repeatable) instead of a log
+directory, the cases are ``--cases`` seeds of each state laid out by ``knotplan embed``, as
+``knotplan execute --from`` lays it: the way to screen moves no shipped plan makes.
 """
 
 from __future__ import annotations
@@ -29,11 +32,14 @@ from pathlib import Path
 
 import numpy as np
 
+from knotplan.canonical import canonical_code, from_code
 from knotplan.mcaplog import read_log
+from knotplan.moves import apply_move
+from knotplan.notation import parse_move
 from knotplan.sim.execute import execute_plan
 from knotplan.sim.geometry import segment_bounds
 from knotplan.sim.primitives import self_crossing_end
-from knotplan.sim.run import recognize_code
+from knotplan.sim.run import recognize_code, start_points
 
 
 def start_states(log_dir: Path, move: str) -> list[tuple[str, np.ndarray, str]]:
@@ -72,6 +78,17 @@ def every_attempt(log_dir: Path, move: str) -> list[tuple[str, np.ndarray, str]]
     return cases
 
 
+def embedded(codes: list[str], move: str, n: int) -> list[tuple[str, np.ndarray, str]]:
+    """(state and case number, its embedded rope, expected code) ``n`` times per state."""
+    cases = []
+    for code in codes:
+        state, _ = from_code(code)
+        expected = canonical_code(apply_move(state, parse_move(move)).state)
+        points = start_points(state)
+        cases += [(f"{code} #{i}", points, expected) for i in range(n)]
+    return cases
+
+
 def end_tail(points: np.ndarray, move: str) -> float | None:
     """Free length of the end that ``move`` moves, or None (no crossing, or not an end move)."""
     bounds = segment_bounds(points)
@@ -85,7 +102,9 @@ def end_tail(points: np.ndarray, move: str) -> float | None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("log_dir", type=Path, help="MCAP logs of bench_execute.py --log-dir")
+    ap.add_argument("log_dir", type=Path, nargs="?", help="MCAP logs of bench_execute.py --log-dir")
+    ap.add_argument("--from", dest="states", action="append", default=[], help="a start state")
+    ap.add_argument("--cases", type=int, default=4, help="seeds per --from state")
     ap.add_argument("--move", required=True, help='the move, as in the plan: "C_I+(5,r,L)"')
     ap.add_argument("--retries", type=int, default=3, help="retries on an unchanged rope")
     ap.add_argument("--seed-base", type=int, default=200)
@@ -93,12 +112,16 @@ def main() -> None:
         "--every-attempt", action="store_true", help="every logged attempt of the move is a case"
     )
     args = ap.parse_args()
-    if args.every_attempt:
+    if (args.log_dir is None) == (not args.states):
+        ap.error("give a log directory or --from STATE, not both")
+    if args.states:
+        cases = embedded(args.states, args.move, args.cases)
+    elif args.every_attempt:
         cases = every_attempt(args.log_dir, args.move)
     else:
         cases = start_states(args.log_dir, args.move)
     if not cases:
-        raise SystemExit(f"no log in {args.log_dir} has a case for {args.move}")
+        raise SystemExit(f"no case for {args.move}")
     ok = first = attempts = 0
     walls = []
     for i, (name, points, expected) in enumerate(cases):
@@ -121,7 +144,7 @@ def main() -> None:
         trace = " ".join("+" if s.ok else "x" for s in res.steps)
         tail_text = f"{tail * 100:4.1f} cm" if tail is not None else "   -   "
         print(
-            f"{name:24s} tail {tail_text} {'ok  ' if res.success else 'FAIL'} {trace:10s} "
+            f"{name:26s} tail {tail_text} {'ok  ' if res.success else 'FAIL'} {trace:10s} "
             f"last {res.steps[-1].recognized}",
             flush=True,
         )

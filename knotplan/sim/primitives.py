@@ -29,13 +29,21 @@ Strategies (``d`` = side, looking forward along I->T, left = ``z x tangent``):
   forward folds the dragged rope into a hairpin that becomes the loop. With the end
   underneath, the move is the end's Cross of its own segment under it (:func:`stand_in`):
   the end is brought round on the self-cross path but laid short of its segment, which is
-  then lifted across it. Kinks on inner segments, and kinks whose loop goes round the rest of
-  the string (``RM_I+(out)``), have no primitive: :func:`perform_move` refuses them
-  (:class:`MoveRefused`, :func:`unsupported_reason`).
+  then lifted across it. A kink whose loop goes round the rest of the string
+  (``RM_I+(out)``) is made the same way, the end towed round the rest instead
+  (:func:`_plan_kink_round`).
+* ``R_I+(k,d,s[,t])`` on an inner segment — **twist**: a point of segment ``k`` is lifted
+  15 cm, the hand turned half a turn (the two hanging strands cross once) and laid out to
+  side ``d`` (:func:`_plan_twist_kink`).
 * ``C_I-`` / ``C_T-`` — **retract the endpoint** through the crossing nearest to it: if the
   end passes over there it is lifted and carried back across the strand (4 cm beyond);
   if under, the upper strand is lifted and moved past the endpoint. ``R_I-`` of a kink at
-  an end is that end's retract (:func:`stand_in`); inner kinks are not supported.
+  an end is that end's retract (:func:`stand_in`); an inner kink is untwisted: the loop's
+  middle lifted towards its crossing, turned back half a turn and laid back
+  (:func:`_plan_untwist_kink`).
+
+The round kink and both twists seldom come out (:func:`weak_reason`); plans the simulator
+makes itself avoid them.
 
 The result is judged afterwards from the recognised state, never assumed.
 """
@@ -129,6 +137,23 @@ NUDGE = 0.15
 #: Least distance from that lay point to rope other than segment k there and the end's own,
 #: in order of preference (a cramped face allows only the smaller ones: overhand seed 8).
 APPROACH_ROOMS = (0.05, 0.035, 0.025)
+#: Kinks on inner segments (``R_I+`` away from both ends, ``R_I-`` of an inner kink): the held
+#: point is lifted this high and the hand turned half a turn, which twists the two strands
+#: hanging from it round each other once (or undoes that), then laid this far out to side
+#: ``d``. The least arclength from the held point to a crossing, and the least free room on
+#: side ``d`` there (docs/simulation.md: the heights tried).
+TWIST_Z = 0.15
+TWIST_LAY = 0.08
+TWIST_CLEAR = 0.08
+TWIST_ROOM = 0.06
+#: How far from the loop's middle towards its crossing an inner kink is lifted to be undone.
+UNTWIST_OVER = 0.5
+#: A kink round the rest of the string (``RM_I+(out)``): how far the carried end keeps from the
+#: rest, how much of the end's segment is left beyond the crossing (the rest's own tail) and
+#: how far past its segment, inside the loop, the end is laid.
+ROUND_MARGIN = 0.07
+ROUND_REST = 0.10
+ROUND_TAIL = 0.04
 
 
 class PrimitiveError(ValueError):
@@ -551,6 +576,127 @@ def _plan_self_cross(
     return HandPlan(gi, yaw, carry, f"self-cross end {end}", SLIDE_OFF if slide else 0.0)
 
 
+def _plan_twist_kink(points: np.ndarray, k: int, d: str, sign: str) -> HandPlan:
+    """Make a kink on inner segment ``k``: lift a point of it :data:`TWIST_Z`, turn the hand
+    half a turn (clockwise seen from above for ``sign = +``) and lay it out to side ``d``.
+
+    The turn crosses the two strands hanging from the hand once, the sign of that crossing
+    set by the turn; laying the point out opens the loop on side ``d``. The point is the one
+    of the segment, :data:`TWIST_CLEAR` from its crossings, with the most room on side ``d``.
+    """
+    pts = np.asarray(points, dtype=float)
+    s = arclength(pts)
+    s0, s1 = segment_bounds(pts)[k - 1]
+    best = None
+    for i in range(len(pts)):
+        if not (s0 + TWIST_CLEAR <= s[i] <= s1 - TWIST_CLEAR):
+            continue
+        x3, tan = point_at(pts, float(s[i]))
+        side = _left(tan) * (1 if d == "l" else -1)
+        room = _free_width(x3[:2], side, pts[:, :2], 0.05, s, float(s[i]))
+        # the most room (up to what the lay needs), then the point nearest the middle
+        key = (round(min(room, 2 * TWIST_LAY), 2), -abs(s[i] - 0.5 * (s0 + s1)))
+        if best is None or key > best[0]:
+            best = (key, i, x3[:2], side, room)
+    if best is None:
+        raise PrimitiveError(f"segment {k} is too short for a kink ({s1 - s0:.2f} m)")
+    _, gi, x, side, room = best
+    if room < TWIST_ROOM:
+        raise PrimitiveError(f"no room for a kink on side {d} of segment {k} ({room:.2f} m)")
+    yaw = _yaw_at(pts, gi)
+    turn = -1.0 if sign == "+" else 1.0
+    out = x + min(TWIST_LAY, 0.6 * room) * side
+    return HandPlan(gi, yaw, _twist(x, TWIST_Z, out, yaw, turn), f"twist a kink into segment {k}")
+
+
+def _twist(
+    over: np.ndarray, height: float, lay: np.ndarray, yaw: float, turn: float
+) -> tuple[HandPose, ...]:
+    """Hand poses of a twist: up to ``height`` above ``over``, half a turn there in three
+    steps (``turn`` -1: clockwise seen from above), down at ``lay``."""
+    poses = [
+        HandPose(float(over[0]), float(over[1]), height, yaw + turn * j * math.pi / 3)
+        for j in range(4)
+    ]
+    poses += [
+        HandPose(float(lay[0]), float(lay[1]), z, yaw + turn * math.pi) for z in (0.03, 0.012)
+    ]
+    return tuple(poses)
+
+
+def _plan_untwist_kink(points: np.ndarray, k: int) -> HandPlan:
+    """Undo the kink whose loop is inner segment ``k``: lift the loop's middle to
+    :data:`UNTWIST_OVER` of the way to its crossing, half the loop's length high (at most
+    :data:`TWIST_Z`), where the loop's two strands hang from the hand crossed once, turn the
+    hand half a turn the way that uncrosses them (counter-clockwise seen from above for a
+    crossing of sign +, which a clockwise twist makes), and lay it back where it was."""
+    pts = np.asarray(points, dtype=float)
+    bounds = segment_bounds(pts)
+    if not 1 < k < len(bounds):
+        raise PrimitiveError(f"segment {k} is not an inner segment")
+    s0, s1 = bounds[k - 1]
+    loop = [
+        c for c in find_crossings(pts) if abs(c.s_first - s0) < 1e-6 and abs(c.s_second - s1) < 1e-6
+    ]
+    if not loop:
+        raise PrimitiveError(f"segment {k} is not the loop of a kink")
+    gi = _index_at(pts, 0.5 * (s0 + s1))
+    p = pts[gi, :2]
+    over = p + UNTWIST_OVER * (np.array(loop[0].xy) - p)
+    yaw = _yaw_at(pts, gi)
+    turn = 1.0 if loop[0].sign > 0 else -1.0
+    lift = HandPose(float(p[0]), float(p[1]), 0.03, yaw)
+    twist = _twist(over, min(0.5 * (s1 - s0), TWIST_Z), p, yaw, turn)
+    return HandPlan(gi, yaw, (lift, *twist), f"untwist the kink of segment {k}")
+
+
+def _plan_kink_round(
+    points: np.ndarray, end: str, d: str, slide: bool, stop: float | None = None
+) -> HandPlan:
+    """``R_I+`` whose loop goes round the rest of the string (class ``RM_I+(out)``), the end
+    on top: carry the end out to side ``-d``, round the rest of the string
+    (:data:`ROUND_MARGIN` clear of it) and back across its own segment from side ``d``,
+    :data:`ROUND_REST` short of the segment's far end, laying it :data:`ROUND_TAIL` inside
+    the loop. With ``stop``, lay it that far short on side ``d`` instead: the approach of
+    the same kink with the end underneath. An end segment too short to go round the rest
+    is refused (:class:`PrimitiveError`)."""
+    gi, s_end, e_xy = _end_info(points, end)
+    s = arclength(points)
+    s0, s1 = segment_bounds(points)[0 if end == "I" else -1]
+    sx = s1 - ROUND_REST if end == "I" else s0 + ROUND_REST
+    x3, tan = point_at(points, sx)
+    x = x3[:2]
+    fwd = tan if end == "I" else -tan  # from x towards the rest of the string
+    side = _left(tan) * (1 if d == "l" else -1)
+    rest = points[(s >= sx) if end == "I" else (s <= sx), :2]
+    b0, a = x - ROUND_MARGIN * side, x + ROUND_MARGIN * side
+    # round the far side of the rest: of the two ways round its hull, the one reaching
+    # farthest along fwd (the other passes between the end's own segment and x)
+    ways = [_hull_path(b0, a, rest, turn, ROUND_MARGIN) for turn in ("ccw", "cw")]
+    via = max(ways, key=lambda w: max((float((v - x) @ fwd) for v in w), default=0.0))
+    need = _path_len([x, b0, *via, a, x]) + ROUND_TAIL
+    if abs(sx - s_end) < need:
+        raise PrimitiveError(
+            f"end {end}'s segment ({s1 - s0:.2f} m) is too short for a loop round the rest"
+            f" of the string ({need + ROUND_REST:.2f} m at least)"
+        )
+    yaw = _yaw_at(points, gi)
+    out = e_xy - ROUND_MARGIN * side
+    if stop is not None:
+        carry = _carry([out, b0, *via, a, x + stop * side], yaw, LIFT, 0.012)
+        return HandPlan(gi, yaw, carry, f"bring end {end} round the string beside its segment")
+    carry = _carry([out, b0, *via, a, x, x - ROUND_TAIL * side], yaw, LIFT, 0.012)
+    return HandPlan(
+        gi, yaw, carry, f"self-cross end {end} round the string", SLIDE_OFF if slide else 0.0
+    )
+
+
+def _round(spec: MoveSpec) -> bool:
+    """Whether the ``R_I+`` move ``spec`` makes its loop round the rest of the string (class
+    ``RM_I+(out)``: ``t = cw`` with the loop on the left, ``ccw`` on the right)."""
+    return spec.kind == "R_I+" and spec.t == ("cw" if spec.d == "l" else "ccw")
+
+
 def _self_cross_reach(points: np.ndarray, end: str) -> float:
     """How far along its own segment (m) a self-cross lays the end: 0.45 m, at most 70%."""
     s0, s1 = segment_bounds(points)[0 if end == "I" else -1]
@@ -768,10 +914,9 @@ def _plan_straighten_tip(points: np.ndarray, end: str) -> HandPlan:
 def supported(move: str, n_segments: int) -> bool:
     """Whether a primitive exists for ``move`` on a state with ``n_segments`` segments.
 
-    Every ``C_I+``/``C_T+`` (U and L, with or without ``t``) and ``C_I-``/``C_T-`` is
-    realised; ``R_I+`` on an end segment (the end on top or underneath) and ``R_I-`` of a
-    kink at an end (:func:`stand_in`). :func:`unsupported_reason` says why any other move
-    has none.
+    Every ``C_I+``/``C_T+`` (U and L, with or without ``t``), ``C_I-``/``C_T-``, ``R_I+``
+    and ``R_I-`` is realised; three of them seldom work (:func:`weak_reason`).
+    :func:`unsupported_reason` says why any other move has none.
     """
     return unsupported_reason(move, n_segments) is None
 
@@ -779,34 +924,58 @@ def supported(move: str, n_segments: int) -> bool:
 def unsupported_reason(move: str, n_segments: int) -> str | None:
     """Why ``move`` has no primitive on a state with ``n_segments`` segments (None: it has).
 
-    A kink on an inner segment would be made or undone away from both ends, by a hand
-    holding the string mid-way. Neither kink motion makes a loop round the rest of the
-    string, so ``R_I+`` with the ``t`` of that (class ``RM_I+(out)``: ``cw`` on the left,
-    ``ccw`` on the right) has none (docs/simulation.md: the motions tried).
+    ``R_II`` and ``R_III`` have none, nor a retract with no crossing to retract through.
 
-    >>> unsupported_reason("R_I+(2,r,+,cw)", 3)
-    'a kink on an inner segment has no primitive'
+    >>> unsupported_reason("R_II+(1,l,2,r,U)", 3)
+    "not a move the simulator knows: 'R_II+(1,l,2,r,U)'"
     >>> unsupported_reason("C_T+(3,l,L)", 5) is None
     True
     """
     try:
-        named = parse_move(move)
-        spec = stand_in(named, n_segments)
+        spec = stand_in(parse_move(move), n_segments)
     except PrimitiveError as exc:
         return str(exc)
-    if named.kind == "R_I+" and named.t == ("cw" if named.d == "l" else "ccw"):
-        return "a kink whose loop goes round the rest of the string (RM_I+(out)) has no primitive"
     if spec.kind in ("C_I+", "C_T+"):
         return None if spec.vs in ("U", "L") else f"{move}: v must be U or L"
     if spec.kind in ("C_I-", "C_T-"):
         return None if n_segments > 1 else "there is no crossing to retract an end through"
     if spec.kind == "R_I+":
-        if _kink_end(spec, n_segments) is not None:
+        if 1 <= spec.k <= n_segments:
             return None
-        return "a kink on an inner segment has no primitive"
+        return f"segment {spec.k} does not exist"
     if spec.kind == "R_I-":
-        return "removing a kink on an inner segment has no primitive"
+        return None if 1 < spec.k < n_segments else f"segment {spec.k} is not an inner segment"
     return f"{spec.kind} has no primitive"
+
+
+def weak_reason(move: str, n_segments: int) -> str | None:
+    """Why ``move``, which has a primitive, seldom comes out on the arm (None: it is not
+    one of those). Plans for ``--to`` and ``--knot`` avoid such moves; a user's plan runs
+    them (docs/simulation.md: how each was measured).
+
+    >>> weak_reason("R_I-(3)", 5)
+    'an inner kink, untwisted by one held point (came out 3 of 16 times)'
+    >>> weak_reason("R_I+(1,l,-,ccw)", 1) is None
+    True
+    """
+    try:
+        named = parse_move(move)
+        spec = stand_in(named, n_segments)
+    except PrimitiveError:
+        return None
+    if _round(named) and (named.k == 1 or named.k == n_segments):
+        return (
+            "a kink whose loop goes round the rest of the string (RM_I+(out)),"
+            " the end towed round it (came out 0 of 16 times)"
+        )
+    if spec.kind == "R_I+" and 1 < spec.k < n_segments:
+        return (
+            "a kink on an inner segment, twisted in by one held point (came out 7 of 16"
+            " times beside a kink's loop, 0 of 16 inside it)"
+        )
+    if spec.kind == "R_I-" and 1 < spec.k < n_segments:
+        return "an inner kink, untwisted by one held point (came out 3 of 16 times)"
+    return None
 
 
 def self_crossing_end(move: str, n_segments: int) -> str | None:
@@ -838,26 +1007,31 @@ def _kink_end(spec: MoveSpec, n_segments: int) -> str | None:
 
 
 def plan_is_executable(moves: Sequence[str], n_segments: Sequence[int]) -> bool:
-    """Whether every move has a primitive (:func:`supported`) and no end that crossed its
-    own segment is carried over a strand later (``n_segments``: before each move)."""
+    """Whether every move has a primitive that mostly works (:func:`supported`, not
+    :func:`weak_reason`) and no end that crossed its own segment is carried over a strand
+    later (``n_segments``: before each move)."""
     return not plan_problems(moves, n_segments)
 
 
 def plan_problems(moves: Sequence[str], n_segments: Sequence[int]) -> list[tuple[int, str]]:
     """``(index, reason)`` for every move of a plan the simulator cannot be expected to do:
-    one with no primitive (:func:`unsupported_reason`), or an end carried over a strand
-    (``v = U``) after it crossed its own segment (``n_segments``: before each move).
+    one with no primitive (:func:`unsupported_reason`), one whose primitive seldom works
+    (:func:`weak_reason`), or an end carried over a strand (``v = U``) after it crossed its
+    own segment (``n_segments``: before each move).
 
-    >>> plan_problems(["R_I+(1,l,+,ccw)", "R_I+(2,r,+,cw)"], [1, 3])
-    [(1, 'a kink on an inner segment has no primitive')]
+    >>> plan_problems(["R_I+(1,l,+,ccw)", "R_I-(2)"], [1, 3])
+    []
+    >>> plan_problems(["R_I+(1,l,+,ccw)", "C_T-", "C_T-"], [1, 3, 1])
+    [(2, 'there is no crossing to retract an end through')]
     """
     problems: list[tuple[int, str]] = []
     kinked: dict[str, int] = {}
     for i, (move, n) in enumerate(zip(moves, n_segments, strict=True)):
-        reason = unsupported_reason(move, n)
+        reason = unsupported_reason(move, n) or weak_reason(move, n)
         if reason is not None:
             problems.append((i, reason))
-            continue
+            if unsupported_reason(move, n):
+                continue
         spec = stand_in(parse_move(move), n)
         carried = spec.kind[2] if spec.kind in ("C_I+", "C_T+") and spec.vs == "U" else None
         if carried in kinked:
@@ -896,12 +1070,16 @@ def plan_move(points: np.ndarray, move: MoveSpec | str, later: Sequence[str] = (
         end = _kink_end(spec, n_seg)
         if end:
             again = any(m.strip().startswith(f"C_{end}+") for m in later)
+            if _round(spec):
+                return _plan_kink_round(pts, end, spec.d, slide=again)
             return _plan_self_cross(pts, end, spec.d, slide=again)
+        if 1 < spec.k < n_seg:
+            return _plan_twist_kink(pts, spec.k, spec.d, spec.vs)
         raise PrimitiveError(f"{spec.text}: R_I+ is only realised on an end segment")
     if spec.kind in ("C_I-", "C_T-"):
         return _plan_retract(pts, spec.kind[2])
     if spec.kind == "R_I-":
-        raise PrimitiveError(f"{spec.text}: R_I- is only realised for a kink at an end")
+        return _plan_untwist_kink(pts, spec.k)
     raise PrimitiveError(f"{spec.text}: no physical primitive for {spec.kind}")
 
 
@@ -934,14 +1112,14 @@ def perform_move(
     """
     from knotplan.sim.rope import rope_chain, rope_points
 
-    named = parse_move(move) if isinstance(move, str) else move
+    text = move if isinstance(move, str) else move.text
     # the segments of the state the move was planned on: those of the chain the recogniser
     # read (with both tips), which the link centres alone can miss at a tip
     chain = rope_chain(sim.rope)
     n_seg = len(segment_bounds(chain))
-    if (reason := unsupported_reason(named.text, n_seg)) is not None:
-        # the stand-in alone would run some other move's motion (an R_I+(out) the in-kink's)
-        raise MoveRefused(f"{named.text} refused ({reason})")
+    if (reason := unsupported_reason(text, n_seg)) is not None:
+        raise MoveRefused(f"{text} refused ({reason})")
+    named = parse_move(text) if isinstance(move, str) else move
     spec = stand_in(named, n_seg)
     if spec.kind in ("C_I-", "C_T-"):
         pts = rope_points(sim.rope)
@@ -963,7 +1141,9 @@ def perform_move(
             end = spec.kind[2]
             pts = rope_points(sim.rope)
             with _refusal(named):
-                if named.kind == "R_I+":
+                if _round(named):
+                    approach = _plan_kink_round(pts, end, spec.d, False, LIFT_OTHER_APPROACH)
+                elif named.kind == "R_I+":
                     approach = _plan_self_cross(pts, end, spec.d, False, LIFT_OTHER_APPROACH)
                 else:
                     approach = _plan_endpoint_over(
@@ -982,7 +1162,9 @@ def perform_move(
                 ) from None
             if named.kind == "R_I+":
                 # the strand the end now lies beside, not the tail dragged round into the loop
-                clear = 0.6 * _self_cross_reach(pts, end)
+                s0, s1 = segment_bounds(pts)[0 if end == "I" else -1]
+                reach = s1 - s0 - ROUND_REST if _round(named) else _self_cross_reach(pts, end)
+                clear = 0.6 * reach
                 first = _plan_lift_other(after, end, spec.k, tip=True, own_clear=clear)
             else:
                 first = _plan_lift_other(after, end, spec.k, tip=True)

@@ -107,27 +107,25 @@ def test_execute_bad_plan_files(tmp_path) -> None:
 def test_execute_warns_of_and_refuses_a_move_without_primitive(tmp_path) -> None:
     """A given plan's move that the arm has no motion for is named before the run, refused
     when reached (the rope untouched) and marked so in the table; the run then replans."""
-    from knotplan.canonical import canonical_code
-    from knotplan.diagram import Diagram
+    from knotplan.canonical import canonical_code, from_code
     from knotplan.moves import apply_move
     from knotplan.notation import parse_move as parse_notation
 
-    move = "R_I+(1,l,+,cw)"  # its loop would go round the rest of the string: RM_I+(out)
-    code = canonical_code(apply_move(Diagram.straight(), parse_notation(move)).state)
-    plan = tmp_path / "out.json"
+    move = "R_II+(1,l,2,r,U,cw)"  # no Reidemeister II motion
+    code = canonical_code(apply_move(from_code(KINK)[0], parse_notation(move)).state)
+    plan = tmp_path / "r2.json"
     plan.write_text(
-        json.dumps(
-            {"start": {"code": "po:::1"}, "steps": [{"move": move, "state": {"code": code}}]}
-        )
+        json.dumps({"start": {"code": KINK}, "steps": [{"move": move, "state": {"code": code}}]})
     )
-    log = tmp_path / "out.mcap"
+    log = tmp_path / "r2.mcap"
     res = CliRunner().invoke(
-        main, ["execute", "--plan", str(plan), "--log", str(log), "--max-retries", "0"]
+        main,
+        ["execute", "--plan", str(plan), "--from", KINK, "--log", str(log), "--max-retries", "0"],
     )
     assert res.exit_code in (0, 1), res.output
-    assert f"warning: step 1 {move}: a kink whose loop goes round the rest" in res.stderr
+    assert f"warning: step 1 {move}: not a move the simulator knows" in res.stderr
     row = next(line for line in res.stdout.splitlines() if line.startswith("│ 1 "))
-    assert "refused" in row and "po:::1" in row
+    assert "refused" in row and KINK in row
     assert f"step 1: MoveRefused: {move} refused" in res.stdout
     assert "Traceback" not in res.output
     # the log keeps why: replay marks the step the same way

@@ -150,6 +150,89 @@ def test_a_kink_under_the_end_is_made() -> None:
     assert res.success, res.steps
 
 
+def _embedded(code: str) -> np.ndarray:
+    from knotplan.canonical import from_code
+    from knotplan.sim.run import start_points
+
+    return start_points(from_code(code)[0])
+
+
+def test_an_inner_kink_is_planned_as_a_twist() -> None:
+    """``R_I+`` on an inner segment: a point of it at least :data:`TWIST_CLEAR` from its
+    crossings lifted :data:`TWIST_Z`, turned half a turn (clockwise from above for ``s = +``)
+    and laid out to side ``d``; ``R_I-`` of an inner kink lifts the loop's middle and turns
+    it back the other way."""
+    import math
+
+    from knotplan.sim.geometry import arclength, point_at
+    from knotplan.sim.primitives import TWIST_CLEAR, TWIST_Z, _plan_untwist_kink
+
+    pts = _embedded("po:1U1L:-:1")
+    s, (s0, s1) = arclength(pts), segment_bounds(pts)[1]
+    for sign, turn in (("+", -math.pi), ("-", math.pi)):
+        plan = plan_move(pts, f"R_I+(2,r,{sign},cw)")
+        assert plan.strategy == "twist a kink into segment 2"
+        assert s0 + TWIST_CLEAR <= s[plan.grasp_index] <= s1 - TWIST_CLEAR
+        assert max(c.z for c in plan.carry) == TWIST_Z
+        assert plan.carry[-1].yaw - plan.yaw == pytest.approx(turn)
+        x, tan = point_at(pts, float(s[plan.grasp_index]))
+        right = np.array([tan[1], -tan[0]])
+        assert (np.array([plan.carry[-1].x, plan.carry[-1].y]) - x[:2]) @ right > 0.03
+    kinked = _embedded("po:1U2U2L1L:-+:1")
+    (loop,) = [c for c in find_crossings(kinked) if c.sign > 0]
+    un = plan_move(kinked, "R_I-(3)")
+    s, (s0, s1) = arclength(kinked), segment_bounds(kinked)[2]
+    assert un.strategy == "untwist the kink of segment 3"
+    assert abs(s[un.grasp_index] - 0.5 * (s0 + s1)) < 0.02
+    assert un.carry[-1].yaw - un.yaw == pytest.approx(math.pi)  # back from a clockwise twist
+    assert max(c.z for c in un.carry) == pytest.approx(min(0.5 * (s1 - s0), TWIST_Z))
+    with pytest.raises(PrimitiveError, match="not the loop of a kink"):
+        _plan_untwist_kink(kinked, 2)
+    assert loop.s_first == pytest.approx(s0) and loop.s_second == pytest.approx(s1)
+
+
+def test_a_kink_round_the_rest_tows_the_end_round_it() -> None:
+    """``RM_I+(out)`` from straight (the T end on top): the hand goes out to the far side,
+    past the I end and round it, before it crosses the T end's segment."""
+    from knotplan.sim.primitives import ROUND_MARGIN
+
+    pts = straight_rope()
+    plan = plan_move(pts, "R_I+(1,l,+,cw)")
+    assert plan.strategy == "self-cross end T round the string"
+    along = (pts[-1, :2] - pts[0, :2]) / np.linalg.norm(pts[-1, :2] - pts[0, :2])
+    reach = min((np.array([c.x, c.y]) - pts[0, :2]) @ along for c in plan.carry)
+    assert reach < -0.5 * ROUND_MARGIN  # beyond the I end
+    with pytest.raises(PrimitiveError, match="too short for a loop round the rest"):
+        plan_move(pts[:12], "R_I+(1,l,+,cw)")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("start", "move", "seed"),
+    [("po:1U1L:-:1", "R_I+(2,r,-,cw)", 1), ("po:1U2U2L1L:-+:1", "R_I-(3)", 0)],
+)
+def test_an_inner_kink_is_twisted_in_and_out(start: str, move: str, seed: int) -> None:
+    """The twists on the first kink's embedded state: each seed here is one of those that
+    came out (3 of 4 each, ``bench/bench_step.py --from``), so this guards the motion."""
+    from knotplan.canonical import canonical_code, from_code
+    from knotplan.moves import apply_move
+    from knotplan.notation import parse_move as parse_notation
+    from knotplan.sim.run import recognize_code
+
+    expected = canonical_code(apply_move(from_code(start)[0], parse_notation(move)).state)
+    res = execute_plan(
+        _embedded(start),
+        [move],
+        [expected],
+        seed=seed,
+        log_path=None,
+        recognize_fn=recognize_code,
+        images=False,
+        max_retries=0,
+    )
+    assert res.success, res.steps
+
+
 def _first_attempts(moves: list[str], codes: list[str]):
     """``moves`` from straight on seed 0, each tried once (no retry, no replanning)."""
     return execute_plan(
@@ -183,13 +266,28 @@ def test_supported_moves() -> None:
 
     assert supported("R_I+(1,l,-,ccw)", 1) and supported("R_I+(3,r,-)", 3)
     assert supported("R_I+(1,l,+,ccw)", 1)  # straight: done with the T end on top
-    assert not supported("R_I+(1,l,+,cw)", 1) and not supported("R_I+(3,r,-,ccw)", 3)  # out
+    assert supported("R_I+(1,l,+,cw)", 1) and supported("R_I+(3,r,-,ccw)", 3)  # out
     assert supported("R_I+(1,l,+,ccw)", 3)  # the I end under its own segment: C_I+(1,l,L,cw)
-    assert not supported("R_I+(2,r,+,cw)", 3)  # inner segment
+    assert supported("R_I+(2,r,+,cw)", 3) and not supported("R_I+(4,r,+,cw)", 3)  # inner
     assert supported("R_I-(2)", 3) and supported("R_I-(4)", 5)  # kinks at the ends
-    assert not supported("R_I-(3)", 5) and not supported("R_I-(x)", 5)  # inner; not a move
+    assert supported("R_I-(3)", 5) and not supported("R_I-(x)", 5)  # inner; not a move
+    assert not supported("R_I-(1)", 5)  # an end segment is no kink's loop
     assert supported("C_T+(3,l,L)", 5) and supported("C_I-", 3) and not supported("C_I-", 1)
     assert not supported("R_II+(1,l,2,r,U)", 5)
+
+
+def test_weak_moves_are_the_twists_and_the_round_kink() -> None:
+    """Three primitives seldom work (docs/simulation.md): kinks on inner segments made or
+    undone by a twist, and a kink whose loop goes round the rest; no other move is weak."""
+    from knotplan.sim.primitives import weak_reason
+
+    assert "inner segment" in weak_reason("R_I+(2,r,+,cw)", 3)
+    assert "untwisted" in weak_reason("R_I-(3)", 5)
+    assert "RM_I+(out)" in weak_reason("R_I+(1,l,+,cw)", 1)
+    assert "RM_I+(out)" in weak_reason("R_I+(3,r,-,ccw)", 3)  # at the T end
+    for move, n in [("R_I+(1,l,-,ccw)", 1), ("R_I+(3,r,-)", 3), ("R_I-(2)", 3), ("C_I-", 3)]:
+        assert weak_reason(move, n) is None, move
+    assert weak_reason("C_T+(3,l,L)", 5) is None and weak_reason("X(1)", 3) is None
 
 
 def test_an_end_kink_is_made_or_undone_as_an_end_cross() -> None:
@@ -296,12 +394,14 @@ def test_plan_problems_name_each_move_the_arm_cannot_do() -> None:
 
     assert plan_problems(OVERHAND, [1, 3, 5]) == []
     ((i, why),) = plan_problems(["R_I+(1,l,+,ccw)", "R_I+(2,r,+,cw)"], [1, 3])
-    assert i == 1 and "inner segment" in why
+    assert i == 1 and "inner segment" in why and "came out" in why
     ((i, why),) = plan_problems(["R_I+(1,l,+,cw)"], [1])  # the loop round the rest: out
     assert i == 0 and "RM_I+(out)" in why
     ((i, why),) = plan_problems(["R_I+(1,r,+,cw)", "C_I+(2,l,U,cw)", "C_T+(2,l,U)"], [1, 3, 5])
     assert i == 1 and "end I crossed its own segment at step 1" in why
-    assert "inner segment" in unsupported_reason("R_I-(3)", 5)
+    ((i, why),) = plan_problems(["R_I+(1,l,+,ccw)", "R_II+(1,l,2,r,U)"], [1, 3])
+    assert i == 1 and "not a move" in why
+    assert unsupported_reason("R_I-(3)", 5) is None and "inner" in unsupported_reason("R_I-(1)", 5)
     assert unsupported_reason("C_I-", 1) and unsupported_reason("C_T+(9,l,U)", 5) is None
     assert "not a move" in unsupported_reason("X(1)", 3)
 
