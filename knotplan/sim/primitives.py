@@ -924,7 +924,9 @@ def supported(move: str, n_segments: int) -> bool:
 def unsupported_reason(move: str, n_segments: int) -> str | None:
     """Why ``move`` has no primitive on a state with ``n_segments`` segments (None: it has).
 
-    ``R_II`` and ``R_III`` have none, nor a retract with no crossing to retract through.
+    ``R_II`` and ``R_III`` have none, nor a retract with no crossing to retract through,
+    nor a kink on an inner segment whose loop goes round the rest of the string (the round
+    kink tows an end round it).
 
     >>> unsupported_reason("R_II+(1,l,2,r,U)", 3)
     "not a move the simulator knows: 'R_II+(1,l,2,r,U)'"
@@ -932,9 +934,12 @@ def unsupported_reason(move: str, n_segments: int) -> str | None:
     True
     """
     try:
-        spec = stand_in(parse_move(move), n_segments)
+        named = parse_move(move)
+        spec = stand_in(named, n_segments)
     except PrimitiveError as exc:
         return str(exc)
+    if _round(named) and 1 < named.k < n_segments:
+        return "a kink on an inner segment whose loop goes round the rest of the string has none"
     if spec.kind in ("C_I+", "C_T+"):
         return None if spec.vs in ("U", "L") else f"{move}: v must be U or L"
     if spec.kind in ("C_I-", "C_T-"):
@@ -963,15 +968,15 @@ def weak_reason(move: str, n_segments: int) -> str | None:
         spec = stand_in(named, n_segments)
     except PrimitiveError:
         return None
-    if _round(named) and (named.k == 1 or named.k == n_segments):
+    if _round(named) and named.k in (1, n_segments):
         return (
             "a kink whose loop goes round the rest of the string (RM_I+(out)),"
             " the end towed round it (came out 0 of 16 times)"
         )
     if spec.kind == "R_I+" and 1 < spec.k < n_segments:
         return (
-            "a kink on an inner segment, twisted in by one held point (came out 7 of 16"
-            " times beside a kink's loop, 0 of 16 inside it)"
+            "a kink on an inner segment, twisted in by one held point (beside a first kink"
+            " came out 7 of 16 times embedded, 3 of 10 tied by the arm; inside it 0 of 16)"
         )
     if spec.kind == "R_I-" and 1 < spec.k < n_segments:
         return "an inner kink, untwisted by one held point (came out 3 of 16 times)"
@@ -1027,11 +1032,11 @@ def plan_problems(moves: Sequence[str], n_segments: Sequence[int]) -> list[tuple
     problems: list[tuple[int, str]] = []
     kinked: dict[str, int] = {}
     for i, (move, n) in enumerate(zip(moves, n_segments, strict=True)):
-        reason = unsupported_reason(move, n) or weak_reason(move, n)
-        if reason is not None:
-            problems.append((i, reason))
-            if unsupported_reason(move, n):
-                continue
+        if (missing := unsupported_reason(move, n)) is not None:
+            problems.append((i, missing))
+            continue
+        if (weak := weak_reason(move, n)) is not None:
+            problems.append((i, weak))
         spec = stand_in(parse_move(move), n)
         carried = spec.kind[2] if spec.kind in ("C_I+", "C_T+") and spec.vs == "U" else None
         if carried in kinked:

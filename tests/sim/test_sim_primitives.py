@@ -269,6 +269,7 @@ def test_supported_moves() -> None:
     assert supported("R_I+(1,l,+,cw)", 1) and supported("R_I+(3,r,-,ccw)", 3)  # out
     assert supported("R_I+(1,l,+,ccw)", 3)  # the I end under its own segment: C_I+(1,l,L,cw)
     assert supported("R_I+(2,r,+,cw)", 3) and not supported("R_I+(4,r,+,cw)", 3)  # inner
+    assert not supported("R_I+(2,r,+,ccw)", 3)  # inner, the loop round the rest: no motion
     assert supported("R_I-(2)", 3) and supported("R_I-(4)", 5)  # kinks at the ends
     assert supported("R_I-(3)", 5) and not supported("R_I-(x)", 5)  # inner; not a move
     assert not supported("R_I-(1)", 5)  # an end segment is no kink's loop
