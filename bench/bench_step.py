@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from knotplan.canonical import canonical_code, from_code
+from knotplan.errors import KnotplanError
 from knotplan.mcaplog import read_log
 from knotplan.moves import apply_move
 from knotplan.notation import parse_move
@@ -115,7 +116,10 @@ def main() -> None:
     if (args.log_dir is None) == (not args.states):
         ap.error("give a log directory or --from STATE, not both")
     if args.states:
-        cases = embedded(args.states, args.move, args.cases)
+        try:
+            cases = embedded(args.states, args.move, args.cases)
+        except KnotplanError as exc:
+            raise SystemExit(str(exc)) from None
     elif args.every_attempt:
         cases = every_attempt(args.log_dir, args.move)
     else:
