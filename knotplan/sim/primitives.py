@@ -976,7 +976,7 @@ def weak_reason(move: str, n_segments: int) -> str | None:
     if spec.kind == "R_I+" and 1 < spec.k < n_segments:
         return (
             "a kink on an inner segment, twisted in by one held point (beside a first kink"
-            " came out 7 of 16 times embedded, 3 of 10 tied by the arm; inside it 0 of 16)"
+            " came out 7 of 16 times embedded, 4 of 20 tied by the arm; inside it 0 of 16)"
         )
     if spec.kind == "R_I-" and 1 < spec.k < n_segments:
         return "an inner kink, untwisted by one held point (came out 3 of 16 times)"
