@@ -49,8 +49,8 @@ __all__ = [
     "start_points",
 ]
 
-#: Move kinds with a physical primitive (used when planning and replanning; ``R_I+`` and
-#: ``R_I-`` only at the ends, :func:`knotplan.sim.primitives.supported`).
+#: Move kinds with a physical primitive (used when planning and replanning; plans with the
+#: weak ones, :func:`knotplan.sim.primitives.weak_reason`, are left out by :func:`feasible`).
 SIM_MOVES: tuple[str, ...] = ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")
 #: The paper's moves, which only add crossings (tried first when planning and replanning).
 INCREASING: tuple[str, ...] = ("R_I+", "C_I+", "C_T+")
@@ -152,7 +152,7 @@ def _best_plan(
 ) -> Plan:
     """The cheapest of the ``k`` cheapest plans that the simulator can execute.
 
-    The paper's cost model does not know which R_I+ cases have a primitive, so the planner's
+    The paper's cost model does not know which R_I+ cases the arm does well, so the planner's
     k best plans are filtered (same target state, next-cheapest executable plan; among equally
     cheap ones the fewest :func:`crossings_under_carries`); with none executable the cheapest
     plan is returned (or, with ``need_feasible``, NoPlanError). Plans whose first move is in
