@@ -963,12 +963,11 @@ def weak_reason(move: str, n_segments: int) -> str | None:
     >>> weak_reason("R_I+(1,l,-,ccw)", 1) is None
     True
     """
-    try:
-        named = parse_move(move)
-        spec = stand_in(named, n_segments)
-    except PrimitiveError:
+    if unsupported_reason(move, n_segments) is not None:
         return None
-    if _round(named) and named.k in (1, n_segments):
+    named = parse_move(move)
+    spec = stand_in(named, n_segments)
+    if _round(named):  # at an end: elsewhere it is unsupported
         return (
             "a kink whose loop goes round the rest of the string (RM_I+(out)),"
             " the end towed round it (came out 0 of 16 times)"
