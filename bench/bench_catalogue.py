@@ -13,7 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from knotplan.catalogue import BuildSettings, build_catalogue
+from knotplan.catalogue.store import BuildSettings, build_catalogue
 
 
 def main() -> None:

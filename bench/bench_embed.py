@@ -29,9 +29,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from geom_states import levels, sample, shadows  # noqa: E402
 
 from knotplan import embed as embed_module  # noqa: E402
-from knotplan.embed import ROPE_MAX_LENGTH, embed_with_quality  # noqa: E402
-from knotplan.notation import format_code  # noqa: E402
-from knotplan.recognize import RecognitionError, recognize  # noqa: E402
+from knotplan.core.notation import format_code  # noqa: E402
+from knotplan.geometry.embed import ROPE_MAX_LENGTH, embed_with_quality  # noqa: E402
+from knotplan.geometry.recognize import RecognitionError, recognize  # noqa: E402
 
 SAMPLE = {3: 60, 4: 30}  # shadows per crossing number
 WITHIN = (ROPE_MAX_LENGTH, 1.2, 1.5, 2.0, 3.0)  # m: length thresholds of the summary

@@ -30,11 +30,11 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from knotplan.canonical import canonical_code
-from knotplan.moves import apply_moves
-from knotplan.notation import parse_moves
+from knotplan.core.canonical import canonical_code
+from knotplan.core.moves import apply_moves
+from knotplan.core.notation import parse_moves
+from knotplan.planning.targets import resolve_state
 from knotplan.sim.run import PlannedRun, run
-from knotplan.targets import resolve_state
 
 
 def _planned(moves: str, target: str) -> PlannedRun:

@@ -12,9 +12,9 @@ import subprocess
 import sys
 import time
 
-from knotplan.diagram import Diagram
-from knotplan.planner import knot_goal, plan
-from knotplan.targets import load_target
+from knotplan.core.diagram import Diagram
+from knotplan.planning.search import knot_goal, plan
+from knotplan.planning.targets import load_target
 
 
 def timed(fn, repeat: int) -> tuple[float, float, object]:

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from knotplan.recognize import recognize
+from knotplan.geometry.recognize import recognize
 
 
 def chain(n_points: int = 2000, loops: int = 10) -> np.ndarray:

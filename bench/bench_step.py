@@ -32,11 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from knotplan.canonical import canonical_code, from_code
+from knotplan.core.canonical import canonical_code, from_code
+from knotplan.core.moves import apply_move
+from knotplan.core.notation import parse_move
 from knotplan.errors import KnotplanError
-from knotplan.mcaplog import read_log
-from knotplan.moves import apply_move
-from knotplan.notation import parse_move
+from knotplan.io.mcaplog import read_log
 from knotplan.sim.execute import execute_plan
 from knotplan.sim.geometry import segment_bounds
 from knotplan.sim.primitives import self_crossing_end

@@ -6,9 +6,9 @@ import random
 
 import numpy as np
 
-from knotplan.diagram import Diagram
-from knotplan.moves import apply_moves, legal_steps
-from knotplan.notation import parse_moves
+from knotplan.core.diagram import Diagram
+from knotplan.core.moves import apply_moves, legal_steps
+from knotplan.core.notation import parse_moves
 
 
 def levels(nmax: int) -> list[list[Diagram]]:

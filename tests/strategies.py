@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from hypothesis import strategies as st
 
-from knotplan.diagram import Diagram
-from knotplan.moves import ALL_KINDS, PAPER_MOVES, apply_move, candidate_moves
-from knotplan.notation import parse_moves
+from knotplan.core.diagram import Diagram
+from knotplan.core.moves import ALL_KINDS, PAPER_MOVES, apply_move, candidate_moves
+from knotplan.core.notation import parse_moves
 
 PAPER_OVERHAND = "R_I+(1,l,-,ccw) C_T+(2,r,U,ccw) C_T+(3,l,L)"
 

@@ -23,7 +23,7 @@ import numpy as np
 import pybullet as p
 
 from knotplan.errors import KnotplanError
-from knotplan.mcaplog import LOG_ERROR, LOG_WARNING, McapLogger
+from knotplan.io.mcaplog import LOG_ERROR, LOG_WARNING, McapLogger
 from knotplan.sim.camera import render_jpeg
 from knotplan.sim.gripper import GraspError
 from knotplan.sim.motion import HandPose, MotionError, move_hand, park

@@ -1,6 +1,6 @@
 """Crossings and segments of a rope's point chain projected on the table.
 
-A small stand-in for ``knotplan.recognize`` used by the motion primitives to find
+A small stand-in for ``knotplan.geometry.recognize`` used by the motion primitives to find
 "segment k" on the real rope, and by the tests to check over/under from heights.
 
 Conventions follow ``shared/spec/diagram-conventions.md``: the chain is ordered from the

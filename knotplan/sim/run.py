@@ -1,12 +1,12 @@
 """The paper's closed loop in simulation: plan, execute one primitive, recognise, replan.
 
 :func:`run` glues the library together: the start state is laid out as a rope
-(:func:`knotplan.embed.embed` unless it is straight), the planner
-(:func:`knotplan.planner.plan`) gives the cheapest plan to the goal, every primitive is
-executed on the simulated RV-6SL (:mod:`knotplan.sim.primitives`), the rope is recognised
-with the real recogniser (:func:`knotplan.recognize.recognize`) and compared, as a canonical
-code (P-data *and* Face List), with the state the plan expects. On a mismatch the planner is
-called again from the recognised state (bounded by ``max_retries``), as the paper's loop does.
+(:func:`knotplan.geometry.embed.embed` unless it is straight), the planner
+(:func:`knotplan.planning.search.plan`) gives the cheapest plan to the goal, every primitive is
+executed on the simulated RV-6SL (:mod:`knotplan.sim.primitives`), the rope is recognised with the
+real recogniser (:func:`knotplan.geometry.recognize.recognize`) and compared, as a canonical code
+(P-data *and* Face List), with the state the plan expects. On a mismatch the planner is called
+again from the recognised state (bounded by ``max_retries``), as the paper's loop does.
 
 Only moves the simulator can perform are planned (:data:`SIM_MOVES`).
 """
@@ -21,15 +21,15 @@ from pathlib import Path
 
 import numpy as np
 
-from knotplan.canonical import canonical_code, from_code
-from knotplan.costs import CostModel, load_costs
-from knotplan.diagram import Diagram
+from knotplan.core.canonical import canonical_code, from_code
+from knotplan.core.diagram import Diagram
 from knotplan.errors import KnotplanError, NoPlanError
-from knotplan.planner import KnotGoal, Plan, knot_goal, plan, successors
-from knotplan.recognize import recognize
+from knotplan.geometry.recognize import recognize
+from knotplan.planning.costs import CostModel, load_costs
+from knotplan.planning.search import KnotGoal, Plan, knot_goal, plan, successors
+from knotplan.planning.targets import load_target, resolve_state, target_names
 from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
 from knotplan.sim.primitives import plan_is_executable, plan_problems
-from knotplan.targets import load_target, resolve_state, target_names
 
 __all__ = [
     "INCREASING",
@@ -97,7 +97,7 @@ def start_points(start: Diagram) -> np.ndarray:
 
     if start.n == 0:
         return straight_rope()
-    from knotplan.embed import embed
+    from knotplan.geometry.embed import embed
 
     return place_chain(embed(start))
 
@@ -359,7 +359,7 @@ def _setup(start, goal, knot, costs, planned):
 def planning_goal(start: Diagram, goal, cost: CostModel) -> tuple[object, PlannedRun]:
     """The goal to plan (and replan) to, and the first plan to it.
 
-    A knot type (:class:`~knotplan.planner.KnotGoal`) is planned to as such when one of its
+    A knot type (:class:`~knotplan.planning.search.KnotGoal`) is planned to as such when one of its
     cheapest plans is executable. Otherwise it is planned to the cheapest shipped target of
     that type (``catalog/targets``) that has an executable plan: for ``4_1`` none of the 100
     cheapest plans to any of its states (cost 18-25) is executable (84 kink an inner segment,

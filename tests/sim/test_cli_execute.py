@@ -107,9 +107,9 @@ def test_execute_bad_plan_files(tmp_path) -> None:
 def test_execute_warns_of_and_refuses_a_move_without_primitive(tmp_path) -> None:
     """A given plan's move that the arm has no motion for is named before the run, refused
     when reached (the rope untouched) and marked so in the table; the run then replans."""
-    from knotplan.canonical import canonical_code, from_code
-    from knotplan.moves import apply_move
-    from knotplan.notation import parse_move as parse_notation
+    from knotplan.core.canonical import canonical_code, from_code
+    from knotplan.core.moves import apply_move
+    from knotplan.core.notation import parse_move as parse_notation
 
     move = "R_II+(1,l,2,r,U,cw)"  # no Reidemeister II motion
     code = canonical_code(apply_move(from_code(KINK)[0], parse_notation(move)).state)

@@ -57,7 +57,7 @@ def test_cross_endpoint_over_straight_segment_gives_one_crossing() -> None:
 
 
 def test_execute_one_move_logs_steps(tmp_path) -> None:
-    from knotplan.mcaplog import read_log
+    from knotplan.io.mcaplog import read_log
 
     log = tmp_path / "one.mcap"
     res = execute_plan(
@@ -151,7 +151,7 @@ def test_a_kink_under_the_end_is_made() -> None:
 
 
 def _embedded(code: str) -> np.ndarray:
-    from knotplan.canonical import from_code
+    from knotplan.core.canonical import from_code
     from knotplan.sim.run import start_points
 
     return start_points(from_code(code)[0])
@@ -214,9 +214,9 @@ def test_a_kink_round_the_rest_tows_the_end_round_it() -> None:
 def test_an_inner_kink_is_twisted_in_and_out(start: str, move: str, seed: int) -> None:
     """The twists on the first kink's embedded state: each seed here is one of those that
     came out (3 of 4 each, ``bench/bench_step.py --from``), so this guards the motion."""
-    from knotplan.canonical import canonical_code, from_code
-    from knotplan.moves import apply_move
-    from knotplan.notation import parse_move as parse_notation
+    from knotplan.core.canonical import canonical_code, from_code
+    from knotplan.core.moves import apply_move
+    from knotplan.core.notation import parse_move as parse_notation
     from knotplan.sim.run import recognize_code
 
     expected = canonical_code(apply_move(from_code(start)[0], parse_notation(move)).state)
@@ -294,10 +294,10 @@ def test_weak_moves_are_the_twists_and_the_round_kink() -> None:
 def test_an_end_kink_is_made_or_undone_as_an_end_cross() -> None:
     """On every state of up to two crossings, an R_I move at an end and the Cross that
     :func:`stand_in` does instead give the same state; every such move has a stand-in."""
-    from knotplan.canonical import canonical_code
-    from knotplan.diagram import Diagram
-    from knotplan.moves import apply_move, legal_steps
-    from knotplan.notation import parse_move as parse_notation
+    from knotplan.core.canonical import canonical_code
+    from knotplan.core.diagram import Diagram
+    from knotplan.core.moves import apply_move, legal_steps
+    from knotplan.core.notation import parse_move as parse_notation
     from knotplan.sim.primitives import stand_in
 
     level, seen, checked = [Diagram.straight()], set(), 0
@@ -323,10 +323,10 @@ def test_an_end_kink_is_made_or_undone_as_an_end_cross() -> None:
 
 
 def test_run_plans_executable_figure_eight() -> None:
-    from knotplan.costs import load_costs
-    from knotplan.diagram import Diagram
+    from knotplan.core.diagram import Diagram
+    from knotplan.planning.costs import load_costs
+    from knotplan.planning.targets import resolve_state
     from knotplan.sim.run import initial_plan
-    from knotplan.targets import resolve_state
 
     p = initial_plan(Diagram.straight(), resolve_state("figure-eight"), load_costs())
     # the cost-18 plan needs R_I+ on an inner segment; the cost-23/25 plans carry the I end
@@ -336,11 +336,11 @@ def test_run_plans_executable_figure_eight() -> None:
 
 
 def test_a_knot_type_without_executable_plan_is_planned_to_its_shipped_target() -> None:
-    from knotplan.costs import load_costs
-    from knotplan.diagram import Diagram
-    from knotplan.planner import knot_goal
+    from knotplan.core.diagram import Diagram
+    from knotplan.planning.costs import load_costs
+    from knotplan.planning.search import knot_goal
+    from knotplan.planning.targets import resolve_state
     from knotplan.sim.run import planned_problems, planning_goal
-    from knotplan.targets import resolve_state
 
     cost = load_costs()
     # 4_1: the 12 cheapest plans to any of its states kink an inner segment or carry a
@@ -356,11 +356,11 @@ def test_a_knot_type_without_executable_plan_is_planned_to_its_shipped_target() 
 
 
 def test_equally_cheap_plans_prefer_the_over_crossing_made_early() -> None:
-    from knotplan.costs import load_costs
-    from knotplan.diagram import Diagram
-    from knotplan.planner import plan
+    from knotplan.core.diagram import Diagram
+    from knotplan.planning.costs import load_costs
+    from knotplan.planning.search import plan
+    from knotplan.planning.targets import resolve_state
     from knotplan.sim.run import crossings_under_carries, feasible, initial_plan
-    from knotplan.targets import resolve_state
 
     cost = load_costs()
     plans = plan(Diagram.straight(), resolve_state("figure-eight"), cost=cost, k=12)
@@ -408,12 +408,12 @@ def test_plan_problems_name_each_move_the_arm_cannot_do() -> None:
 
 
 def test_a_given_plan_is_checked_against_the_states_it_expects() -> None:
-    from knotplan.canonical import canonical_code
-    from knotplan.costs import load_costs
-    from knotplan.diagram import Diagram
-    from knotplan.planner import plan
+    from knotplan.core.canonical import canonical_code
+    from knotplan.core.diagram import Diagram
+    from knotplan.planning.costs import load_costs
+    from knotplan.planning.search import plan
+    from knotplan.planning.targets import resolve_state
     from knotplan.sim.run import PlannedRun, planned_problems
-    from knotplan.targets import resolve_state
 
     (p18,) = plan(Diagram.straight(), resolve_state("figure-eight"), cost=load_costs())
     assert p18.total == 18
@@ -473,12 +473,12 @@ def test_an_overhand_tied_in_the_simulator_is_untied() -> None:
     """The overhand's plan, then the planner's plan back to straight from it
     (``C_T- C_T- R_I-(2)``, the last move a kink at the I end removed): seed 2 runs all six
     moves as planned."""
-    from knotplan.canonical import canonical_code
-    from knotplan.moves import apply_moves
-    from knotplan.notation import parse_moves
-    from knotplan.planner import plan
+    from knotplan.core.canonical import canonical_code
+    from knotplan.core.moves import apply_moves
+    from knotplan.core.notation import parse_moves
+    from knotplan.planning.search import plan
+    from knotplan.planning.targets import resolve_state
     from knotplan.sim.run import PlannedRun, run
-    from knotplan.targets import resolve_state
 
     untie = plan(resolve_state("overhand"), resolve_state("straight"), moves="inverse")[0]
     moves = [*OVERHAND, *(str(st.move) for st in untie.steps)]
@@ -520,9 +520,9 @@ def test_a_kink_needs_a_long_enough_end_segment() -> None:
 
 def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
     """From a state on the way (a retried step) the remaining plan comes back at once."""
-    from knotplan.costs import load_costs
+    from knotplan.planning.costs import load_costs
+    from knotplan.planning.targets import resolve_state
     from knotplan.sim.run import replan
-    from knotplan.targets import resolve_state
 
     r = replan("po:1U1L:-:1", resolve_state("figure-eight"), load_costs())
     assert r.moves == ("C_T+(2,r,L,cw)", "C_T+(2,l,U)", "C_I+(5,r,L)")
@@ -543,12 +543,12 @@ def test_replan_retracts_first_where_the_full_search_is_slow(code: str, retracts
     """The inverse-move search from these states outlives its time limit (here 1 s; it took
     over 20 s in the runs); retracting the wrong crossings and then the paper's moves gives
     an executable plan in milliseconds."""
-    from knotplan.canonical import canonical_code, from_code
-    from knotplan.costs import load_costs
-    from knotplan.moves import apply_move
-    from knotplan.notation import parse_move
+    from knotplan.core.canonical import canonical_code, from_code
+    from knotplan.core.moves import apply_move
+    from knotplan.core.notation import parse_move
+    from knotplan.planning.costs import load_costs
+    from knotplan.planning.targets import resolve_state
     from knotplan.sim.run import replan_with_timeout, retract_first
-    from knotplan.targets import resolve_state
 
     goal = resolve_state("figure-eight")
     r = replan_with_timeout(code, goal, load_costs(), seconds=1.0)
@@ -846,10 +846,10 @@ def test_replanning_around_a_refused_move() -> None:
     figure-eight the other end makes the next crossing instead, at the same cost (figure-eight
     seed 232 at ccc3e53 lost its run to four IK failures of ``C_T+(2,l,U)`` there); a retract
     first is not the refused one."""
-    from knotplan.canonical import from_code
-    from knotplan.costs import load_costs
+    from knotplan.core.canonical import from_code
+    from knotplan.planning.costs import load_costs
+    from knotplan.planning.targets import resolve_state
     from knotplan.sim.run import replan, retract_first
-    from knotplan.targets import resolve_state
 
     goal, cost, code = resolve_state("figure-eight"), load_costs(), "po:1U2U1L2L:-+:2b"
     assert replan(code, goal, cost).moves == ("C_T+(2,l,U)", "C_I+(5,r,L)")

@@ -8,8 +8,8 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from knotplan.canonical import canonical_code
-from knotplan.recognize import recognize
+from knotplan.core.canonical import canonical_code
+from knotplan.geometry.recognize import recognize
 from knotplan.sim.geometry import find_crossings
 from knotplan.sim.gripper import close_on_link, release
 from knotplan.sim.motion import HandPose, move_hand

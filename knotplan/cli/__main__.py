@@ -1,0 +1,7 @@
+"""``python -m knotplan.cli``: the same command line as ``knotplan``."""
+
+import sys
+
+from knotplan.cli.app import main
+
+sys.exit(main())

@@ -1,0 +1,583 @@
+"""MCAP logs of simulated executions, and a tolerant reader for replay.
+
+Written with the ``mcap`` package: zstd-compressed chunks, message indexes, summary section
+with statistics. Every channel uses ``json`` message encoding with a JSON Schema
+(``jsonschema`` schema encoding). Topics:
+
+=================  ===========================  ==============================================
+topic              schema                       content
+=================  ===========================  ==============================================
+``/tf``            ``foxglove.FrameTransform``  one message per arm link pose (parent
+                                                ``world``), at the logging rate
+``/rope``          ``foxglove.SceneUpdate``     entity ``rope``: a sphere per link centre and a
+                                                line strip through them
+``/camera``        ``foxglove.CompressedImage`` JPEG from the overhead camera, frame ``camera``
+``/log``           ``foxglove.Log``             human-readable progress lines
+``/steps``         ``knotplan.Step``            one per executed move (see :data:`STEP_SCHEMA`)
+``/rope_points``   ``knotplan.RopePoints``      raw link centres at every step boundary
+=================  ===========================  ==============================================
+
+A metadata record ``knotplan`` carries the plan (JSON list of moves), costs, seed and
+versions (all values are strings, as MCAP requires).
+
+The Foxglove schemas below restate the field names and types of Foxglove's published JSON
+schemas (timestamps are ``{sec, nsec}`` objects; bytes are base64 strings).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import struct
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+import zstandard
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+__all__ = [
+    "LogReadResult",
+    "LoggedStep",
+    "McapLogger",
+    "STEP_SCHEMA",
+    "ROPE_POINTS_SCHEMA",
+    "read_log",
+    "summary_stats",
+]
+
+_TIME = {
+    "type": "object",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
+_COLOR = {"type": "object", "properties": {k: {"type": "number"} for k in "rgba"}}
+_POSE = {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}}
+
+FRAME_TRANSFORM_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.FrameTransform",
+    "description": "A transform between two reference frames in 3D space",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "parent_frame_id": {"type": "string"},
+        "child_frame_id": {"type": "string"},
+        "translation": _VEC3,
+        "rotation": _QUAT,
+    },
+}
+
+_SPHERE = {
+    "type": "object",
+    "properties": {"pose": _POSE, "size": _VEC3, "color": _COLOR},
+}
+_LINE = {
+    "type": "object",
+    "properties": {
+        "type": {"type": "integer", "description": "0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST"},
+        "pose": _POSE,
+        "thickness": {"type": "number"},
+        "scale_invariant": {"type": "boolean"},
+        "points": {"type": "array", "items": _VEC3},
+        "color": _COLOR,
+        "colors": {"type": "array", "items": _COLOR},
+        "indices": {"type": "array", "items": {"type": "integer", "minimum": 0}},
+    },
+}
+_DURATION = {
+    "type": "object",
+    "properties": {
+        "sec": {"type": "integer"},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+SCENE_UPDATE_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.SceneUpdate",
+    "description": "An update to the entities displayed in a 3D scene",
+    "type": "object",
+    "properties": {
+        "deletions": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {
+                    "timestamp": _TIME,
+                    "type": {"type": "integer", "description": "0 MATCHING_ID, 1 ALL"},
+                    "id": {"type": "string"},
+                },
+            },
+        },
+        "entities": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {
+                    "timestamp": _TIME,
+                    "frame_id": {"type": "string"},
+                    "id": {"type": "string"},
+                    "lifetime": _DURATION,
+                    "frame_locked": {"type": "boolean"},
+                    "metadata": {
+                        "type": "array",
+                        "items": {
+                            "type": "object",
+                            "properties": {
+                                "key": {"type": "string"},
+                                "value": {"type": "string"},
+                            },
+                        },
+                    },
+                    "spheres": {"type": "array", "items": _SPHERE},
+                    "lines": {"type": "array", "items": _LINE},
+                },
+            },
+        },
+    },
+}
+COMPRESSED_IMAGE_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.CompressedImage",
+    "description": "A compressed image",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "data": {"type": "string", "contentEncoding": "base64"},
+        "format": {"type": "string"},
+    },
+}
+LOG_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.Log",
+    "description": "A log message",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "level": {
+            "type": "integer",
+            "description": "0 UNKNOWN 1 DEBUG 2 INFO 3 WARNING 4 ERROR 5 FATAL",
+        },
+        "message": {"type": "string"},
+        "name": {"type": "string"},
+        "file": {"type": "string"},
+        "line": {"type": "integer", "minimum": 0},
+    },
+}
+#: ``knotplan.Step``: one executed move. ``step`` counts from 0 over all attempts;
+#: ``attempt`` counts retries of the same plan position; ``expected``/``recognized`` are state
+#: codes (the recognizer's canonical code; empty string when recognition failed);
+#: ``crossings`` is the number of crossings seen in the projected rope; ``points`` are the
+#: link centres (m, world, ordered from the initial endpoint) right after the move settled.
+STEP_SCHEMA: dict[str, Any] = {
+    "title": "knotplan.Step",
+    "description": "One executed primitive move and the recognised state after it",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "step": {"type": "integer", "minimum": 0},
+        "attempt": {"type": "integer", "minimum": 0},
+        "move": {"type": "string"},
+        "expected": {"type": "string"},
+        "recognized": {"type": "string"},
+        "ok": {"type": "boolean"},
+        "crossings": {"type": "integer", "minimum": 0},
+        "sim_time": {"type": "number"},
+        "wall_time": {"type": "number"},
+        "error": {"type": "string"},
+        "points": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+    },
+    "required": ["step", "move", "expected", "recognized", "ok"],
+}
+#: ``knotplan.RopePoints``: link centres at a step boundary (``step`` = -1 for the start).
+ROPE_POINTS_SCHEMA: dict[str, Any] = {
+    "title": "knotplan.RopePoints",
+    "description": "Raw rope link centres (m, world frame) ordered from the initial endpoint",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "step": {"type": "integer"},
+        "frame_id": {"type": "string"},
+        "points": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+    },
+    "required": ["step", "points"],
+}
+
+_TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
+    "/tf": ("foxglove.FrameTransform", FRAME_TRANSFORM_SCHEMA),
+    "/rope": ("foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA),
+    "/camera": ("foxglove.CompressedImage", COMPRESSED_IMAGE_SCHEMA),
+    "/log": ("foxglove.Log", LOG_SCHEMA),
+    "/steps": ("knotplan.Step", STEP_SCHEMA),
+    "/rope_points": ("knotplan.RopePoints", ROPE_POINTS_SCHEMA),
+}
+
+LOG_INFO = 2
+LOG_WARNING = 3
+LOG_ERROR = 4
+
+
+def _stamp(t: float) -> dict[str, int]:
+    ns = max(0, int(round(t * 1e9)))
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def _ns(t: float) -> int:
+    return max(0, int(round(t * 1e9)))
+
+
+def _points_list(points: np.ndarray) -> list[list[float]]:
+    return [[round(float(v), 6) for v in row] for row in np.asarray(points, dtype=float)]
+
+
+class McapLogger:
+    """Writes one execution log. Use as a context manager, or call :meth:`close`.
+
+    Times are simulation seconds (``t``); MCAP log/publish times are those in nanoseconds.
+    """
+
+    def __init__(self, path: str | Path | IO[bytes], *, chunk_size: int = 256 * 1024):
+        self._own = not hasattr(path, "write")
+        self._stream: IO[bytes] = open(path, "wb") if self._own else path  # type: ignore[arg-type]
+        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="knotplan.io.mcaplog")
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        for topic, (name, schema) in _TOPICS.items():
+            sid = self._writer.register_schema(
+                name=name, encoding="jsonschema", data=json.dumps(schema).encode()
+            )
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=sid
+            )
+            self._seq[topic] = 0
+        self._closed = False
+
+    def __enter__(self) -> McapLogger:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _write(self, topic: str, t: float, msg: Mapping[str, Any]) -> None:
+        self._writer.add_message(
+            channel_id=self._channels[topic],
+            log_time=_ns(t),
+            publish_time=_ns(t),
+            sequence=self._seq[topic],
+            data=json.dumps(msg, separators=(",", ":")).encode(),
+        )
+        self._seq[topic] += 1
+
+    def metadata(self, name: str, data: Mapping[str, Any]) -> None:
+        """Add a metadata record; non-string values are JSON-encoded."""
+        self._writer.add_metadata(
+            name, {k: v if isinstance(v, str) else json.dumps(v) for k, v in data.items()}
+        )
+
+    def transforms(
+        self, t: float, frames: Iterable[tuple[str, str, Sequence[float], Sequence[float]]]
+    ) -> None:
+        """``(parent, child, xyz, quaternion xyzw)`` tuples on ``/tf``."""
+        for parent, child, xyz, q in frames:
+            self._write(
+                "/tf",
+                t,
+                {
+                    "timestamp": _stamp(t),
+                    "parent_frame_id": parent,
+                    "child_frame_id": child,
+                    "translation": dict(zip("xyz", map(float, xyz), strict=True)),
+                    "rotation": dict(zip("xyzw", map(float, q), strict=True)),
+                },
+            )
+
+    def rope(self, t: float, points: np.ndarray, radius: float) -> None:
+        """Rope as a SceneUpdate entity ``rope`` (spheres + line strip) in frame ``world``."""
+        pts = np.asarray(points, dtype=float)
+        ident = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+        blue = {"r": 0.1, "g": 0.4, "b": 0.9, "a": 1.0}
+        vecs = [dict(zip("xyz", map(float, p), strict=True)) for p in pts]
+        entity = {
+            "timestamp": _stamp(t),
+            "frame_id": "world",
+            "id": "rope",
+            "lifetime": {"sec": 0, "nsec": 0},
+            "frame_locked": False,
+            "metadata": [],
+            "spheres": [
+                {
+                    "pose": {"position": v, "orientation": ident},
+                    "size": {"x": 2 * radius, "y": 2 * radius, "z": 2 * radius},
+                    "color": blue,
+                }
+                for v in vecs
+            ],
+            "lines": [
+                {
+                    "type": 0,
+                    "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": ident},
+                    "thickness": 2 * radius,
+                    "scale_invariant": False,
+                    "points": vecs,
+                    "color": blue,
+                    "colors": [],
+                    "indices": [],
+                }
+            ],
+        }
+        self._write("/rope", t, {"deletions": [], "entities": [entity]})
+
+    def image(self, t: float, jpeg: bytes, frame_id: str = "camera") -> None:
+        self._write(
+            "/camera",
+            t,
+            {
+                "timestamp": _stamp(t),
+                "frame_id": frame_id,
+                "data": base64.b64encode(jpeg).decode(),
+                "format": "jpeg",
+            },
+        )
+
+    def log(self, t: float, message: str, level: int = LOG_INFO, name: str = "knotplan") -> None:
+        self._write(
+            "/log",
+            t,
+            {
+                "timestamp": _stamp(t),
+                "level": level,
+                "message": message,
+                "name": name,
+                "file": "",
+                "line": 0,
+            },
+        )
+
+    def rope_points(self, t: float, step: int, points: np.ndarray) -> None:
+        self._write(
+            "/rope_points",
+            t,
+            {
+                "timestamp": _stamp(t),
+                "step": step,
+                "frame_id": "world",
+                "points": _points_list(points),
+            },
+        )
+
+    def step(
+        self,
+        t: float,
+        *,
+        step: int,
+        move: str,
+        expected: str,
+        recognized: str,
+        ok: bool,
+        points: np.ndarray,
+        attempt: int = 0,
+        crossings: int = 0,
+        wall_time: float = 0.0,
+        error: str = "",
+    ) -> None:
+        self._write(
+            "/steps",
+            t,
+            {
+                "timestamp": _stamp(t),
+                "step": step,
+                "attempt": attempt,
+                "move": move,
+                "expected": expected,
+                "recognized": recognized,
+                "ok": ok,
+                "crossings": crossings,
+                "sim_time": t,
+                "wall_time": wall_time,
+                "error": error,
+                "points": _points_list(points),
+            },
+        )
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._writer.finish()
+        if self._own:
+            self._stream.close()
+        self._closed = True
+
+
+# ---------------------------------------------------------------------------------------------
+# reading
+
+
+@dataclass(frozen=True)
+class LoggedStep:
+    """A decoded ``/steps`` message."""
+
+    step: int
+    attempt: int
+    move: str
+    expected: str
+    recognized: str
+    ok: bool
+    time: float
+    points: np.ndarray = field(repr=False)
+    error: str = ""  # why the move failed, as execute reported it ("MoveRefused: ...")
+
+
+@dataclass(frozen=True)
+class LogReadResult:
+    """What a (possibly damaged) log held up to where reading stopped.
+
+    ``complete`` is True when the file was read to its footer without error; otherwise
+    ``error`` names the exception and ``stopped_at`` is the byte offset just past the last
+    record that decoded completely (everything returned came from before it).
+    """
+
+    steps: tuple[LoggedStep, ...]
+    rope_points: tuple[tuple[int, np.ndarray], ...]
+    images: tuple[tuple[float, bytes], ...]
+    logs: tuple[str, ...]
+    metadata: Mapping[str, Mapping[str, str]]
+    message_count: int
+    complete: bool
+    stopped_at: int
+    error: str
+
+
+class _Counting:
+    """Non-seekable, unbuffered reader counting the bytes handed to mcap's stream reader."""
+
+    def __init__(self, inner: IO[bytes]):
+        self._inner = inner
+        self.offset = 0
+
+    def seekable(self) -> bool:
+        return False
+
+    def read(self, n: int = -1) -> bytes:
+        data = self._inner.read(n)
+        self.offset += len(data)
+        return data
+
+
+def read_log(path: str | Path, *, validate_crcs: bool = True) -> LogReadResult:
+    """Iterate the log front to back as far as it is readable.
+
+    Uses mcap's streaming reader (no seeking, so the summary section is not needed) with CRC
+    validation; any mcap/CRC/decoding error or truncation ends the iteration and is reported
+    in the result instead of raised.
+    """
+    steps: list[LoggedStep] = []
+    points: list[tuple[int, np.ndarray]] = []
+    images: list[tuple[float, bytes]] = []
+    logs: list[str] = []
+    metadata: dict[str, dict[str, str]] = {}
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    count = 0
+    complete = False
+    error = ""
+    with open(path, "rb") as raw:
+        stream = _Counting(raw)
+        reader = StreamReader(stream, validate_crcs=validate_crcs)  # type: ignore[arg-type]
+        good = 0
+        try:
+            for record in reader.records:
+                good = stream.offset
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Metadata):
+                    metadata[record.name] = dict(record.metadata)
+                elif isinstance(record, Message):
+                    topic = channels[record.channel_id].topic
+                    msg = json.loads(record.data)
+                    count += 1
+                    _collect(topic, msg, record.log_time, steps, points, images, logs)
+            complete = True
+        except (
+            McapError,
+            ValueError,
+            KeyError,
+            EOFError,
+            OSError,
+            struct.error,
+            zstandard.ZstdError,
+        ) as exc:
+            error = f"{type(exc).__name__}: {exc}"
+        stopped = stream.offset if complete else good
+    return LogReadResult(
+        tuple(steps),
+        tuple(points),
+        tuple(images),
+        tuple(logs),
+        metadata,
+        count,
+        complete,
+        stopped,
+        error,
+    )
+
+
+def _collect(
+    topic: str,
+    msg: dict[str, Any],
+    log_time: int,
+    steps: list[LoggedStep],
+    points: list[tuple[int, np.ndarray]],
+    images: list[tuple[float, bytes]],
+    logs: list[str],
+) -> None:
+    t = log_time / 1e9
+    if topic == "/steps":
+        steps.append(
+            LoggedStep(
+                step=int(msg["step"]),
+                attempt=int(msg.get("attempt", 0)),
+                move=msg["move"],
+                expected=msg["expected"],
+                recognized=msg["recognized"],
+                ok=bool(msg["ok"]),
+                time=t,
+                points=np.array(msg.get("points", []), dtype=float),
+                error=str(msg.get("error", "")),
+            )
+        )
+    elif topic == "/rope_points":
+        points.append((int(msg["step"]), np.array(msg["points"], dtype=float)))
+    elif topic == "/camera":
+        images.append((t, base64.b64decode(msg["data"])))
+    elif topic == "/log":
+        logs.append(msg["message"])
+
+
+def summary_stats(path: str | Path) -> dict[str, Any]:
+    """Summary of a complete log via mcap's seeking reader: counts per topic and chunks."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        summary = make_reader(f, validate_crcs=True).get_summary()
+    if summary is None or summary.statistics is None:
+        raise McapError(f"{path}: no summary/statistics section")
+    stats = summary.statistics
+    per_topic = {summary.channels[cid].topic: n for cid, n in stats.channel_message_counts.items()}
+    return {
+        "message_count": stats.message_count,
+        "chunk_count": stats.chunk_count,
+        "metadata_count": stats.metadata_count,
+        "schema_count": stats.schema_count,
+        "channel_count": stats.channel_count,
+        "per_topic": per_topic,
+        "compression": sorted({ci.compression for ci in summary.chunk_indexes}),
+    }

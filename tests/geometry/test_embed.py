@@ -1,0 +1,328 @@
+"""Embedding: recognize(embed(S)) == S for every state through 4 crossings, rope size, metrics."""
+
+from __future__ import annotations
+
+import random
+import time
+
+import numpy as np
+import pytest
+from geom_states import OVERHAND, levels, sample, shadows, state
+
+from knotplan.core.moves import legal_steps
+from knotplan.geometry.embed import (
+    BOX,
+    ROPE_BEND_RADIUS,
+    ROPE_BOX,
+    ROPE_CLEARANCE,
+    ROPE_MAX_LENGTH,
+    EmbedError,
+    EmbedWarning,
+    _crossing_x,
+    _mesh,
+    _relax,
+    _string_graph,
+    chain_metrics,
+    embed,
+    embed_with_quality,
+    layout_2d,
+)
+from knotplan.geometry.recognize import find_passages, recognize
+from knotplan.planning.targets import load_target
+
+LEVELS = levels(4)
+SMOOTH_FLOOR = 0.004  # m: least bend radius and clearance of the default path (sweep: 4.4, 5.2)
+
+
+def _check(d, rope: bool | None = False) -> dict[str, float]:
+    """Embed (the plain layout unless ``rope``), read back independently, return the metrics."""
+    chain, _ = embed_with_quality(d, check=False, rope=rope)
+    assert recognize(chain, surface=d.surface) == d, d
+    return chain_metrics(chain, layout_2d(d, rope=rope is not False).passage_s)
+
+
+def _masks(shadow_states, k: int, seed: int):
+    """Up to ``k`` over/under variants of each shadow (heights only change)."""
+    by: dict[tuple, list] = {}
+    for d in shadow_states:
+        by.setdefault((d.word, d.eps, d.outer), []).append(d)
+    rng = random.Random(seed)
+    return [x for group in by.values() for x in rng.sample(group, min(k, len(group)))]
+
+
+@pytest.mark.parametrize("n", [0, 1, 2])
+def test_every_state_through_two_crossings(n):
+    for d in LEVELS[n]:
+        _check(d)
+
+
+def test_three_and_four_crossings_sample():
+    """Fast version of the sweep: 40 shadows at 3 and 4 crossings, 2 masks each."""
+    for n, seed in ((3, 3), (4, 4)):
+        picked = {(d.word, d.eps, d.outer) for d in sample(shadows(LEVELS[n]), 40, seed=seed)}
+        states = [d for d in LEVELS[n] if (d.word, d.eps, d.outer) in picked]
+        for d in _masks(states, 2, seed):
+            _check(d)
+
+
+def test_formerly_failing_shadows():
+    """Chains of kinks: Tutte's drawing has features ~1e-11 of its size; must still embed."""
+    bad = [
+        d
+        for d in LEVELS[3]
+        if d.word in ((0, 0, 1, 1, 2, 2), (0, 1, 1, 0, 2, 2), (0, 0, 1, 2, 2, 1))
+    ]
+    assert len(bad) > 20
+    for d in _masks(bad, 1, 0):
+        _check(d)
+
+
+def test_crossing_surgery_is_exact():
+    """The right-angled X built into a relaxed drawing has exactly the state's crossings."""
+    for d in sample(shadows(LEVELS[4]), 10, seed=7):
+        g = _string_graph(_mesh(d, 5), d.n)
+        xy = _crossing_x(g, _relax(g, g.pos, 100)) * 0.3
+        assert len(find_passages(xy).s) == 2 * d.n
+
+
+def test_over_under_variants_share_the_layout():
+    d = state(*OVERHAND)
+    a = layout_2d(d)
+    b = layout_2d(d.mirrored())
+    assert a is b  # cached by shadow
+    assert recognize(embed(d.mirrored())) == d.mirrored()
+
+
+def test_rope_size_and_shape():
+    d = state(*OVERHAND)
+    chain = embed(d, rope=False)
+    m = chain_metrics(chain, layout_2d(d, rope=False).passage_s)
+    assert 0.85 <= m["length"] <= 0.95
+    assert np.ptp(chain[:, :2], axis=0).max() <= BOX
+    assert chain[:, 2].min() > 0.0  # the rope rests on the table
+    assert m["clearance"] > 0.004 and m["bend_radius"] > 0.006
+
+
+def test_rope_bounds_through_two_crossings():
+    """Every shadow through 2 crossings meets the rope bounds (``rope=True`` is strict)."""
+    for n in (1, 2):
+        for d in shadows(LEVELS[n]):
+            _, q = embed_with_quality(d, rope=True)  # raises EmbedError below the bounds
+            assert q.rope_like and q.length <= ROPE_MAX_LENGTH + 0.01, (d, q)
+
+
+def test_default_reports_unmet_bounds():
+    """Where the rope bounds are missed the default is still correct and says so; --rope fails."""
+    d = next(
+        x for x in sample(shadows(LEVELS[4]), 10, seed=11) if x.word == (0, 1, 2, 2, 1, 3, 3, 0)
+    )
+    with pytest.warns(EmbedWarning, match="NOT met"):
+        chain = embed(d)
+    assert recognize(chain) == d
+    _, q = embed_with_quality(d)
+    assert not q.rope_like and q.clearance > 0.005 and q.bend_radius > 0.005
+    with pytest.raises(EmbedError, match="too tight"):
+        embed(d, rope=True)
+
+
+# Shadows whose plain layout is the relaxed polyline with built-in crossings (corners): the
+# rope layout used to fall back to it (bend radius 0.07-0.12 mm).
+CORNER_SHADOWS = (
+    ((0, 0, 1, 2, 2, 1, 3, 3), (-1, 1, -1, 1), 8),
+    ((0, 0, 1, 2, 2, 1, 3, 3), (1, 1, -1, 1), 8),
+    ((0, 0, 1, 2, 2, 1, 3, 3), (-1, 1, 1, 1), 9),
+)
+
+
+def test_default_is_smooth():
+    """The default path is a rope layout with a real bend radius, also where the plain layout
+    has polyline corners (``relaxed-x``), on those shadows and a sample at 3 and 4 crossings."""
+    corner = [d for d in shadows(LEVELS[4]) if (d.word, d.eps, d.outer) in CORNER_SHADOWS]
+    assert len(corner) == len(CORNER_SHADOWS)
+    assert all(layout_2d(d, rope=False).kind == "relaxed-x" for d in corner)
+    picked = sample(shadows(LEVELS[3]), 3, seed=5) + sample(shadows(LEVELS[4]), 3, seed=5)
+    for d in corner + picked:
+        chain, q = embed_with_quality(d, check=False)
+        assert recognize(chain) == d
+        assert layout_2d(d).kind == "rope"
+        assert q.bend_radius >= SMOOTH_FLOOR and q.clearance >= SMOOTH_FLOOR, (d, q)
+
+
+def test_constraint_repair_meets_bounds(monkeypatch):
+    """A 3-crossing shadow that the fairing alone leaves at 11.4 mm clearance (even at 1.0 m)
+    meets both bounds at 0.9 m after the constraint repair, and still reads back."""
+    import knotplan.geometry.embed as E
+
+    key = ((0, 1, 2, 2, 1, 0), (1, 1, -1), 6)
+    d = next(x for x in shadows(LEVELS[3]) if (x.word, x.eps, x.outer) == key)
+    E._layout_cached.cache_clear()
+    try:
+        monkeypatch.setattr(E, "_repair", lambda g, pos, length, iters=0: pos)
+        _, q = embed_with_quality(d, check=False)
+        assert not q.rope_like, q
+        monkeypatch.undo()
+        E._layout_cached.cache_clear()
+        chain, q = embed_with_quality(d, check=False)
+        assert recognize(chain) == d
+        assert q.rope_like and q.length <= 0.91, q
+    finally:
+        E._layout_cached.cache_clear()
+
+
+def test_with_no_rope_candidate_read_back_every_polyline_is_refined(monkeypatch):
+    """When none of the rope candidates reads back, B-splines with closer control points are
+    tried for every faired polyline, and the best kept. On this 4-crossing shadow only the
+    first candidate reads back; were it lost (the layouts change with the BLAS kernel's
+    rounding), the last polyline's splines alone would not read back either and the plain
+    layout, bending at 0.04 mm, would be returned."""
+    import knotplan.geometry.embed as E
+
+    key = ((0, 0, 1, 2, 2, 1, 3, 3), (-1, 1, 1, -1), 9)
+    d = next(x for x in shadows(LEVELS[4]) if (x.word, x.eps, x.outer) == key)
+    real = E._rope_candidates
+
+    def none_read_back(*args, **kwargs):
+        for poly, curve, _, _ in real(*args, **kwargs):
+            yield poly, curve, None, -np.inf
+
+    E._layout_cached.cache_clear()
+    try:
+        monkeypatch.setattr(E, "_rope_candidates", none_read_back)
+        chain, q = embed_with_quality(d)  # checks that it reads back
+        assert q.bend_radius >= SMOOTH_FLOOR and q.clearance >= SMOOTH_FLOOR, q
+    finally:
+        E._layout_cached.cache_clear()
+
+
+def test_max_length_grows_until_the_bounds_hold():
+    """With a longer rope allowed, a 4-crossing shadow that misses the bounds at 1.0 m is laid
+    out at the length it needs (measured 1.097 m), meets both and reads back; a state that meets
+    them at 0.9 m keeps that layout; a bad ``max_length`` is an error."""
+    d = next(
+        x for x in sample(shadows(LEVELS[4]), 10, seed=11) if x.word == (0, 1, 2, 2, 1, 3, 3, 0)
+    )
+    chain, q = embed_with_quality(d, max_length=1.5)  # checks the read-back
+    assert recognize(chain) == d
+    assert q.rope_like and ROPE_MAX_LENGTH < q.length <= 1.5, q
+    assert np.ptp(chain[:, :2], axis=0).max() <= ROPE_BOX * q.length / ROPE_MAX_LENGTH
+    assert embed(d, rope=True, max_length=1.5).shape == chain.shape  # strict: met
+    o = state(*OVERHAND)
+    assert embed_with_quality(o, max_length=1.5)[1] == embed_with_quality(o)[1]
+    for bad in (float("nan"), float("inf"), 0.5):
+        with pytest.raises(EmbedError, match="max length"):
+            embed(o, max_length=bad)
+
+
+@pytest.mark.parametrize("name", ["overhand", "figure-eight"])
+def test_rope_quality_targets(name):
+    """``rope=True``: faired at rope scale, >= 12 mm clearance and >= 15 mm bend radius."""
+    d = state(*OVERHAND) if name == "overhand" else load_target(name)
+    chain = embed(d, rope=True)  # raises EmbedError below ROPE_CLEARANCE / ROPE_BEND_RADIUS
+    assert recognize(chain) == d
+    lay = layout_2d(d, rope=True)
+    assert lay.kind == "rope"
+    m = chain_metrics(chain, lay.passage_s)
+    assert m["clearance"] >= ROPE_CLEARANCE and m["bend_radius"] >= ROPE_BEND_RADIUS, m
+    assert m["length"] <= ROPE_MAX_LENGTH + 0.01
+    assert np.ptp(chain[:, :2], axis=0).max() <= ROPE_BOX
+
+
+def test_sphere_state():
+    d = state(*OVERHAND).on_sphere()
+    assert recognize(embed(d), surface="sphere") == d
+
+
+def _sweep_shadows(groups: list[list]) -> list[tuple[object, float, list[str], str, bool]]:
+    """For each shadow's states: (rope quality, layout seconds, states not read back, the
+    first state, whether the layout is a rope layout rather than the plain fallback)."""
+    out = []
+    for states in groups:
+        t1 = time.perf_counter()
+        bad, quality = [], None
+        for d in states:
+            chain, q = embed_with_quality(d, check=False)
+            quality = quality or q
+            if recognize(chain, surface=d.surface) != d:
+                bad.append(str(d))
+        rope = layout_2d(states[0]).kind in ("rope", "straight")
+        out.append((quality, time.perf_counter() - t1, bad, str(states[0]), rope))
+    return out
+
+
+@pytest.mark.slow
+def test_full_sweep_through_four_crossings():
+    """Every state through 4 crossings, every over/under mask, the default (rope) layout:
+    recognize(embed(S)) == S; prints how many shadows meet the rope bounds and the worst
+    clearance and bend radius. Shadows are spread over the machine's cores (forked workers;
+    the layout is per shadow); ``KNOTPLAN_SWEEP_WORKERS`` overrides the number of workers.
+
+    The smoothness floor holds for rope layouts. A shadow where neither the rope candidates
+    nor their spline fallbacks read back gets the plain layout, which is printed and left
+    out of the minima: at 4 crossings ``(0,0,1,1,2,3,3,2)``, eps ``(1,-1,1,1)``, outer 11 does
+    (bend radius 1.0 mm; found by CI at 3c64c55 and again at 2365e37)."""
+    import multiprocessing as mp
+    import os
+
+    t0 = time.perf_counter()
+    floor = {1: 4, 2: 30, 3: 215, 4: 1000}  # regression guard: measured 225, 1047 (geometry.md)
+    workers = int(os.environ.get("KNOTPLAN_SWEEP_WORKERS", 0)) or max(
+        1, min(4, os.cpu_count() or 1)
+    )
+    short: list[str] = []  # levels below a floor
+    with mp.get_context("fork").Pool(workers) as pool:
+        for n in range(5):
+            by: dict[tuple, list] = {}
+            for d in LEVELS[n]:
+                by.setdefault((d.word, d.eps, d.outer), []).append(d)
+            groups = list(by.values())
+            chunks = [groups[i::workers] for i in range(workers)]
+            results = [r for part in pool.map(_sweep_shadows, chunks) for r in part]
+            bad = [s for _, _, b, _, _ in results for s in b]
+            assert not bad, bad[:5]
+            met = sum(r[0].rope_like for r in results)
+            took = [r[1] for r in results]
+            plain = [r for r in results if not r[4]]  # no rope candidate read back
+            roped = [r for r in results if r[4]]
+            clear = [r[0].clearance * 1e3 for r in roped] or [np.inf]
+            bend = [r[0].bend_radius * 1e3 for r in roped] or [np.inf]
+            print(
+                f"{n} crossings: {met}/{len(groups)} shadows meet both bounds "
+                f"(clearance >= 12 mm: {sum(c >= 12 for c in clear)}, bend >= 15 mm: "
+                f"{sum(b >= 15 for b in bend)}); clearance min/median {min(clear):.1f}/"
+                f"{np.median(clear):.1f} mm, bend radius min/median {min(bend):.1f}/"
+                f"{np.median(bend):.1f} mm; s/shadow median {np.median(took):.2f}, "
+                f"max {max(took):.2f}, total {sum(took):.0f}; the plain layout (no rope layout "
+                f"read back, not in the minima) for {len(plain)}: "
+                f"{[(r[3], str(r[0])) for r in plain]}"
+            )
+            # Checked after the whole sweep, so that every level is measured.
+            if n and met < floor[n]:
+                short.append(f"{n} crossings: {met} meet the bounds, floor {floor[n]}")
+            if n and min(bend + clear) < SMOOTH_FLOOR * 1e3:
+                worst = min(roped, key=lambda r: min(r[0].bend_radius, r[0].clearance))
+                short.append(
+                    f"{n} crossings: bend {min(bend):.1f}, clearance {min(clear):.1f} mm"
+                    f" (worst: {worst[3]}, {worst[0]})"
+                )
+    print(f"sweep: {sum(map(len, LEVELS))} states, {time.perf_counter() - t0:.0f} s")
+    assert not short, short
+
+
+@pytest.mark.slow
+def test_plain_sweep_through_four_crossings():
+    """The plain layout (``rope=False``) of every state through 4 crossings reads back."""
+    for n in range(5):
+        for d in LEVELS[n]:
+            _check(d)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [5, 6])
+def test_random_larger(n):
+    rng = random.Random(n)
+    for _ in range(20):
+        x = LEVELS[4][rng.randrange(len(LEVELS[4]))]
+        while x.n < n:
+            x = rng.choice(legal_steps(x, ["C_I+"])).state
+        _check(x)
+        _check(x, rope=None)
