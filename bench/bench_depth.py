@@ -1,0 +1,152 @@
+"""Depth recognition of rendered embedded states: recognised / refused / wrong, and the time.
+
+Every plane state through 3 crossings (``levels(3)``: 1 + 8 + 120 + 2,112 states) and 50 random 4-
+and 50 random 5-crossing states (seeded walks of ``C_I+`` moves from the straight string) are laid
+out by ``embed`` (default rope layout, scaled by ``--scale`` in the table plane), turned by a seeded
+angle, rendered as a 6 mm tube by the simulated D415-like depth camera 0.75 m above the table with
+``--noise-mm`` noise at the table (plus 1 % random and 30 % edge dropout) and recognised without
+a hint: "recognised" means the state or its reversal (one image cannot tell I from T).
+
+Seeds: the tuning range uses seeds ``k`` (state k), the held-out range ``100000 + k``; tune only on
+the first. Prints counts with 95 % Wilson intervals, the refusal reasons, and the median / p90 time
+of ``recognize_depth`` on the 640x480 frames (``--time-frames`` of them, repeated 5 times each).
+
+    python bench/bench_depth.py --range tune
+    python bench/bench_depth.py --range held
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import math
+import random
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+from depth_scenes import Scene, camera_for_noise, capture, placed_chain  # noqa: E402
+from geom_states import levels  # noqa: E402
+
+from knotplan.core.diagram import Diagram  # noqa: E402
+from knotplan.core.moves import legal_steps  # noqa: E402
+from knotplan.geometry.depth import recognize_depth  # noqa: E402
+from knotplan.geometry.recognize import RecognitionError  # noqa: E402
+
+OFFSET = {"tune": 0, "held": 100_000}
+
+
+def random_state(n: int, rng: random.Random) -> Diagram:
+    """A seeded walk of ``n`` ``C_I+`` moves from the straight string."""
+    d = Diagram.straight()
+    for _ in range(n):
+        d = rng.choice(legal_steps(d, ["C_I+"])).state
+    return d
+
+
+def states(offset: int, limit: int | None) -> list[tuple[str, Diagram]]:
+    out = [(f"<={3}", d) for lev in levels(3) for d in lev]
+    if limit:
+        out = random.Random(offset).sample(out, min(limit, len(out)))
+    rng = random.Random(offset + 7)
+    out += [("4", random_state(4, rng)) for _ in range(50)]
+    out += [("5", random_state(5, rng)) for _ in range(50)]
+    return out
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, mid - half), min(1.0, mid + half))
+
+
+def run(args) -> None:
+    offset = OFFSET[args.range]
+    cam = camera_for_noise(args.noise_mm)
+    scene = Scene.open()
+    counts: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
+    reasons: collections.Counter = collections.Counter()
+    frames, wrong = [], []
+    for k, (group, d) in enumerate(states(offset, args.limit)):
+        rng = np.random.default_rng(offset + k)
+        frame = capture(scene, placed_chain(d, rng, args.scale), cam, rng)
+        if len(frames) < args.time_frames:
+            frames.append(frame)
+        try:
+            got = recognize_depth(frame.depth, frame.K, frame.pose).state
+        except RecognitionError as exc:
+            counts[group]["refused"] += 1
+            reasons[str(exc).split(" at ")[0].split(" (")[0][:70]] += 1
+            continue
+        ok = got in (d, d.reversed())
+        counts[group]["recognised" if ok else "WRONG"] += 1
+        if not ok:
+            wrong.append((k, d))
+    scene.close()
+    report(args, counts, reasons, wrong)
+    timing(frames)
+
+
+def report(args, counts, reasons, wrong) -> None:
+    print(f"range {args.range}, scale {args.scale}, noise {args.noise_mm} mm at the table")
+    total = collections.Counter()
+    for group, c in sorted(counts.items()):
+        total.update(c)
+        line(f"crossings {group}", c)
+    line("all", total)
+    for text, n in reasons.most_common():
+        print(f"  refused {n:4d}: {text}")
+    for k, d in wrong:
+        print(f"  WRONG state {k}: {d.word} {d.over}")
+
+
+def line(name: str, c: collections.Counter) -> None:
+    n = sum(c.values())
+    ok, bad = c["recognised"], c["WRONG"]
+    lo, hi = wilson(ok, n)
+    wlo, whi = wilson(bad, n)
+    print(
+        f"{name:>14}: {ok}/{n} recognised {100 * ok / max(n, 1):.1f} % "
+        f"[{100 * lo:.1f}, {100 * hi:.1f}], refused {c['refused']}, "
+        f"wrong {bad} [{100 * wlo:.1f}, {100 * whi:.1f}] %"
+    )
+
+
+def timing(frames) -> None:
+    times = []
+    for fr in frames:
+        for _ in range(5):
+            t0 = time.perf_counter()
+            try:
+                recognize_depth(fr.depth, fr.K, fr.pose)
+            except RecognitionError:
+                pass
+            times.append(time.perf_counter() - t0)
+    if times:
+        times.sort()
+        med = statistics.median(times) * 1e3
+        p90 = times[int(0.9 * (len(times) - 1))] * 1e3
+        print(f"recognize_depth 640x480: median {med:.1f} ms, p90 {p90:.1f} ms over {len(times)}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--range", choices=sorted(OFFSET), default="tune")
+    ap.add_argument("--scale", type=float, default=1.5)
+    ap.add_argument("--noise-mm", type=float, default=1.0)
+    ap.add_argument("--limit", type=int, default=None, help="sample this many states through 3")
+    ap.add_argument("--time-frames", type=int, default=20)
+    run(ap.parse_args())
+
+
+if __name__ == "__main__":
+    main()

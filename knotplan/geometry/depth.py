@@ -1,0 +1,598 @@
+"""Shape recognition from one depth image: depth + intrinsics + camera pose -> point chain -> state.
+
+Steps (rules, tolerances and the reasons in ``docs/perception.md``):
+
+1. **Height map**: every pixel with a return is back-projected (``K``) and moved into the table
+   frame (``pose``); the highest return per cell of a table-aligned grid (cell about one pixel's
+   footprint) is kept, the table plane re-estimated from the returns near z = 0, single-cell
+   holes filled from their neighbours, and a 3x3 median taken against noise.
+2. **Rope mask**: cells higher than ``level`` times the rope diameter; anything taller than
+   ``max_height`` is not rope (arm, gripper): refused if it comes near the rope, ignored if not.
+3. **Skeleton** (scikit-image) -> a pixel graph -> ends, junctions and the paths between them;
+   short spurs are pruned, junctions joined by short paths merged into one cluster.
+4. **Crossings**: a cluster with four branches is a crossing; the branches are paired straight
+   across (opposite in cyclic order), over/under from the heights of each strand just outside the
+   other's footprint. Anything else (three or six branches, strands side by side, a height
+   difference below ``height_tol``) raises :class:`RecognitionError` naming the pixel.
+5. **Chain**: walked from the initial end (the hint's nearest end, else the end nearer the table
+   origin), straight chords through crossings, centre heights = surface height - radius, the
+   hidden under strand interpolated; then :func:`knotplan.geometry.recognize.recognize`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from skimage.morphology import remove_small_holes, skeletonize
+
+from knotplan.core.diagram import Diagram
+from knotplan.geometry.recognize import RecognitionError, recognize
+
+__all__ = ["DepthParams", "DepthResult", "HeightMap", "height_map", "recognize_depth"]
+
+
+@dataclass(frozen=True)
+class DepthParams:
+    """Tolerances of depth recognition (metres unless said otherwise)."""
+
+    radius: float = 0.006  # rope radius
+    level: float = 0.8  # rope mask: higher than level x diameter above the table
+    max_height: float = 0.06  # anything taller is not rope (arm, gripper)
+    arm_clearance: float = 0.02  # a taller object closer than this to the rope is refused
+    height_tol: float = 0.003  # least over/under height difference at a crossing
+    merge: float = 2.5  # junctions joined by a path shorter than merge x diameter: one cluster
+    spur: float = 1.0  # end paths shorter than spur x diameter at a junction are pruned
+    max_halfwidth: float = 1.3  # a strand wider than 2 x max_halfwidth x radius: two strands
+    min_cell: float = 0.001  # grid cell bounds
+    max_cell: float = 0.003
+    hint_radius: float = 0.05  # an initial-end hint must be within this of a rope end
+
+
+@dataclass(frozen=True)
+class HeightMap:
+    """Heights above the table on a grid: ``z[i, j]`` at x = x0 + i*cell, y = y0 + j*cell."""
+
+    z: np.ndarray
+    x0: float
+    y0: float
+    cell: float
+    K: np.ndarray
+    pose: np.ndarray
+
+    def xy(self, ij: np.ndarray) -> np.ndarray:
+        ij = np.asarray(ij, dtype=float)
+        return np.stack(
+            [self.x0 + ij[..., 0] * self.cell, self.y0 + ij[..., 1] * self.cell], axis=-1
+        )
+
+    def pixel(self, xy, height: float = 0.0) -> tuple[int, int]:
+        """The image pixel (u, v) that sees table point ``xy`` at ``height``."""
+        p = np.array([xy[0], xy[1], height, 1.0])
+        c = np.linalg.inv(self.pose) @ p
+        uvw = self.K @ c[:3]
+        if uvw[2] <= 0:
+            return (-1, -1)
+        return (int(round(uvw[0] / uvw[2])), int(round(uvw[1] / uvw[2])))
+
+    def where(self, ij) -> str:
+        """'pixel (u, v)' for grid cell ``ij`` (for error messages)."""
+        xy = self.xy(np.asarray(ij, dtype=float))
+        u, v = self.pixel(xy, 0.006)
+        return f"pixel ({u}, {v})"
+
+
+@dataclass(frozen=True)
+class DepthResult:
+    """The recovered centre line (from I), its state, and how the I end was chosen."""
+
+    chain: np.ndarray
+    state: Diagram
+    initial_end: tuple[float, float]
+    end_rule: str
+    crossings_px: tuple[tuple[int, int], ...]
+
+
+# -- 1. height map --------------------------------------------------------------------------------
+def _validate(depth, K, pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    depth = np.asarray(depth, dtype=np.float64)
+    K = np.asarray(K, dtype=np.float64)
+    pose = np.asarray(pose, dtype=np.float64)
+    if depth.ndim != 2 or depth.shape[0] < 8 or depth.shape[1] < 8:
+        raise RecognitionError(f"depth must be an H x W image, got shape {depth.shape}")
+    if K.shape != (3, 3) or pose.shape != (4, 4):
+        raise RecognitionError(f"K must be 3x3 and pose 4x4, got {K.shape} and {pose.shape}")
+    if not (np.isfinite(K).all() and np.isfinite(pose).all()) or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise RecognitionError("K and pose must be finite with positive focal lengths")
+    rot = pose[:3, :3]
+    if np.abs(rot @ rot.T - np.eye(3)).max() > 1e-3 or np.linalg.det(rot) < 0:
+        raise RecognitionError("pose rotation is not a proper rotation matrix")
+    depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0)
+    return depth, K, pose
+
+
+def _table_points(depth: np.ndarray, K: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    v, u = np.nonzero(depth > 0)
+    z = depth[v, u]
+    cam = np.c_[(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z]
+    return cam @ pose[:3, :3].T + pose[:3, 3]
+
+
+def height_map(depth, K, pose, params: DepthParams = DepthParams()) -> HeightMap:
+    """The table-frame height map of the returns near the rope (step 1)."""
+    depth, K, pose = _validate(depth, K, pose)
+    pts = _table_points(depth, K, pose)
+    if len(pts) == 0:
+        raise RecognitionError("the depth image has no returns")
+    near_table = np.abs(pts[:, 2]) < 0.01
+    offset = float(np.median(pts[near_table, 2])) if near_table.sum() > 100 else 0.0
+    pts[:, 2] -= offset
+    thr = params.level * 2 * params.radius
+    rope = pts[pts[:, 2] > 0.5 * thr]
+    if len(rope) == 0:
+        raise RecognitionError(f"no rope in view: no return higher than {0.5 * thr * 1e3:.1f} mm")
+    dist = max(float(pose[2, 3]) - offset, 0.05)
+    cell = float(np.clip(dist / K[0, 0], params.min_cell, params.max_cell))
+    lo = rope[:, :2].min(axis=0) - 0.03
+    hi = rope[:, :2].max(axis=0) + 0.03
+    shape = tuple(np.ceil((hi - lo) / cell).astype(int) + 1)
+    inside = (pts[:, :2] >= lo).all(axis=1) & (pts[:, :2] <= hi).all(axis=1)
+    sel = pts[inside]
+    ij = np.floor((sel[:, :2] - lo) / cell + 0.5).astype(np.int64)
+    flat = ij[:, 0] * shape[1] + ij[:, 1]
+    z = np.full(shape[0] * shape[1], -np.inf)
+    np.maximum.at(z, flat, sel[:, 2])
+    z = z.reshape(shape)
+    z = _fill_holes(z)
+    z = ndimage.median_filter(z, size=3, mode="nearest")
+    return HeightMap(z, float(lo[0]), float(lo[1]), cell, K, pose)
+
+
+def _fill_holes(z: np.ndarray, passes: int = 2) -> np.ndarray:
+    """Cells without a return get the least of their returning 3x3 neighbours (twice), the rest
+    0: the least, so a hole at a rope's edge never widens the rope into a neighbouring strand."""
+    for _ in range(passes):
+        hole = ~np.isfinite(z)
+        if not hole.any():
+            break
+        low = ndimage.minimum_filter(np.where(hole, np.inf, z), size=3, mode="nearest")
+        z = np.where(hole & np.isfinite(low), low, z)
+    return np.where(np.isfinite(z), z, 0.0)
+
+
+# -- 2./3. mask, skeleton graph -------------------------------------------------------------------
+def _rope_mask(hm: HeightMap, params: DepthParams) -> np.ndarray:
+    thr = params.level * 2 * params.radius
+    mask = hm.z > thr
+    tall = hm.z > params.max_height
+    if tall.any():
+        reach = int(math.ceil(params.arm_clearance / hm.cell))
+        near = ndimage.binary_dilation(tall, iterations=reach) & mask & ~tall
+        if near.any():
+            ij = np.argwhere(near)[0]
+            raise RecognitionError(
+                f"something taller than {params.max_height * 1e3:.0f} mm (arm or gripper?) "
+                f"lies on or next to the rope at {hm.where(ij)}"
+            )
+        mask &= ~ndimage.binary_dilation(tall, iterations=reach)
+    labels, n = ndimage.label(mask)
+    if n == 0:
+        raise RecognitionError("no rope in view")
+    sizes = ndimage.sum_labels(mask, labels, np.arange(1, n + 1))
+    least = (2 * params.radius / hm.cell) ** 2 * 2  # smaller blobs: noise
+    keep = np.flatnonzero(sizes >= least) + 1
+    mask = np.isin(labels, keep)
+    # Holes smaller than a rope radius squared are noise (a kink's eye that small is refused by
+    # the width check instead).
+    return remove_small_holes(mask, max_size=int((params.radius / hm.cell) ** 2))
+
+
+_NB = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+
+
+def _pixel_graph(skel: np.ndarray) -> dict[tuple[int, int], list[tuple[int, int]]]:
+    """Skeleton pixels and neighbours, 8-connected without the diagonal shortcut of an L."""
+    on = set(map(tuple, np.argwhere(skel).tolist()))
+    adj: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for i, j in on:
+        nb = []
+        for di, dj in _NB:
+            q = (i + di, j + dj)
+            if q not in on:
+                continue
+            if di and dj and ((i + di, j) in on or (i, j + dj) in on):
+                continue
+            nb.append(q)
+        adj[(i, j)] = nb
+    return adj
+
+
+@dataclass
+class _Edge:
+    a: int  # node ids at both ends
+    b: int
+    path: list[tuple[int, int]]  # pixels from a to b (node pixels included)
+
+    @property
+    def length(self) -> float:
+        d = np.diff(np.asarray(self.path, dtype=float), axis=0)
+        return float(np.hypot(d[:, 0], d[:, 1]).sum())
+
+
+def _trace(adj) -> tuple[list[list[tuple[int, int]]], list[_Edge]]:
+    """Nodes (ends: one neighbour; junction pixel clusters: three or more) and the paths."""
+    special = [q for q, nb in adj.items() if len(nb) != 2]
+    node_of: dict[tuple[int, int], int] = {}
+    nodes: list[list[tuple[int, int]]] = []
+    for q in sorted(special):
+        if q in node_of:
+            continue
+        comp, stack = [], [q]
+        node_of[q] = len(nodes)
+        while stack:
+            r = stack.pop()
+            comp.append(r)
+            for s in adj[r]:
+                if s not in node_of and len(adj[s]) > 2 and len(adj[r]) > 2:
+                    node_of[s] = len(nodes)
+                    stack.append(s)
+        nodes.append(comp)
+    edges: list[_Edge] = []
+    seen: set[tuple[tuple[int, int], tuple[int, int]]] = set()
+    for q in sorted(node_of):
+        for s in adj[q]:
+            if (q, s) in seen or node_of.get(s) == node_of[q]:
+                continue
+            path, prev, cur = [q, s], q, s
+            while cur not in node_of:
+                nxt = [r for r in adj[cur] if r != prev]
+                if not nxt:
+                    break
+                prev, cur = cur, nxt[0]
+                path.append(cur)
+            seen.add((q, s))
+            seen.add((path[-1], path[-2]))
+            if cur in node_of:
+                edges.append(_Edge(node_of[q], node_of[cur], path))
+    if not nodes and adj:
+        raise RecognitionError("the rope forms a closed loop without ends")
+    return nodes, edges
+
+
+# -- 4. clusters and crossings --------------------------------------------------------------------
+@dataclass
+class _Graph:
+    hm: HeightMap
+    mask: np.ndarray
+    nodes: list[list[tuple[int, int]]]
+    edges: list[_Edge]
+    ends: list[int]  # end node ids
+    cluster: dict[int, int]  # junction node id -> cluster id
+    internal: set[int]  # edges inside a cluster
+    branches: dict[int, list[tuple[int, bool]]]  # cluster -> (edge, True if the edge's a end)
+
+
+def _degrees(nodes, edges, alive) -> np.ndarray:
+    deg = np.zeros(len(nodes), dtype=int)
+    for k in alive:
+        deg[edges[k].a] += 1
+        deg[edges[k].b] += 1
+    return deg
+
+
+def _prune(nodes, edges, spur_cells: float) -> set[int]:
+    """Edge ids kept after removing short spurs (end-to-junction paths)."""
+    alive = set(range(len(edges)))
+    for _ in range(2):
+        deg = _degrees(nodes, edges, alive)
+        cut = {
+            k
+            for k in alive
+            if edges[k].length < spur_cells
+            and sorted((deg[edges[k].a], deg[edges[k].b]))[0] == 1
+            and max(deg[edges[k].a], deg[edges[k].b]) >= 3
+        }
+        if not cut:
+            break
+        alive -= cut
+    return alive
+
+
+def _build_graph(hm: HeightMap, mask: np.ndarray, params: DepthParams) -> _Graph:
+    skel = skeletonize(mask)
+    nodes, edges = _trace(_pixel_graph(skel))
+    diam = 2 * params.radius / hm.cell
+    alive = _prune(nodes, edges, params.spur * diam)
+    deg = _degrees(nodes, edges, alive)
+    ends = [n for n in range(len(nodes)) if deg[n] == 1]
+    junctions = [n for n in range(len(nodes)) if deg[n] >= 2]
+    parent = {n: n for n in junctions}
+
+    def find(n):
+        while parent[n] != n:
+            parent[n] = parent[parent[n]]
+            n = parent[n]
+        return n
+
+    internal: set[int] = set()
+    for k in sorted(alive):
+        e = edges[k]
+        if e.a in parent and e.b in parent and e.length < params.merge * diam:
+            ra, rb = find(e.a), find(e.b)
+            if ra == rb:
+                _refuse_loop(hm, nodes[e.a][0])
+            parent[ra] = rb
+            internal.add(k)
+    cluster = {n: find(n) for n in junctions}
+    branches: dict[int, list[tuple[int, bool]]] = {c: [] for c in set(cluster.values())}
+    for k in sorted(alive - internal):
+        e = edges[k]
+        for node, is_a in ((e.a, True), (e.b, False)):
+            if node in cluster:
+                branches[cluster[node]].append((k, is_a))
+    _check_covered(hm, skel, nodes, [edges[k] for k in alive])
+    kept = [e if k in alive else None for k, e in enumerate(edges)]
+    return _Graph(hm, mask, nodes, kept, ends, cluster, internal, branches)
+
+
+def _refuse_loop(hm: HeightMap, ij) -> None:
+    raise RecognitionError(
+        f"a loop too small to resolve (a tight kink, or a hole in the rope) at {hm.where(ij)}"
+    )
+
+
+def _check_covered(hm, skel, nodes, edges) -> None:
+    """Every skeleton pixel must lie on a traced path (a closed ring has no ends or junctions)."""
+    seen = np.zeros(skel.shape, dtype=bool)
+    for e in edges:
+        seen[tuple(np.asarray(e.path).T)] = True
+    for comp in nodes:
+        seen[tuple(np.asarray(comp).T)] = True
+    spare = skel & ~seen
+    if spare.sum() > 2 * (2 * 0.006 / hm.cell):
+        raise RecognitionError(
+            f"a closed ring of rope without ends at {hm.where(np.argwhere(spare)[0])}"
+        )
+
+
+@dataclass(frozen=True)
+class _Crossing:
+    centre: np.ndarray  # cell coordinates
+    exit_index: dict[tuple[int, bool], int]  # branch -> path index (from the cluster) of its exit
+    partner: dict[tuple[int, bool], tuple[int, bool]]
+    over: frozenset  # the two branches of the over strand
+    z_over: float  # surface height at the centre
+
+
+def _outward(e: _Edge, is_a: bool) -> np.ndarray:
+    return np.asarray(e.path if is_a else e.path[::-1], dtype=float)
+
+
+def _exit(path: np.ndarray, c: np.ndarray, r_exit: float) -> int | None:
+    far = np.flatnonzero(np.hypot(*(path - c).T) >= r_exit)
+    return int(far[0]) if len(far) else None
+
+
+def _crossing(g: _Graph, cid: int, params: DepthParams) -> _Crossing:
+    hm, r = g.hm, params.radius / g.hm.cell
+    pix = np.asarray([q for n, c in g.cluster.items() if c == cid for q in g.nodes[n]], float)
+    c = pix.mean(axis=0)
+    br = g.branches[cid]
+    if len(br) == 2:
+        return _Crossing(c, {b: 0 for b in br}, {br[0]: br[1], br[1]: br[0]}, frozenset(), 0.0)
+    if len(br) != 4:
+        raise RecognitionError(
+            f"{len(br)} strands meet at {hm.where(c)}: strands touching, an end against a strand "
+            "or crossings too close together"
+        )
+    r_exit = max(2 * r, float(np.hypot(*(pix - c).T).max()) + r)
+    paths = {b: _outward(g.edges[b[0]], b[1]) for b in br}
+    exits, dirs = {}, {}
+    for b, path in paths.items():
+        k = _exit(path, c, r_exit)
+        if k is None:
+            raise RecognitionError(f"crossings or ends too close together at {hm.where(c)}")
+        exits[b] = k
+        far = _exit(path, c, r_exit + r)
+        dirs[b] = path[far if far is not None else -1] - c
+    order = sorted(br, key=lambda b: math.atan2(dirs[b][1], dirs[b][0]))
+    pairs = ((order[0], order[2]), (order[1], order[3]))
+    for a, b in pairs:
+        cosang = np.dot(dirs[a], dirs[b]) / (np.linalg.norm(dirs[a]) * np.linalg.norm(dirs[b]))
+        if cosang > -0.5:  # the strand would turn by more than 60 degrees at the crossing
+            raise RecognitionError(f"strands do not pass straight through at {hm.where(c)}")
+    h = [_strand_height(g, paths, exits, p, q, c, r) for p, q in (pairs, pairs[::-1])]
+    if abs(h[0] - h[1]) < params.height_tol:
+        raise RecognitionError(
+            f"crossing at {hm.where(c)}: strand heights differ by {abs(h[0] - h[1]) * 1e3:.1f} mm "
+            f"< {params.height_tol * 1e3:.1f} mm, over/under unknown"
+        )
+    over = frozenset(pairs[0] if h[0] > h[1] else pairs[1])
+    partner = {a: b for a, b in pairs} | {b: a for a, b in pairs}
+    z_c = float(hm.z[int(round(c[0])), int(round(c[1]))])
+    return _Crossing(c, exits, partner, over, z_c)
+
+
+def _strand_height(g, paths, exits, pair, other, c, r) -> float:
+    """Median surface height of strand ``pair`` just outside the footprint of strand ``other``.
+
+    Only the first part of each branch (up to ``r_exit`` + 15 mm from the centre) is used, so a
+    loop coming back near the other strand's line does not count.
+    """
+    a0, a1 = (paths[b][exits[b]] for b in other)
+    d = a1 - a0
+    n = np.array([-d[1], d[0]]) / (np.linalg.norm(d) or 1.0)
+    band_lo, band_hi = r + 1.5e-3 / g.hm.cell, r + 5e-3 / g.hm.cell
+    reach = np.hypot(*(paths[pair[0]][exits[pair[0]]] - c)) + 0.015 / g.hm.cell
+    pts = []
+    for b in pair:
+        dist = np.hypot(*(paths[b] - c).T)
+        out = np.flatnonzero(dist > reach)
+        pts.append(paths[b][: out[0] if len(out) else len(dist)])
+    pts = np.vstack(pts)
+    off = np.abs((pts - a0) @ n)
+    sel = pts[(off >= band_lo) & (off <= band_hi)]
+    if len(sel) < 2:
+        raise RecognitionError(f"crossing at {g.hm.where(c)} is too shallow to read over/under")
+    ij = np.clip(np.rint(sel).astype(int), 0, np.array(g.hm.z.shape) - 1)
+    return float(np.median(g.hm.z[ij[:, 0], ij[:, 1]]))
+
+
+def _check_widths(g: _Graph, crossings: dict[int, _Crossing], params: DepthParams) -> None:
+    """Refuse a strand wider than one rope away from crossings: two strands side by side."""
+    dt = ndimage.distance_transform_edt(g.mask)
+    cell, r = g.hm.cell, params.radius / g.hm.cell
+    limit = params.max_halfwidth * r + 0.5
+    win = max(3, int(round(2 * r)))
+    centres = [x.centre for x in crossings.values() if x.over]
+    for k, e in enumerate(g.edges):
+        if e is None or k in g.internal or len(e.path) < win:
+            continue
+        path = np.asarray(e.path)
+        w = ndimage.median_filter(dt[path[:, 0], path[:, 1]], size=win, mode="nearest")
+        keep = np.ones(len(path), dtype=bool)
+        for c in centres:
+            keep &= np.hypot(*(path - c).T) > 3 * r
+        bad = keep & (w > limit)
+        if bad.any():
+            q = path[np.flatnonzero(bad)[len(np.flatnonzero(bad)) // 2]]
+            raise RecognitionError(
+                f"strand {2 * w.max() * cell * 1e3:.0f} mm wide at {g.hm.where(q)}: two strands "
+                "side by side (touching), or a loop too tight to resolve"
+            )
+
+
+# -- 5. the chain ---------------------------------------------------------------------------------
+def _z_at(hm: HeightMap, cells: np.ndarray) -> np.ndarray:
+    ij = np.clip(np.rint(cells).astype(int), 0, np.array(hm.z.shape) - 1)
+    return hm.z[ij[:, 0], ij[:, 1]]
+
+
+def _chord(a: np.ndarray, b: np.ndarray, za: float, zb: float, x: _Crossing | None, over, params):
+    """Points strictly between ``a`` and ``b`` with centre heights (over / under / pass)."""
+    t = np.linspace(0, 1, 7)[1:-1]
+    pts = a + t[:, None] * (b - a)
+    z = za + t * (zb - za)
+    if x is not None and x.over:
+        top = x.z_over - params.radius
+        z = np.maximum(z, top) if over else np.minimum(z, top - 2 * params.height_tol)
+    return pts, z
+
+
+def _walk(g: _Graph, crossings: dict[int, _Crossing], start: int, params: DepthParams):
+    """Cells (M,2) and centre heights (M,) from end node ``start`` to the other end."""
+    hm, r = g.hm, params.radius
+    k = next(i for i, e in enumerate(g.edges) if e and i not in g.internal and start in (e.a, e.b))
+    from_a = g.edges[k].a == start
+    cells, zs, used, trim0 = [], [], set(), 0
+    while True:
+        if k in used:
+            raise RecognitionError(
+                f"the rope path repeats itself at {hm.where(g.edges[k].path[0])}"
+            )
+        used.add(k)
+        e = g.edges[k]
+        path = _outward(e, from_a)
+        arrive = e.b if from_a else e.a
+        if arrive in g.cluster:
+            x = crossings[g.cluster[arrive]]
+            trim1 = x.exit_index[(k, not from_a)]
+        else:
+            x, trim1 = None, 0
+        piece = path[trim0 : len(path) - trim1]
+        if len(piece) == 0:
+            raise RecognitionError(f"crossings too close together at {hm.where(path[0])}")
+        cells.append(piece)
+        zs.append(_z_at(hm, piece) - r)
+        if x is None:
+            break
+        nxt = x.partner[(k, not from_a)]
+        trim0 = x.exit_index[nxt]
+        nxt_path = _outward(g.edges[nxt[0]], nxt[1])
+        b = nxt_path[trim0]
+        zb = float(_z_at(hm, b[None])[0] - r)
+        pts, z = _chord(piece[-1], b, float(zs[-1][-1]), zb, x, nxt in x.over, params)
+        cells.append(pts)
+        zs.append(z)
+        k, from_a = nxt
+    alive = {i for i, e in enumerate(g.edges) if e is not None} - g.internal
+    if used != alive:
+        rest = g.edges[min(alive - used)]
+        where = hm.where(rest.path[len(rest.path) // 2])
+        raise RecognitionError(f"part of the rope is not reached from its ends at {where}")
+    return np.vstack(cells), np.concatenate(zs)
+
+
+def _tip(g: _Graph, cells: np.ndarray, params: DepthParams) -> np.ndarray:
+    """Where the rope ends beyond the skeleton's last cell (marching along the end direction)."""
+    r = params.radius / g.hm.cell
+    back = cells[min(len(cells) - 1, int(round(1.5 * r)))]
+    d = cells[0] - back
+    d = d / (np.linalg.norm(d) or 1.0)
+    p = cells[0].copy()
+    for _ in range(int(4 * r) + 2):
+        q = p + 0.5 * d
+        i, j = int(round(q[0])), int(round(q[1]))
+        if not (0 <= i < g.mask.shape[0] and 0 <= j < g.mask.shape[1]) or not g.mask[i, j]:
+            break
+        p = q
+    thr_half = math.sqrt(max(0.0, 1.0 - (2 * params.level - 1) ** 2)) * r
+    return p + (r - thr_half) * d
+
+
+def _choose_end(hm: HeightMap, g: _Graph, initial_end, params) -> tuple[int, str]:
+    if len(g.ends) != 2:
+        where = ", ".join(hm.where(g.nodes[n][0]) for n in g.ends[:4])
+        raise RecognitionError(
+            f"found {len(g.ends)} rope ends, not 2 ({where or 'none'}): a strand broken by missing "
+            "pixels, an end hidden under the rope, or more than one rope"
+        )
+    xy = [hm.xy(np.asarray(g.nodes[n][0], float)) for n in g.ends]
+    if initial_end is not None:
+        hint = np.asarray(initial_end, dtype=float)[:2]
+        dist = [float(np.hypot(*(p - hint))) for p in xy]
+        best = int(np.argmin(dist))
+        if dist[best] > params.hint_radius:
+            raise RecognitionError(
+                f"no rope end within {params.hint_radius * 1e3:.0f} mm of the initial-end hint "
+                f"({hint[0]:.3f}, {hint[1]:.3f}); the ends are at "
+                + " and ".join(f"({p[0]:.3f}, {p[1]:.3f})" for p in xy)
+            )
+        return g.ends[best], "the end nearest the given hint"
+    key = [(round(float(np.hypot(*p)), 4), float(p[0]), float(p[1])) for p in xy]
+    return g.ends[
+        0 if key[0] <= key[1] else 1
+    ], "no hint: the end nearer the table origin (the robot base)"
+
+
+def recognize_depth(
+    depth,
+    K,
+    pose,
+    *,
+    initial_end: tuple[float, float] | None = None,
+    params: DepthParams = DepthParams(),
+    surface: str = "plane",
+) -> DepthResult:
+    """The rope's centre line (table frame, from I) and its state, from one depth image.
+
+    ``depth`` (H,W) metres along the optical axis (0: no return), ``K`` 3x3 intrinsics, ``pose``
+    4x4 camera-to-table (camera x right, y down, z forward; table top z = 0, z up).
+    ``initial_end`` (x, y) in table coordinates picks the I end; without it the end nearer the
+    table origin is I. Raises :class:`RecognitionError` (naming a pixel) instead of guessing.
+    """
+    hm = height_map(depth, K, pose, params)
+    g = _build_graph(hm, _rope_mask(hm, params), params)
+    crossings = {cid: _crossing(g, cid, params) for cid in sorted(g.branches)}
+    start, rule = _choose_end(hm, g, initial_end, params)
+    _check_widths(g, crossings, params)
+    cells, z = _walk(g, crossings, start, params)
+    tips = (_tip(g, cells, params), _tip(g, cells[::-1], params))
+    cells = np.vstack([tips[0], cells, tips[1]])
+    z = np.r_[z[0], z, z[-1]]
+    chain = np.c_[hm.xy(cells), np.maximum(z, 0.0)]
+    state = recognize(chain, surface=surface)
+    px = tuple(hm.pixel(hm.xy(x.centre), x.z_over) for x in crossings.values() if x.over)
+    return DepthResult(chain, state, (float(chain[0, 0]), float(chain[0, 1])), rule, px)
