@@ -21,6 +21,10 @@ class NoPlanError(KnotplanError):
     """No plan reaches the target under the chosen moves and bound."""
 
 
+class SearchLimitError(NoPlanError):
+    """A search that ran out of its deadline or expansion budget before it found a plan."""
+
+
 class CostError(KnotplanError):
     """A malformed cost model."""
 

@@ -380,11 +380,19 @@ def apply_move(state: Diagram, move: Move) -> Step:
     return fn(state, move)
 
 
-def apply_moves(state: Diagram, moves: Iterable[Move]) -> list[Step]:
-    """Apply moves in order; the list of steps (the last one holds the final state)."""
+def apply_moves(state: Diagram, moves: Iterable[Move], *, numbered: bool = False) -> list[Step]:
+    """Apply moves in order; the list of steps (the last one holds the final state).
+
+    With ``numbered``, an error names the step (``step 2: ...``).
+    """
     steps = []
-    for m in moves:
-        step = apply_move(state, m)
+    for i, m in enumerate(moves, 1):
+        try:
+            step = apply_move(state, m)
+        except MoveError as exc:
+            if not numbered:
+                raise
+            raise MoveError(f"step {i}: {exc}") from None
         steps.append(step)
         state = step.state
     return steps
@@ -481,6 +489,26 @@ def preview(d: Diagram, m: Move) -> tuple[str, int]:
     if k == "R_II-":
         return "RM_II-", d.n - 2
     return "RM_III", d.n
+
+
+def parse_kinds(
+    text: str | Iterable[str] | None, default: tuple[str, ...] = ALL_KINDS
+) -> tuple[str, ...]:
+    """Move kinds from a comma list (``"R_I-,C_I-"``) or a sequence; ``default`` when empty.
+
+    Raises :class:`MoveError` naming the first unknown kind.
+
+    >>> parse_kinds("R_I+, C_T+")
+    ('R_I+', 'C_T+')
+    """
+    if not text:
+        return default
+    items = text.split(",") if isinstance(text, str) else list(text)
+    kinds = tuple(k.strip() for k in items if k.strip())
+    bad = [k for k in kinds if k not in ALL_KINDS]
+    if bad:
+        raise MoveError(f"unknown move kind {bad[0]!r} (known: {', '.join(ALL_KINDS)})")
+    return kinds or default
 
 
 def legal_steps(d: Diagram, kinds: Iterable[str] = ALL_KINDS) -> list[Step]:

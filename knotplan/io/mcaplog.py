@@ -18,7 +18,8 @@ topic              schema                       content
 =================  ===========================  ==============================================
 
 A metadata record ``knotplan`` carries the plan (JSON list of moves), costs, seed and
-versions (all values are strings, as MCAP requires).
+versions, and a record ``knotplan.outcome`` written when the run ends carries ``success``
+(``true``/``false``) and the ``final`` state code (all values are strings, as MCAP requires).
 
 The Foxglove schemas below restate the field names and types of Foxglove's published JSON
 schemas (timestamps are ``{sec, nsec}`` objects; bytes are base64 strings).
@@ -42,6 +43,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 __all__ = [
+    "OUTCOME_RECORD",
     "LogReadResult",
     "LoggedStep",
     "McapLogger",
@@ -50,6 +52,9 @@ __all__ = [
     "read_log",
     "summary_stats",
 ]
+
+#: Name of the metadata record written when a run ends.
+OUTCOME_RECORD = "knotplan.outcome"
 
 _TIME = {
     "type": "object",

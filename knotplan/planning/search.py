@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
@@ -44,8 +45,9 @@ from knotplan.core.moves import (
     preview,
 )
 from knotplan.core.notation import format_code
-from knotplan.errors import MoveError, NoPlanError
-from knotplan.planning.costs import CostModel, load_costs
+from knotplan.errors import MoveError, NoPlanError, SearchLimitError
+from knotplan.planning.costs import load_costs
+from knotplan.planning.plan import Plan, PlanStep
 
 INVERSE_MOVES = ("R_I-", "C_I-", "C_T-")
 MOVE_SETS = {
@@ -57,33 +59,6 @@ MOVE_SETS = {
 _ADDS = {"R_I+": 1, "C_I+": 1, "C_T+": 1, "R_II+": 2}
 
 Cost = Callable[[str], float]
-
-
-@dataclass(frozen=True)
-class PlanStep:
-    """One operation of a plan and the state it produces."""
-
-    move: Move
-    cost_class: str
-    cost: float
-    state: Diagram
-
-
-@dataclass(frozen=True)
-class Plan:
-    """A sequence of operations from ``start``; ``first_move`` is what the robot executes next."""
-
-    start: Diagram
-    steps: tuple[PlanStep, ...]
-    total: float
-
-    @property
-    def first_move(self) -> Move | None:
-        return self.steps[0].move if self.steps else None
-
-    @property
-    def end(self) -> Diagram:
-        return self.steps[-1].state if self.steps else self.start
 
 
 @dataclass(frozen=True)
@@ -154,6 +129,29 @@ def predecessors(
             yield step, pred, cost(step.cost_class)
 
 
+class _Budget:
+    """Counts a search's expansions against ``max_expansions`` and the clock against
+    ``deadline`` (a :func:`time.monotonic` value); raises :class:`SearchLimitError` past
+    either."""
+
+    CLOCK_EVERY = 64  # expansions between looks at the clock
+
+    def __init__(self, deadline: float | None, max_expansions: int | None):
+        self.deadline, self.max_expansions, self.used = deadline, max_expansions, 0
+
+    def spend(self) -> None:
+        self.used += 1
+        if self.max_expansions is not None and self.used > self.max_expansions:
+            raise SearchLimitError(
+                f"search stopped after {self.max_expansions} expansions without a plan"
+            )
+        late = self.deadline is not None and self.used % self.CLOCK_EVERY == 0
+        if late and time.monotonic() > self.deadline:
+            raise SearchLimitError(
+                f"search stopped at its deadline after {self.used} expansions without a plan"
+            )
+
+
 @dataclass(frozen=True)
 class _Label:
     """A path in the search (linked list of steps); ``g`` is its cost."""
@@ -222,6 +220,7 @@ def _search(
     h: _Heuristic,
     k: int,
     max_crossings: int | None,
+    budget: _Budget,
 ) -> list[_Label]:
     """Lazy K-best A* forwards: a move is priced from its parent (:func:`preview`) and only
     applied when its entry is popped; each state may be settled ``k`` times. A popped entry
@@ -232,6 +231,7 @@ def _search(
     settled: dict[Diagram, int] = {}
     goals: list[_Label] = []
     while heap and len(goals) < k:
+        budget.spend()
         _f, g, _t, parent, move, cls, c, hx = heapq.heappop(heap)
         if parent is None:
             label = _Label(0.0, start, None, None)
@@ -256,13 +256,16 @@ def _search(
     return goals
 
 
-def _search_back(target: Diagram, start: Diagram, kinds, cost: Cost, k: int) -> list[_Label]:
+def _search_back(
+    target: Diagram, start: Diagram, kinds, cost: Cost, k: int, budget: _Budget
+) -> list[_Label]:
     """K-best Dijkstra backwards from ``target`` over predecessors (increasing move sets)."""
     tie = itertools.count()
     heap: list = [(0.0, next(tie), _Label(0.0, target, None, None))]
     settled: dict[Diagram, int] = {}
     goals: list[_Label] = []
     while heap and len(goals) < k:
+        budget.spend()
         g, _t, label = heapq.heappop(heap)
         count = settled.get(label.state, 0)
         if count >= k:
@@ -323,30 +326,29 @@ def plan(
     moves: str | Iterable[str] | None = None,
     max_crossings: int | None = None,
     k: int = 1,
-    catalogue=None,
+    deadline: float | None = None,
+    max_expansions: int | None = None,
 ) -> list[Plan]:
     """The ``k`` cheapest plans from ``start`` to ``goal`` (a state, or a :class:`KnotGoal`).
 
     ``moves`` is a move-set name or kind list; ``None``/``"auto"`` picks the paper's increasing
     moves when the goal has more crossings (or is a knot type), their inverses when it has fewer,
-    and both otherwise. ``catalogue`` (a path) answers "from straight" queries by lookup when it
-    was built with the same moves and costs. Raises :class:`NoPlanError` when nothing is
-    reachable within ``max_crossings``.
+    and both otherwise. Raises :class:`NoPlanError` when nothing is reachable within
+    ``max_crossings`` (a bound below the target's crossing number is an error too), and
+    :class:`SearchLimitError` when the search passes ``deadline`` (a :func:`time.monotonic`
+    value) or ``max_expansions`` states taken off its queue before it has the plans.
     """
     if k < 1:
         raise NoPlanError("k must be at least 1")
     cost = cost or load_costs()
     kinds = choose_moves(start, goal, moves)
+    budget = _Budget(deadline, max_expansions)
     if isinstance(goal, Diagram):
         if goal.surface != start.surface:
             raise NoPlanError("start and target must be on the same surface (plane or sphere)")
-        if catalogue is not None and k == 1:
-            hit = _catalogue_plan(catalogue, start, goal, kinds, cost)
-            if hit is not None:
-                return [hit]
-        labels = _plan_to_state(start, goal, kinds, cost, k, max_crossings)
+        labels = _plan_to_state(start, goal, kinds, cost, k, max_crossings, budget)
     else:
-        labels = _plan_to_knot(start, goal, kinds, cost, k, max_crossings)
+        labels = _plan_to_knot(start, goal, kinds, cost, k, max_crossings, budget)
     plans = []
     for label in labels:
         steps = _unwind(label)
@@ -360,14 +362,20 @@ def _monotone_up(kinds: tuple[str, ...]) -> bool:
     return all(kk in _ADDS for kk in kinds)
 
 
-def _plan_to_state(start, target, kinds, cost, k, max_crossings) -> list[_Label]:
+def _plan_to_state(start, target, kinds, cost, k, max_crossings, budget) -> list[_Label]:
+    if max_crossings is not None and max(start.n, target.n) > max_crossings:
+        which = "target" if target.n >= start.n else "start"
+        raise NoPlanError(
+            f"the crossing bound {max_crossings} is below the {which}'s "
+            f"{max(start.n, target.n)} crossings"
+        )
     if _monotone_up(kinds):
         if target.n < start.n:
             raise NoPlanError(
                 f"the target has {target.n} crossings, fewer than the start's {start.n}, and "
                 f"{', '.join(kinds)} only add crossings (use --moves inverse or both)"
             )
-        labels = _search_back(target, start, kinds, cost, k)
+        labels = _search_back(target, start, kinds, cost, k, budget)
         if not labels:
             raise NoPlanError(
                 f"the target is not reachable from the start with {', '.join(kinds)} "
@@ -378,7 +386,7 @@ def _plan_to_state(start, target, kinds, cost, k, max_crossings) -> list[_Label]
     if target.n > bound or start.n > bound:
         raise NoPlanError(f"the crossing bound {bound} is below the start or target")
 
-    labels = _search(start, kinds, cost, lambda d: d == target, _Heuristic(), k, bound)
+    labels = _search(start, kinds, cost, lambda d: d == target, _Heuristic(), k, bound, budget)
     if not labels:
         raise NoPlanError(
             f"no plan within {bound} crossings with {', '.join(kinds)} "
@@ -387,7 +395,7 @@ def _plan_to_state(start, target, kinds, cost, k, max_crossings) -> list[_Label]
     return labels
 
 
-def _plan_to_knot(start, goal: KnotGoal, kinds, cost, k, max_crossings) -> list[_Label]:
+def _plan_to_knot(start, goal: KnotGoal, kinds, cost, k, max_crossings, budget) -> list[_Label]:
     bound = max_crossings if max_crossings is not None else max(start.n, goal.min_crossings) + 2
     if goal.min_crossings > bound:
         raise NoPlanError(
@@ -395,7 +403,7 @@ def _plan_to_knot(start, goal: KnotGoal, kinds, cost, k, max_crossings) -> list[
             f"the bound {bound} is too low"
         )
     h = _KnotHeuristic(kinds, cost, goal, bound) if _monotone_up(kinds) else _Heuristic()
-    labels = _search(start, kinds, cost, goal, h, k, bound)
+    labels = _search(start, kinds, cost, goal, h, k, bound, budget)
     if not labels:
         raise NoPlanError(
             f"no state with closure {goal.name} within {bound} crossings reachable with "
@@ -497,42 +505,6 @@ def _classes_of(kinds: tuple[str, ...]) -> list[str]:
 
     prefix = {"R_I+": "RM_I+", "C_I+": "CR+", "C_T+": "CR+", "R_II+": "RM_II+"}
     return [c for c in CLASSES if any(c.startswith(prefix[k] + "(") for k in kinds)]
-
-
-def _catalogue_plan(path, start: Diagram, goal: Diagram, kinds, cost) -> Plan | None:
-    """A stored plan from straight, when the catalogue was built with the query's moves and
-    costs (plane, oriented) and holds the goal; otherwise None and the search runs."""
-    from knotplan.catalogue.store import open_catalogue, plan_from_straight, settings_of
-    from knotplan.core.notation import parse_move
-    from knotplan.errors import CatalogueError
-
-    if start != Diagram.straight(start.surface) or not isinstance(cost, CostModel):
-        return None
-    conn = open_catalogue(path)
-    try:
-        s = settings_of(conn)
-        same = (
-            (s.surface, s.ends) == (goal.surface, "oriented")
-            and set(s.moves) == set(kinds)
-            and s.costs.as_dict() == cost.as_dict()
-            and goal.n <= s.max_crossings
-        )
-        if not same:
-            return None
-        try:
-            found = plan_from_straight(conn, format_code(goal))
-        except CatalogueError:
-            return None
-    finally:
-        conn.close()
-    steps, state = [], start
-    for text, _cls, _c, _code in found:
-        step = apply_move(state, parse_move(text))
-        steps.append(PlanStep(step.move, step.cost_class, cost(step.cost_class), step.state))
-        state = step.state
-    if state != goal:  # a catalogue that disagrees with the model is not trusted
-        return None
-    return Plan(start, tuple(steps), sum(x.cost for x in steps))
 
 
 def search_tree(

@@ -98,3 +98,22 @@ def closure_name(d: Diagram) -> str | None:
 
     kt = knot_type(list(d.word), list(d.over), list(d.signs))
     return kt.name if kt is not None else "unknown"
+
+
+def target_table() -> list[dict]:
+    """Every shipped target: name, crossings, closure knot type, canonical code and source."""
+    from knotplan.core.describe import describe
+
+    rows = []
+    for name in target_names():
+        t = get_target(name)
+        rows.append(
+            {
+                "name": name,
+                "crossings": t.state.n,
+                "knot": closure_name(t.state),
+                "code": describe(t.state)["code"],
+                "source": t.source,
+            }
+        )
+    return rows

@@ -23,7 +23,7 @@ import numpy as np
 import pybullet as p
 
 from knotplan.errors import KnotplanError
-from knotplan.io.mcaplog import LOG_ERROR, LOG_WARNING, McapLogger
+from knotplan.io.mcaplog import LOG_ERROR, LOG_WARNING, OUTCOME_RECORD, McapLogger
 from knotplan.sim.camera import render_jpeg
 from knotplan.sim.gripper import GraspError
 from knotplan.sim.motion import HandPose, MotionError, move_hand, park
@@ -83,6 +83,30 @@ class ExecutionResult:
     final_code: str
     sim_time: float
     wall_time: float
+
+    def to_dict(self) -> dict:
+        """The ``knotplan execute --json`` record (without its ``warnings``)."""
+        steps = [
+            {
+                "move": st.move,
+                "expected": st.expected,
+                "recognized": st.recognized,
+                "ok": st.ok,
+                "attempt": st.attempt,
+                "time": round(st.time, 3),
+                "wall_time": round(st.wall_time, 3),
+                "error": st.error,
+            }
+            for st in self.steps
+        ]
+        return {
+            "success": self.success,
+            "steps": steps,
+            "final": self.final_code,
+            "log": self.log_path,
+            "sim_time": round(self.sim_time, 3),
+            "wall_time": round(self.wall_time, 3),
+        }
 
 
 def straight_rope(params: RopeParams | None = None) -> np.ndarray:
@@ -332,6 +356,7 @@ def execute_plan(
         success = i >= len(plan) and goal_test(final)
         if logger is not None:
             logger.log(sim.time, f"finished: success={success}", level=2 if success else LOG_ERROR)
+            logger.metadata(OUTCOME_RECORD, {"success": str(success).lower(), "final": final})
         return ExecutionResult(
             success,
             tuple(steps),

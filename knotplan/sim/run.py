@@ -14,7 +14,8 @@ Only moves the simulator can perform are planned (:data:`SIM_MOVES`).
 from __future__ import annotations
 
 import contextlib
-import multiprocessing as mp
+import functools
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +27,8 @@ from knotplan.core.diagram import Diagram
 from knotplan.errors import KnotplanError, NoPlanError
 from knotplan.geometry.recognize import recognize
 from knotplan.planning.costs import CostModel, load_costs
-from knotplan.planning.search import KnotGoal, Plan, knot_goal, plan, successors
+from knotplan.planning.plan import Plan
+from knotplan.planning.search import KnotGoal, knot_goal, plan, successors
 from knotplan.planning.targets import load_target, resolve_state, target_names
 from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
 from knotplan.sim.primitives import plan_is_executable, plan_problems
@@ -41,6 +43,8 @@ __all__ = [
     "recognize_code",
     "feasible",
     "initial_plan",
+    "plan_warnings",
+    "planned_from_plan",
     "planned_problems",
     "planning_goal",
     "replan",
@@ -116,6 +120,31 @@ def planned_problems(start: Diagram, planned: PlannedRun) -> list[tuple[int, str
     return plan_problems(list(planned.moves), [d.nsegments for d in states])
 
 
+def planned_from_plan(
+    p: Plan, start: str | Diagram | None = None
+) -> tuple[Diagram, PlannedRun, str]:
+    """(start state, moves with the codes expected after each, goal code) to run a plan read
+    from a plan file (:func:`knotplan.planning.plan.read_plan`); ``start``, when given, must be
+    the plan's start."""
+    if start is not None:
+        given = start if isinstance(start, Diagram) else resolve_state(start)
+        if canonical_code(given) != canonical_code(p.start):
+            raise RunError(
+                f"--from {start} differs from the plan's start {canonical_code(p.start)}"
+            )
+    planned = _as_run(p)
+    goal = planned.expected[-1] if planned.expected else canonical_code(p.start)
+    return p.start, planned, goal
+
+
+def plan_warnings(start: Diagram, planned: PlannedRun) -> list[dict]:
+    """:func:`planned_problems` as records ``{step, move, reason}`` (steps counted from 1)."""
+    return [
+        {"step": i + 1, "move": planned.moves[i], "reason": why}
+        for i, why in planned_problems(start, planned)
+    ]
+
+
 def crossings_under_carries(p: Plan) -> int:
     """The crossings already tied when each end is carried over a strand (``C_I+``/``C_T+``
     with v = U), summed: the tie-break among equally cheap executable plans.
@@ -149,6 +178,7 @@ def _best_plan(
     k: int = K_BEST,
     need_feasible: bool = False,
     avoid: frozenset[str] = frozenset(),
+    deadline: float | None = None,
 ) -> Plan:
     """The cheapest of the ``k`` cheapest plans that the simulator can execute.
 
@@ -158,7 +188,10 @@ def _best_plan(
     plan is returned (or, with ``need_feasible``, NoPlanError). Plans whose first move is in
     ``avoid`` are left out (NoPlanError if that leaves none).
     """
-    plans = plan(start, goal, cost=cost, moves=tuple(kinds), max_crossings=max_crossings, k=k)
+    plans = plan(
+        start, goal, cost=cost, moves=tuple(kinds), max_crossings=max_crossings, k=k,
+        deadline=deadline,
+    )  # fmt: skip
     plans = [p for p in plans if not (p.steps and str(p.steps[0].move) in avoid)]
     if not plans:
         raise NoPlanError(f"every one of the {k} cheapest plans starts with a refused move")
@@ -201,34 +234,35 @@ def initial_plan(start: Diagram, goal, cost: CostModel) -> PlannedRun:
     raise RunError(f"no plan from {canonical_code(start)} to the goal with moves {SIM_MOVES}")
 
 
-def replan(code: str, goal, cost: CostModel, avoid: frozenset[str] = frozenset()) -> PlannedRun:
+def replan(
+    code: str,
+    goal,
+    cost: CostModel,
+    avoid: frozenset[str] = frozenset(),
+    deadline: float | None = None,
+) -> PlannedRun:
     """Cheapest executable plan from a recognised state back to the goal, not starting with
     a move in ``avoid`` (moves refused on the rope as it lies).
 
     Below the goal's crossing number the paper's increasing moves are tried first.
     The crossing bound is the larger of the recognised and the goal crossing numbers (the
     search with inverse moves grows fast with it); a state more than one crossing above the
-    goal is not replanned. Raises :class:`NoPlanError` when no plan is found.
+    goal is not replanned. Raises :class:`NoPlanError` when no plan is found, and
+    :class:`~knotplan.errors.SearchLimitError` when the searches pass ``deadline``
+    (a :func:`time.monotonic` value).
     """
     d, _ = from_code(code)
     if d.n > _goal_n(goal) + 1:
         raise NoPlanError(f"recognised state {code} has too many crossings to replan")
+    best = functools.partial(_best_plan, avoid=avoid, deadline=deadline)
     if d.n < _goal_n(goal):
         # the paper's increasing moves alone: milliseconds, where inverse moves take minutes
-        try:
-            return _as_run(
-                _best_plan(d, goal, cost, None, INCREASING, need_feasible=True, avoid=avoid)
-            )
-        except NoPlanError:
-            pass
+        with contextlib.suppress(NoPlanError):
+            return _as_run(best(d, goal, cost, None, INCREASING, need_feasible=True))
     top = max(d.n, _goal_n(goal))
-    try:
-        return _as_run(
-            _best_plan(d, goal, cost, top, SIM_MOVES, k=1, need_feasible=True, avoid=avoid)
-        )
-    except NoPlanError:
-        pass
-    return _as_run(_best_plan(d, goal, cost, top, SIM_MOVES, k=K_BEST, avoid=avoid))
+    with contextlib.suppress(NoPlanError):
+        return _as_run(best(d, goal, cost, top, SIM_MOVES, k=1, need_feasible=True))
+    return _as_run(best(d, goal, cost, top, SIM_MOVES, k=K_BEST))
 
 
 def retract_first(
@@ -296,52 +330,21 @@ def retract_first(
     return None if best is None else best[2]
 
 
-def _replan_child(conn, code: str, goal, cost: CostModel, avoid: frozenset[str]) -> None:
-    try:
-        conn.send(replan(code, goal, cost, avoid))
-    except KnotplanError:
-        conn.send(None)
-    finally:
-        conn.close()
-
-
-def replan_with_timeout(
+def replan_within(
     code: str, goal, cost: CostModel, seconds: float, avoid: frozenset[str] = frozenset()
 ) -> PlannedRun | None:
-    """:func:`replan` in a forked child process, abandoned after ``seconds``; when that
-    finds no plan in time, :func:`retract_first` (milliseconds). None if neither has one.
-    Neither plan starts with a move in ``avoid``.
+    """:func:`replan` with a deadline ``seconds`` from now; when that finds no plan in time,
+    :func:`retract_first` (milliseconds). None if neither has one. Neither plan starts with a
+    move in ``avoid``.
 
     The planner with inverse moves can take minutes on a tangled state; the closed loop
     must not hang on it, nor give up while a few retracts lead back to the paper's moves.
     """
     if not code:
         return None
-    found = _replan_in_child(code, goal, cost, seconds, avoid)
-    if found is not None:
-        return found
+    with contextlib.suppress(KnotplanError):
+        return replan(code, goal, cost, avoid, deadline=time.monotonic() + seconds)
     return retract_first(from_code(code)[0], goal, cost, avoid=avoid)
-
-
-def _replan_in_child(
-    code: str, goal, cost: CostModel, seconds: float, avoid: frozenset[str]
-) -> PlannedRun | None:
-    ctx = mp.get_context("fork")
-    parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_replan_child, args=(child, code, goal, cost, avoid), daemon=True)
-    proc.start()
-    child.close()
-    try:
-        if parent.poll(seconds):
-            return parent.recv()
-        return None
-    except EOFError:
-        return None
-    finally:
-        if proc.is_alive():
-            proc.terminate()
-        proc.join(1.0)
-        parent.close()
 
 
 def _setup(start, goal, knot, costs, planned):
@@ -407,7 +410,7 @@ def run(
             a move refused before the hand moved does not count, see ``execute_plan``).
         planned: moves and expected codes to execute first (e.g. from ``knotplan plan --json``);
             default: the planner's cheapest plan.
-        replan_seconds: time limit of one replanning search (it runs in a child process).
+        replan_seconds: time limit of one replanning search.
         stop_after: end after this many executed moves (see
             :func:`knotplan.sim.execute.execute_plan`).
 
@@ -417,7 +420,7 @@ def run(
     s, g, to, cost, todo = _setup(start, goal, knot, costs, planned)
 
     def replan_fn(code: str, refused: frozenset[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
-        new = replan_with_timeout(code, to, cost, replan_seconds, refused)
+        new = replan_within(code, to, cost, replan_seconds, refused)
         return (new.moves, new.expected) if new is not None else ((), ())
 
     return execute_plan(

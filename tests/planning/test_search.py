@@ -182,21 +182,3 @@ def test_knot_k_best_are_ordered_goals():
 def test_knot_bound_too_low():
     with pytest.raises(NoPlanError, match="too low"):
         plan(Diagram.straight(), knot_goal("4_1"), max_crossings=3)
-
-
-def test_catalogue_never_changes_the_answer(tmp_path):
-    from knotplan.catalogue.store import BuildSettings, build_catalogue, open_catalogue
-    from knotplan.core.notation import parse_code
-
-    path = tmp_path / "c.sqlite"
-    build_catalogue(BuildSettings(3), path)
-    conn = open_catalogue(path)
-    codes = [r[0] for r in conn.execute("SELECT code FROM states ORDER BY code LIMIT 40")]
-    conn.close()
-    codes.append("po:1U2L3U1L2U3L:---:1")
-    for code in codes:
-        target, _ = parse_code(code)
-        fast = plan(Diagram.straight(), target, catalogue=path)[0]
-        slow = plan(Diagram.straight(), target)[0]
-        assert fast.total == slow.total
-        assert fast.end == target

@@ -548,10 +548,10 @@ def test_replan_retracts_first_where_the_full_search_is_slow(code: str, retracts
     from knotplan.core.notation import parse_move
     from knotplan.planning.costs import load_costs
     from knotplan.planning.targets import resolve_state
-    from knotplan.sim.run import replan_with_timeout, retract_first
+    from knotplan.sim.run import replan_within, retract_first
 
     goal = resolve_state("figure-eight")
-    r = replan_with_timeout(code, goal, load_costs(), seconds=1.0)
+    r = replan_within(code, goal, load_costs(), seconds=1.0)
     assert r == retract_first(from_code(code)[0], goal, load_costs())
     assert all(m in ("C_I-", "C_T-") for m in r.moves[:retracts])
     assert not any(m.endswith("-") for m in r.moves[retracts:])

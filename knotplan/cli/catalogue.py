@@ -1,0 +1,183 @@
+"""Catalogue commands: ``build``, ``stats``, ``query``, ``export``."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import click
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+from knotplan.cli.options import (
+    catalog_option,
+    costs_option,
+    domain_errors,
+    emit_json,
+    ends_option,
+    json_option,
+    surface_option,
+)
+from knotplan.cli.render import console, render_query, render_stats
+from knotplan.core.moves import PAPER_MOVES, parse_kinds
+from knotplan.planning.costs import load_costs
+
+
+def _progress_bar(disable: bool) -> Progress:
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[states]:>10,} states  {task.fields[rate]:>8,.0f}/s"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    )
+    return Progress(*columns, console=Console(stderr=True), disable=disable)
+
+
+def _reporter(bar: Progress):
+    """A ``progress(phase, done, total, states)`` callback drawing one bar per phase."""
+    t0 = time.perf_counter()
+    tasks: dict[str, int] = {}
+
+    def progress(phase, done, total, states):
+        if phase not in tasks:
+            tasks[phase] = bar.add_task(phase, total=total, states=0, rate=0.0)
+        rate = states / max(time.perf_counter() - t0, 1e-9)
+        bar.update(tasks[phase], completed=done, total=total, states=states, rate=rate)
+
+    return progress
+
+
+@click.command()
+@click.option("--max-crossings", type=int, required=True, help="Largest crossing number kept.")
+@surface_option
+@ends_option
+@click.option("--moves", "moves_list", help="Comma-separated move kinds (default: R_I+,C_I+,C_T+).")
+@click.option("--edges", is_flag=True, help="Also store every edge (src, dst, move, class, cost).")
+@costs_option
+@click.option(
+    "--builder",
+    type=click.Choice(["auto", "fast", "generic"]),
+    default="auto",
+    show_default=True,
+    help="Fast shadow builder where it applies, or plain BFS.",
+)
+@catalog_option
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@domain_errors
+def build(
+    max_crossings, surface, ends, moves_list, edges, costs_path, builder, catalog, as_json
+) -> None:
+    """Build the state catalogue up to --max-crossings (written atomically on success).
+
+    \b
+    Example:
+        knotplan build --max-crossings 4 --catalog states.sqlite
+    """
+    from knotplan.catalogue.store import BuildSettings, build_catalogue, default_catalogue_path
+
+    kinds = parse_kinds(moves_list, default=PAPER_MOVES)
+    settings = BuildSettings(max_crossings, surface, ends, kinds, edges, load_costs(costs_path))
+    settings.check()
+    path = catalog or default_catalogue_path()
+    with _progress_bar(disable=as_json) as bar:
+        summary = build_catalogue(settings, path, _reporter(bar), builder)
+    if as_json:
+        emit_json(summary)
+        return
+    console.print(
+        f"built {summary['states']:,} states ({summary['builder']} builder) in "
+        f"{summary['seconds']:.1f} s -> {summary['path']}"
+    )
+
+
+@click.command()
+@catalog_option
+@json_option
+@domain_errors
+def stats(catalog, as_json) -> None:
+    """Counts of catalogue states by crossings, knot type and endpoint faces.
+
+    \b
+    Example:
+        knotplan stats --catalog states.sqlite --json
+    """
+    from knotplan.catalogue.store import open_catalogue
+    from knotplan.catalogue.store import stats as catalogue_stats
+
+    rec = catalogue_stats(open_catalogue(catalog))
+    emit_json(rec) if as_json else render_stats(rec)
+
+
+@click.command()
+@catalog_option
+@click.option("--crossings", type=int, help="Only states with this many crossings.")
+@click.option("--knot", help="Only states whose closure is this knot (e.g. m3_1, 0_1).")
+@click.option("--ends-outer", is_flag=True, help="Both endpoints in the outer face.")
+@click.option("--I", "i_face", type=click.Choice(["inner", "outer"]), help="Face of I.")
+@click.option("--T", "t_face", type=click.Choice(["inner", "outer"]), help="Face of T.")
+@click.option("--plan", "with_plan", is_flag=True, help="Also give each state's plan.")
+@click.option("--limit", type=int, default=20, show_default=True, help="0 for no limit.")
+@json_option
+@domain_errors
+def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit, as_json) -> None:
+    """States of the catalogue matching the filters, with their cost from straight.
+
+    \b
+    Example (left-handed trefoils with both ends outer, and how to tie them):
+        knotplan query --knot m3_1 --ends-outer --plan --limit 5
+    """
+    from knotplan.catalogue.store import open_catalogue, plan_from_straight
+    from knotplan.catalogue.store import query as catalogue_query
+
+    if ends_outer:
+        i_face, t_face = i_face or "outer", t_face or "outer"
+    conn = open_catalogue(catalog)
+    rows = catalogue_query(conn, crossings, knot, i_face, t_face, limit or None)
+    if with_plan:
+        for r in rows:
+            r["plan"] = [
+                {"move": m, "class": c, "cost": k, "code": s}
+                for m, c, k, s in plan_from_straight(conn, r["code"])
+            ]
+    if as_json:
+        emit_json({"states": rows, "count": len(rows)})
+        return
+    render_query(rows, limit, with_plan)
+
+
+@click.command()
+@catalog_option
+@click.option("--format", "fmt", type=click.Choice(["graphml", "json", "csv"]), required=True)
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="File (default: stdout).")
+@click.option("--no-edges", is_flag=True, help="States only.")
+@domain_errors
+def export(catalog, fmt, output, no_edges) -> None:
+    """Export the catalogue as GraphML (networkx), JSON lines or CSV.
+
+    Edges are the stored ones (build --edges) or, without them, generated on demand (slow).
+
+    \b
+    Example:
+        knotplan export --format graphml -o states.graphml
+    """
+    from knotplan.catalogue.store import export as catalogue_export
+    from knotplan.catalogue.store import open_catalogue
+
+    conn = open_catalogue(catalog)
+    if output is None:
+        out = sys.stdout.buffer if fmt == "graphml" else sys.stdout
+        catalogue_export(conn, fmt, out, not no_edges)
+        return
+    mode = "wb" if fmt == "graphml" else "w"
+    with open(output, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as out:
+        counts = catalogue_export(conn, fmt, out, not no_edges)
+    click.echo(f"wrote {counts['states']} states, {counts['edges']} edges to {output}", err=True)

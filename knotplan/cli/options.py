@@ -1,0 +1,82 @@
+"""Options shared by several commands, and the error boundary of every command.
+
+Each decorator declares one option once, so its name, default and help read the same in every
+command that takes it.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+
+import click
+
+from knotplan.errors import KnotplanError
+
+
+def domain_errors(fn):
+    """Turn knotplan's named errors into a clear one-line message and a non-zero exit."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except KnotplanError as exc:
+            raise click.ClickException(str(exc)) from None
+        except OSError as exc:
+            raise click.ClickException(
+                f"{exc.filename or ''}: {exc.strerror}".strip(": ")
+            ) from None
+
+    return wrapper
+
+
+def emit_json(obj) -> None:
+    """Print ``obj`` as indented JSON."""
+    click.echo(json.dumps(obj, indent=2))
+
+
+json_option = click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+
+surface_option = click.option(
+    "--surface",
+    type=click.Choice(["plane", "sphere"]),
+    default="plane",
+    show_default=True,
+    help="Plane (outer face marked) or sphere.",
+)
+
+ends_option = click.option(
+    "--ends",
+    type=click.Choice(["oriented", "unoriented"]),
+    default="oriented",
+    show_default=True,
+    help="Whether the two endpoints are told apart.",
+)
+
+costs_option = click.option(
+    "--costs", "costs_path", type=click.Path(dir_okay=False), help="Cost model TOML."
+)
+
+catalog_option = click.option(
+    "--catalog",
+    "catalog",
+    type=click.Path(dir_okay=False),
+    help="Catalogue file (default: $KNOTPLAN_CATALOG or ./knotplan.sqlite).",
+)
+
+
+def state_options(fn):
+    """``--pdata/--faces/--surface/--ends``: how a STATE is given and canonicalised."""
+    fn = ends_option(fn)
+    fn = surface_option(fn)
+    fn = click.option("--faces", help="Face List in the paper's notation (with --pdata).")(fn)
+    fn = click.option("--pdata", help="P-data rows separated by ';' (instead of STATE).")(fn)
+    return fn
+
+
+def output_option(required: bool, help: str):
+    """``-o/--output FILE``."""
+    return click.option(
+        "-o", "--output", required=required, type=click.Path(dir_okay=False), help=help
+    )
