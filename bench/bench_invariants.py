@@ -13,7 +13,7 @@ import random
 import sys
 import time
 
-from knotplan import invariants as inv
+from knotplan.knots import invariants as inv
 
 
 def main() -> None:

@@ -37,7 +37,7 @@ from knotplan.core.moves import apply_move
 from knotplan.core.notation import parse_move
 from knotplan.errors import KnotplanError
 from knotplan.io.mcaplog import read_log
-from knotplan.sim.execute import execute_plan
+from knotplan.sim.execute import PlannedRun, RunSettings, execute_moves
 from knotplan.sim.geometry import segment_bounds
 from knotplan.sim.primitives import self_crossing_end
 from knotplan.sim.run import recognize_code, start_points
@@ -131,15 +131,12 @@ def main() -> None:
     for i, (name, points, expected) in enumerate(cases):
         tail = end_tail(points, args.move)
         t0 = time.perf_counter()
-        res = execute_plan(
+        res = execute_moves(
             points,
-            [args.move],
-            [expected],
-            seed=args.seed_base + i,
+            PlannedRun(tuple([args.move]), tuple([expected])),
+            recognize_code,
+            settings=RunSettings(seed=args.seed_base + i, max_retries=args.retries, images=False),
             log_path=None,
-            recognize_fn=recognize_code,
-            max_retries=args.retries,
-            images=False,
         )
         walls.append(time.perf_counter() - t0)
         ok += res.success

@@ -412,3 +412,10 @@ def recognize(
     over = [bool(v) for v in dz > 0]
     outer = None if surface == "sphere" else _outer_dart(pas)
     return Diagram.from_passages(word, over, eps, outer)
+
+
+def recognize_code(points: np.ndarray) -> str:
+    """Canonical code of the state recognised from a chain (raises on failure)."""
+    from knotplan.core.canonical import canonical_code
+
+    return canonical_code(recognize(np.asarray(points, dtype=float)))

@@ -15,19 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from knotplan.core.canonical import canonical_code
 from knotplan.errors import KnotplanError
-from knotplan.geometry.recognize import recognize
+from knotplan.geometry.recognize import recognize_code
 from knotplan.io.mcaplog import OUTCOME_RECORD, LogReadResult, read_log
 
 
 class ReplayError(KnotplanError):
     """A file that is not a readable knotplan log."""
-
-
-def recognize_code(points: np.ndarray) -> str:
-    """Canonical code of the state recognised from a rope's link centres (raises on failure)."""
-    return canonical_code(recognize(np.asarray(points, dtype=float)))
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
@@ -36,7 +36,9 @@ __all__ = [
     "ExecutionError",
     "ExecutionResult",
     "StepResult",
-    "execute_plan",
+    "PlannedRun",
+    "RunSettings",
+    "execute_moves",
     "straight_rope",
     "place_chain",
 ]
@@ -75,7 +77,7 @@ class StepResult:
 
 @dataclass(frozen=True)
 class ExecutionResult:
-    """Outcome of :func:`execute_plan`."""
+    """Outcome of :func:`execute_moves`."""
 
     success: bool
     steps: tuple[StepResult, ...]
@@ -173,198 +175,247 @@ class _Recorder:
         self.logger.rope(sim.time, rope_points(sim.rope), sim.rope.params.radius)
 
 
-def _start_points(start: np.ndarray | Sequence | str, embed_fn: Callable | None) -> np.ndarray:
-    if isinstance(start, str):
-        if start in ("", "straight"):
-            return straight_rope()
-        if embed_fn is None:
-            raise ExecutionError(f"start state {start!r} needs embed_fn to lay it out")
-        return place_chain(np.asarray(embed_fn(start), dtype=float))
-    pts = np.asarray(start, dtype=float)
+@dataclass(frozen=True)
+class PlannedRun:
+    """The moves to execute and the canonical state code expected after each."""
+
+    moves: tuple[str, ...]
+    expected: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How a run is executed.
+
+    Attributes:
+        seed: seeds the friction and start-pose variation (``numpy.random.default_rng``).
+        gui: show the pybullet GUI (default headless).
+        max_retries: failed attempts allowed in total before giving up. A move refused
+            before the hand moved (:class:`MoveRefused`) is no attempt; it is replanned
+            around, up to :data:`MAX_REFUSALS` moves on the rope as it lies.
+        images: log a camera JPEG after every step.
+        stop_after: end the run after this many executed moves, right or wrong (None: no
+            limit). The moves after it are still passed on to each primitive, so the motions
+            are those of the full run: the first steps of a plan can be validated alone.
+    """
+
+    seed: int = 0
+    gui: bool = False
+    max_retries: int = 2
+    images: bool = True
+    stop_after: int | None = None
+
+
+@dataclass
+class _Loop:
+    """The executor's bookkeeping: the plan being run and where it stands."""
+
+    plan: list[str]
+    expected: list[str]
+    before: str  # the recognised state before the current move
+    final: str = ""
+    i: int = 0
+    failures: int = 0
+    attempt: int = 0
+    refused: set[str] = field(default_factory=set)  # refused on the rope as it lies
+
+
+def _check_start(start_points: np.ndarray | Sequence) -> np.ndarray:
+    pts = np.asarray(start_points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ExecutionError(f"start points must be (N,3), got {pts.shape}")
     return pts
 
 
-def execute_plan(
-    start_points_or_state: np.ndarray | Sequence | str,
-    moves: Sequence[str],
-    expected_codes: Sequence[str],
-    *,
-    seed: int,
-    log_path: str | Path | None,
-    gui: bool = False,
+def _open_log(log_path, planned: PlannedRun, settings: RunSettings, metadata) -> McapLogger:
+    logger = McapLogger(log_path)
+    logger.metadata(
+        "knotplan",
+        {
+            "plan": list(planned.moves),
+            "expected": list(planned.expected),
+            "seed": str(settings.seed),
+            "versions": _versions(),
+            "start": "points",
+            **(metadata or {}),
+        },
+    )
+    return logger
+
+
+def _observe(sim: Sim, recognize_fn: RecognizeFn) -> tuple[np.ndarray, str]:
+    """The rope's chain and its recognised code; a degenerate projection (touching strands)
+    is let settle and looked at once more."""
+    pts = rope_chain(sim.rope)
+    code = _recognize(recognize_fn, pts)
+    if not code:
+        sim.settle(2.0, min_time=1.0)
+        pts = rope_chain(sim.rope)
+        code = _recognize(recognize_fn, pts)
+    return pts, code
+
+
+def _attempt(sim: Sim, move: str, rest: Sequence[str]) -> tuple[str, bool]:
+    """Perform ``move`` and park; (error text or "", whether it was refused before moving)."""
+    try:
+        perform_move(sim, move, rest)
+        _park(sim)
+    except (PrimitiveError, GraspError, IKError, MotionError) as exc:
+        _safe_park(sim)
+        return f"{type(exc).__name__}: {exc}", isinstance(exc, MoveRefused)
+    return "", False
+
+
+def _log_step(logger, sim: Sim, step: StepResult, pts: np.ndarray, images: bool) -> None:
+    logger.step(
+        sim.time,
+        step=step.index,
+        move=step.move,
+        expected=step.expected,
+        recognized=step.recognized,
+        ok=step.ok,
+        points=pts,
+        attempt=step.attempt,
+        wall_time=step.wall_time,
+        error=step.error,
+    )
+    logger.rope_points(sim.time, step.index, pts)
+    note = f" ({step.error})" if step.error else ""
+    logger.log(
+        sim.time,
+        f"{step.move}: expected {step.expected!r} got {step.recognized!r}{note}",
+        level=LOG_WARNING if not step.ok else 2,
+    )
+    if images:
+        logger.image(sim.time, render_jpeg(sim.client))
+
+
+def _after_failure(loop: _Loop, refusal: bool, max_retries: int) -> str:
+    """What follows a failed step: ``"stop"``, ``"retry"`` (same move) or ``"replan"``."""
+    if refusal and loop.final == loop.before:
+        # the hand never moved: no attempt on the rope, but the move is replanned around
+        loop.refused.add(loop.plan[loop.i])
+        return "stop" if len(loop.refused) > MAX_REFUSALS else "replan"
+    loop.failures += 1
+    if loop.failures > max_retries:
+        return "stop"
+    if loop.final == loop.before:
+        return "retry"  # nothing changed: try the same move again
+    loop.refused.clear()
+    return "replan"
+
+
+def _replan(loop: _Loop, replan_fn: ReplanFn | None) -> bool:
+    """Ask for new moves from the recognised state; False when there is nothing to run."""
+    if replan_fn is None or not loop.final:
+        return False
+    new = replan_fn(loop.final, frozenset(loop.refused))
+    if isinstance(new, tuple):
+        moves, expected = list(new[0]), list(new[1])
+    else:
+        moves = list(new)
+        expected = [""] * (len(moves) - 1) + [loop.expected[-1]] if moves else []
+    loop.plan, loop.expected, loop.i, loop.attempt = moves, expected, 0, 0
+    loop.before = loop.final
+    return True
+
+
+def _run_loop(sim, loop: _Loop, recognize_fn, replan_fn, settings, logger, wall0) -> list:
+    """Execute, recognise, retry or replan until the plan is done or the budget is spent."""
+    steps: list[StepResult] = []
+    while loop.i < len(loop.plan):
+        move, exp = loop.plan[loop.i], loop.expected[loop.i]
+        error, refusal = _attempt(sim, move, loop.plan[loop.i + 1 :])
+        pts, loop.final = _observe(sim, recognize_fn)
+        ok = not error and loop.final == exp
+        step = StepResult(
+            len(steps), loop.attempt, move, exp, loop.final, ok, sim.time,
+            time.perf_counter() - wall0, error,
+        )  # fmt: skip
+        steps.append(step)
+        if logger is not None:
+            _log_step(logger, sim, step, pts, settings.images)
+        if settings.stop_after is not None and len(steps) >= settings.stop_after:
+            loop.i += ok
+            if logger is not None:
+                logger.log(sim.time, f"stopped after {settings.stop_after} moves (stop_after)")
+            break
+        if ok:
+            loop.before, loop.i, loop.attempt = loop.final, loop.i + 1, 0
+            loop.refused.clear()
+            continue
+        then = _after_failure(loop, refusal, settings.max_retries)
+        if then == "retry":
+            loop.attempt += 1
+        elif then == "stop" or not _replan(loop, replan_fn):
+            break
+    return steps
+
+
+def execute_moves(
+    start_points: np.ndarray | Sequence,
+    planned: PlannedRun,
     recognize_fn: RecognizeFn,
+    *,
+    settings: RunSettings = RunSettings(),
     replan_fn: ReplanFn | None = None,
-    max_retries: int = 2,
-    embed_fn: Callable[[str], np.ndarray] | None = None,
-    start_code: str | None = None,
-    costs: dict | None = None,
-    images: bool = True,
     is_goal: Callable[[str], bool] | None = None,
+    start_code: str | None = None,
+    log_path: str | Path | None = None,
     metadata: dict | None = None,
-    stop_after: int | None = None,
 ) -> ExecutionResult:
-    """Execute ``moves`` on a simulated rope, checking ``expected_codes`` after each.
+    """Execute ``planned`` on a simulated rope laid along ``start_points``, checking the
+    expected state after each move.
 
     Args:
-        start_points_or_state: (N,3) link-centre chain in metres (table frame), or a state
-            code laid out by ``embed_fn`` (``"straight"`` needs none).
-        moves, expected_codes: the plan and the state code expected after each move.
-        seed: seeds the friction and start-pose variation (``numpy.random.default_rng``).
-        log_path: MCAP file to write, or None for no log.
+        start_points: (N,3) link-centre chain in metres (table frame), e.g.
+            :func:`straight_rope` or :func:`place_chain` of an embedded state.
+        planned: the moves and the state code expected after each.
         recognize_fn: rope points (N,3) -> state code; exceptions count as recognised "".
+        settings: seed, retries, images, stop_after (:class:`RunSettings`).
         replan_fn: (recognised code, moves refused there) -> new moves (or
             ``(moves, expected_codes)``) from it, not starting with a refused move.
-        max_retries: failed attempts allowed in total before giving up. A move refused
-            before the hand moved (:class:`MoveRefused`) is no attempt; it is replanned
-            around, up to :data:`MAX_REFUSALS` moves on the rope as it lies.
-        start_code: code of the start state (default: ``recognize_fn`` of the start chain).
         is_goal: recognised code -> goal reached? (default: equals the last expected code).
-        metadata: extra string-valued entries for the log's ``knotplan`` metadata record.
-        stop_after: end the run after this many executed moves, right or wrong (None: no
-            limit). The moves after it are still passed on to each primitive, so the motions
-            are those of the full run: the first steps of a plan can be validated alone.
+        start_code: code of the start state (default: ``recognize_fn`` of the start chain).
+        log_path: MCAP file to write, or None for no log.
+        metadata: extra entries for the log's ``knotplan`` metadata record.
 
     Success means every move ran and the last recognised state is the goal. A replan that
     returns no moves ends the run (success if the recognised state is the goal).
     """
-    if len(moves) != len(expected_codes):
-        raise ExecutionError("moves and expected_codes differ in length")
-    if stop_after is not None and stop_after < 1:
-        raise ExecutionError(f"stop_after must be at least 1, got {stop_after}")
-    pts0 = _start_points(start_points_or_state, embed_fn)
-    rng = np.random.default_rng(seed)
+    if len(planned.moves) != len(planned.expected):
+        raise ExecutionError("moves and expected codes differ in length")
+    if settings.stop_after is not None and settings.stop_after < 1:
+        raise ExecutionError(f"stop_after must be at least 1, got {settings.stop_after}")
+    pts0 = _check_start(start_points)
     wall0 = time.perf_counter()
-    client = connect(gui)
-    logger = McapLogger(log_path) if log_path is not None else None
+    client = connect(settings.gui)
+    logger = None
     try:
-        sim = create_world(client, pts0, rng=rng)
-        if logger is not None:
-            logger.metadata(
-                "knotplan",
-                {
-                    "plan": list(moves),
-                    "expected": list(expected_codes),
-                    "seed": str(seed),
-                    "costs": costs or {},
-                    "versions": _versions(),
-                    "start": str(start_points_or_state)
-                    if isinstance(start_points_or_state, str)
-                    else "points",
-                    **(metadata or {}),
-                },
-            )
+        sim = create_world(client, pts0, rng=np.random.default_rng(settings.seed))
+        if log_path is not None:
+            logger = _open_log(log_path, planned, settings, metadata)
             sim.on_step.append(_Recorder(logger))
         sim.settle(1.0)
         pts = rope_chain(sim.rope)
         code = _recognize(recognize_fn, pts)
-        before = start_code if start_code is not None else code
         if logger is not None:
             logger.rope_points(sim.time, -1, pts)
             logger.log(sim.time, f"start: {code!r}")
-            if images:
+            if settings.images:
                 logger.image(sim.time, render_jpeg(client))
-        plan, expected = list(moves), list(expected_codes)
-        steps: list[StepResult] = []
-        i, failures, attempt = 0, 0, 0
-        refused: set[str] = set()  # moves refused on the rope as it lies since it last changed
-        final = code
-        while i < len(plan):
-            move, exp = plan[i], expected[i]
-            error, refusal = "", False
-            try:
-                perform_move(sim, move, plan[i + 1 :])
-                _park(sim)
-            except (PrimitiveError, GraspError, IKError, MotionError) as exc:
-                error, refusal = f"{type(exc).__name__}: {exc}", isinstance(exc, MoveRefused)
-                _safe_park(sim)
-            pts = rope_chain(sim.rope)
-            final = _recognize(recognize_fn, pts)
-            if not final:  # degenerate projection (touching strands): let it settle, look again
-                sim.settle(2.0, min_time=1.0)
-                pts = rope_chain(sim.rope)
-                final = _recognize(recognize_fn, pts)
-            ok = not error and final == exp
-            steps.append(
-                StepResult(
-                    len(steps),
-                    attempt,
-                    move,
-                    exp,
-                    final,
-                    ok,
-                    sim.time,
-                    time.perf_counter() - wall0,
-                    error,
-                )
-            )
-            if logger is not None:
-                logger.step(
-                    sim.time,
-                    step=len(steps) - 1,
-                    move=move,
-                    expected=exp,
-                    recognized=final,
-                    ok=ok,
-                    points=pts,
-                    attempt=attempt,
-                    wall_time=time.perf_counter() - wall0,
-                    error=error,
-                )
-                logger.rope_points(sim.time, len(steps) - 1, pts)
-                logger.log(
-                    sim.time,
-                    f"{move}: expected {exp!r} got {final!r}" + (f" ({error})" if error else ""),
-                    level=LOG_WARNING if not ok else 2,
-                )
-                if images:
-                    logger.image(sim.time, render_jpeg(client))
-            if stop_after is not None and len(steps) >= stop_after:
-                if ok:
-                    i += 1
-                if logger is not None:
-                    logger.log(sim.time, f"stopped after {stop_after} moves (stop_after)")
-                break
-            if ok:
-                before, i, attempt = final, i + 1, 0
-                refused.clear()
-                continue
-            if refusal and final == before:
-                # the hand never moved: no attempt on the rope, but the move is replanned around
-                refused.add(move)
-                if len(refused) > MAX_REFUSALS:
-                    break
-            else:
-                failures += 1
-                if failures > max_retries:
-                    break
-                if final == before:
-                    attempt += 1  # nothing changed: try the same move again
-                    continue
-                refused.clear()
-            if replan_fn is None or not final:
-                break
-            new = replan_fn(final, frozenset(refused))
-            if isinstance(new, tuple):
-                new_moves, new_expected = list(new[0]), list(new[1])
-            else:
-                new_moves = list(new)
-                new_expected = [""] * (len(new_moves) - 1) + [expected[-1]] if new_moves else []
-            plan, expected, i, attempt, before = new_moves, new_expected, 0, 0, final
-        goal_test = is_goal or (lambda c: bool(expected) and c == expected[-1])
-        success = i >= len(plan) and goal_test(final)
+        loop = _Loop(list(planned.moves), list(planned.expected), start_code or code, code)
+        steps = _run_loop(sim, loop, recognize_fn, replan_fn, settings, logger, wall0)
+        goal_test = is_goal or (lambda c: bool(loop.expected) and c == loop.expected[-1])
+        success = loop.i >= len(loop.plan) and goal_test(loop.final)
         if logger is not None:
-            logger.log(sim.time, f"finished: success={success}", level=2 if success else LOG_ERROR)
-            logger.metadata(OUTCOME_RECORD, {"success": str(success).lower(), "final": final})
+            level = 2 if success else LOG_ERROR
+            logger.log(sim.time, f"finished: success={success}", level=level)
+            logger.metadata(OUTCOME_RECORD, {"success": str(success).lower(), "final": loop.final})
         return ExecutionResult(
-            success,
-            tuple(steps),
-            str(log_path) if log_path else None,
-            final,
-            sim.time,
+            success, tuple(steps), str(log_path) if log_path else None, loop.final, sim.time,
             time.perf_counter() - wall0,
-        )
+        )  # fmt: skip
     finally:
         if logger is not None:
             logger.close()

@@ -17,7 +17,6 @@ import contextlib
 import functools
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,12 +24,18 @@ import numpy as np
 from knotplan.core.canonical import canonical_code, from_code
 from knotplan.core.diagram import Diagram
 from knotplan.errors import KnotplanError, NoPlanError
-from knotplan.geometry.recognize import recognize
+from knotplan.geometry.recognize import recognize_code
 from knotplan.planning.costs import CostModel, load_costs
 from knotplan.planning.plan import Plan
 from knotplan.planning.search import KnotGoal, knot_goal, plan, successors
 from knotplan.planning.targets import load_target, resolve_state, target_names
-from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
+from knotplan.sim.execute import (
+    ExecutionResult,
+    PlannedRun,
+    RunSettings,
+    execute_moves,
+    place_chain,
+)
 from knotplan.sim.primitives import plan_is_executable, plan_problems
 
 __all__ = [
@@ -66,19 +71,6 @@ REPLAN_SECONDS = 20.0
 
 class RunError(KnotplanError):
     """A run that cannot be started: bad start/goal, no plan, a start that cannot be laid out."""
-
-
-@dataclass(frozen=True)
-class PlannedRun:
-    """The moves to execute and the canonical state code expected after each."""
-
-    moves: tuple[str, ...]
-    expected: tuple[str, ...]
-
-
-def recognize_code(points: np.ndarray) -> str:
-    """Canonical code of the state recognised from a rope's link centres (raises on failure)."""
-    return canonical_code(recognize(np.asarray(points, dtype=float)))
 
 
 def resolve_goal(target: str | Diagram | KnotGoal | None, knot: str | None = None):
@@ -407,12 +399,12 @@ def run(
         log_path: MCAP log to write (None: no log).
         costs: a cost model or the path of a cost TOML (default: the paper's Table I).
         max_retries: failed attempts allowed in total (each followed by a retry or a replan;
-            a move refused before the hand moved does not count, see ``execute_plan``).
+            a move refused before the hand moved does not count, see :class:`RunSettings`).
         planned: moves and expected codes to execute first (e.g. from ``knotplan plan --json``);
             default: the planner's cheapest plan.
         replan_seconds: time limit of one replanning search.
         stop_after: end after this many executed moves (see
-            :func:`knotplan.sim.execute.execute_plan`).
+            :class:`knotplan.sim.execute.RunSettings`).
 
     Returns the :class:`~knotplan.sim.execute.ExecutionResult` (``success`` when the
     recognised final state is the goal).
@@ -423,22 +415,17 @@ def run(
         new = replan_within(code, to, cost, replan_seconds, refused)
         return (new.moves, new.expected) if new is not None else ((), ())
 
-    return execute_plan(
+    return execute_moves(
         start_points(s),
-        list(todo.moves),
-        list(todo.expected),
-        seed=seed,
-        log_path=log_path,
-        gui=gui,
-        recognize_fn=recognize_code,
+        todo,
+        recognize_code,
+        settings=RunSettings(seed, gui, max_retries, images, stop_after),
         replan_fn=replan_fn,
-        max_retries=max_retries,
-        start_code=canonical_code(s),
-        costs={"name": cost.name},
-        images=images,
-        stop_after=stop_after,
         is_goal=_is_goal(g),
+        start_code=canonical_code(s),
+        log_path=log_path,
         metadata={
+            "costs": {"name": cost.name},
             "goal": g.name if isinstance(g, KnotGoal) else canonical_code(g),
             "planned_to": to.name if isinstance(to, KnotGoal) else canonical_code(to),
             "start_code": canonical_code(s),

@@ -170,6 +170,7 @@ def digest(p: Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest()
 
 
+@pytest.mark.xdist_group("subprocess-build")  # _producers_of looks at every build process
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
 def test_interrupted_build_leaves_previous_catalogue(tmp_path, sig):
     path = tmp_path / "cat.sqlite"

@@ -6,7 +6,13 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from knotplan.sim.execute import ExecutionError, execute_plan, straight_rope
+from knotplan.sim.execute import (
+    ExecutionError,
+    PlannedRun,
+    RunSettings,
+    execute_moves,
+    straight_rope,
+)
 from knotplan.sim.geometry import find_crossings, passage_code, segment_bounds
 from knotplan.sim.primitives import PrimitiveError, parse_move, plan_move
 from knotplan.sim.primitives import execute_plan as run_hand_plan
@@ -60,23 +66,23 @@ def test_execute_one_move_logs_steps(tmp_path) -> None:
     from knotplan.io.mcaplog import read_log
 
     log = tmp_path / "one.mcap"
-    res = execute_plan(
-        "straight",
-        ["C_T+(1,r,U,ccw)"],
-        ["1L- 1U-"],
-        seed=1,
+    res = execute_moves(
+        straight_rope(),
+        PlannedRun(tuple(["R_I+(1,l,-,ccw)"]), tuple(["1U- 1L-"])),
+        passage_code,
+        settings=RunSettings(seed=1),
         log_path=log,
-        recognize_fn=passage_code,
     )
-    # the stiff rope may need a retry for this short loop: every attempt is logged
-    assert res.success and res.steps[-1].recognized == "1L- 1U-"
+    # every attempt (a retry too) is logged
+    assert res.success and res.steps[-1].recognized == "1U- 1L-"
     n = len(res.steps)
     back = read_log(log)
-    assert back.complete and [s.move for s in back.steps] == ["C_T+(1,r,U,ccw)"] * n
+    assert back.complete and [s.move for s in back.steps] == ["R_I+(1,l,-,ccw)"] * n
     assert back.steps[-1].ok and back.steps[-1].points.shape == (62, 3)  # centres and tips
     assert len(back.images) == n + 1 and back.images[0][1][:2] == b"\xff\xd8"
     assert [k for k, _ in back.rope_points] == list(range(-1, n))
-    assert passage_code(back.rope_points[-1][1]) == "1L- 1U-"  # a replay re-recognises
+    assert passage_code(back.rope_points[-1][1]) == "1U- 1L-"  # a replay re-recognises
+    assert back.metadata["knotplan.outcome"] == {"success": "true", "final": "1U- 1L-"}
 
 
 def test_stop_after_runs_the_first_moves_as_the_full_plan_would() -> None:
@@ -84,21 +90,22 @@ def test_stop_after_runs_the_first_moves_as_the_full_plan_would() -> None:
     not the motion of the kink planned alone, because the later ``C_I+`` still reaches the
     primitive (the hand slides off the kinked I end, an extra leg of sim time)."""
     runs = [
-        execute_plan(
-            "straight",
-            moves,
-            [OVERHAND_CODES[0], *[""] * (len(moves) - 1)],
-            seed=0,
+        execute_moves(
+            straight_rope(),
+            PlannedRun(tuple(moves), tuple([OVERHAND_CODES[0], *[""] * (len(moves) - 1)])),
+            passage_code,
+            settings=RunSettings(seed=0, images=False, stop_after=1),
             log_path=None,
-            recognize_fn=passage_code,
-            images=False,
-            stop_after=1,
         )
         for moves in (FIGURE_EIGHT_PLAN, FIGURE_EIGHT_PLAN[:1])
     ]
     with pytest.raises(ExecutionError, match="stop_after"):
-        execute_plan(
-            "straight", [], [], seed=0, log_path=None, recognize_fn=passage_code, stop_after=0
+        execute_moves(
+            straight_rope(),
+            PlannedRun(tuple([]), tuple([])),
+            passage_code,
+            settings=RunSettings(seed=0, stop_after=0),
+            log_path=None,
         )
     first, alone = (r.steps for r in runs)
     assert [(s.move, s.recognized, s.ok) for s in first] == [
@@ -220,42 +227,35 @@ def test_an_inner_kink_is_twisted_in_and_out(start: str, move: str, seed: int) -
     from knotplan.sim.run import recognize_code
 
     expected = canonical_code(apply_move(from_code(start)[0], parse_notation(move)).state)
-    res = execute_plan(
+    res = execute_moves(
         _embedded(start),
-        [move],
-        [expected],
-        seed=seed,
+        PlannedRun(tuple([move]), tuple([expected])),
+        recognize_code,
+        settings=RunSettings(seed=seed, images=False, max_retries=0),
         log_path=None,
-        recognize_fn=recognize_code,
-        images=False,
-        max_retries=0,
     )
     assert res.success, res.steps
 
 
 def _first_attempts(moves: list[str], codes: list[str]):
     """``moves`` from straight on seed 0, each tried once (no retry, no replanning)."""
-    return execute_plan(
-        "straight",
-        moves,
-        codes,
-        seed=0,
+    return execute_moves(
+        straight_rope(),
+        PlannedRun(tuple(moves), tuple(codes)),
+        passage_code,
+        settings=RunSettings(seed=0, images=False, max_retries=0),
         log_path=None,
-        recognize_fn=passage_code,
-        images=False,
-        max_retries=0,
     )
 
 
 @pytest.mark.slow
 def test_overhand_plan_realised(tmp_path) -> None:
-    res = execute_plan(
-        "straight",
-        OVERHAND,
-        OVERHAND_CODES,
-        seed=0,
+    res = execute_moves(
+        straight_rope(),
+        PlannedRun(tuple(OVERHAND), tuple(OVERHAND_CODES)),
+        passage_code,
+        settings=RunSettings(seed=0),
         log_path=tmp_path / "overhand.mcap",
-        recognize_fn=passage_code,
     )
     assert res.success, res.steps
     assert [s.recognized for s in res.steps] == OVERHAND_CODES
@@ -784,16 +784,13 @@ def test_an_approach_lays_the_end_tip_first(monkeypatch) -> None:
 def _run_replanning(points, move: str, expected: str, replan_fn, seed: int = 0, **kw):
     """One move on ``points``, recognised by its passage code alone, replanned by
     ``replan_fn``: the closed loop's bookkeeping without the planner."""
-    return execute_plan(
+    return execute_moves(
         points,
-        [move],
-        [expected],
-        seed=seed,
+        PlannedRun(tuple([move]), tuple([expected])),
+        lambda pts: passage_code(pts) or "straight",
+        settings=RunSettings(seed=seed, images=False, **kw),
         log_path=None,
-        recognize_fn=lambda pts: passage_code(pts) or "straight",
         replan_fn=replan_fn,
-        images=False,
-        **kw,
     )
 
 
