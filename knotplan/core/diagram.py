@@ -1,6 +1,6 @@
 """The string state: an immersed open arc in the plane (outer face marked) or on the sphere.
 
-The model follows ``docs/notation.md``: tracing the string from its initial endpoint ``I`` to its
+The model follows ``docs/conventions.md``: tracing the string from its initial endpoint ``I`` to its
 terminal endpoint ``T`` meets ``2n`` passages; crossings are numbered by first passage, segments
 ``1..2n+1`` run between passages. A crossing carries its local orientation ``eps`` (a property of
 the shadow) and each passage knows whether it is the upper strand. The rotation system given by

@@ -2,8 +2,8 @@
 
 Every move is a frozen :class:`Move`; :func:`apply_move` checks that it applies and returns the new
 state with the move's cost class, or raises :class:`~knotplan.errors.MoveError` saying why not.
-Segment numbers always refer to the state *before* the move. The notation is documented in
-``docs/notation.md``.
+Segment numbers always refer to the state *before* the move. The moves and their notation are
+documented in ``docs/conventions.md``.
 
 >>> from knotplan.core.diagram import Diagram
 >>> from knotplan.core.notation import parse_move
@@ -266,7 +266,7 @@ def _r2_add(d: Diagram, m: Move) -> Step:
     sa, sb = (1 if da == "l" else -1), (1 if db == "l" else -1)
     x1, x2 = d.n, d.n + 1
     # Along segment a (in the direction with the face on its left) the finger meets x1 then x2;
-    # along b (same convention) x2 then x1. Directions give eps (see docs/notation.md).
+    # along b (same convention) x2 then x1. Directions give eps (see docs/conventions.md).
     on_a = [x1, x2] if sa > 0 else [x2, x1]
     on_b = [x2, x1] if sb > 0 else [x1, x2]
     e1 = sa * sb if a < b else -sa * sb

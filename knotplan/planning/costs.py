@@ -15,7 +15,7 @@ from pathlib import Path
 from knotplan.errors import CostError
 from knotplan.planning.shipped import shipped
 
-#: Every cost class a move can have (see ``docs/notation.md``).
+#: Every cost class a move can have (see ``docs/conventions.md``).
 CLASSES: tuple[str, ...] = (
     "RM_I+(in)",
     "RM_I+(out)",

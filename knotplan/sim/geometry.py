@@ -3,7 +3,7 @@
 A small stand-in for ``knotplan.geometry.recognize`` used by the motion primitives to find
 "segment k" on the real rope, and by the tests to check over/under from heights.
 
-Conventions follow ``shared/spec/diagram-conventions.md``: the chain is ordered from the
+Conventions follow ``docs/conventions.md``: the chain is ordered from the
 initial endpoint ``I``; crossings are numbered by their first passage; segment ``i`` runs from
 passage ``i-1`` to passage ``i`` (segment 1 starts at ``I``); left of a segment is left when
 looking forward, i.e. the direction ``z x tangent``.

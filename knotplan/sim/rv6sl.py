@@ -1,7 +1,7 @@
 """Mitsubishi RV-6SL model: DH kinematics, inverse kinematics, URDF and trajectories.
 
-All kinematics here are pure numpy and follow the *standard* Denavit-Hartenberg table of
-``shared/spec/rv6sl.md``: frame ``i`` is reached from frame ``i-1`` by
+All kinematics here are pure numpy and follow the *standard* Denavit-Hartenberg table in
+``docs/arm.md`` (with its public sources): frame ``i`` is reached from frame ``i-1`` by
 ``Rz(q_i + theta_offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``. Frame 6 is the flange.
 
 The URDF built by :func:`urdf_text` uses exactly these frames: link ``link_i`` carries the frame
@@ -65,7 +65,7 @@ def _row(d: float, a: float, alpha: float, off: float, lo: float, hi: float, v: 
     return DHRow(d, a, r(alpha), r(off), r(lo), r(hi), r(v))
 
 
-#: The RV-6SL table from shared/spec/rv6sl.md (d, a, alpha, theta offset, limits, rated speed).
+#: The RV-6SL table of docs/arm.md (d, a, alpha, theta offset, limits, rated speed).
 DH: tuple[DHRow, ...] = (
     _row(0.350, 0.085, -90, 0, -170, 170, 250),
     _row(0.0, 0.380, 0, -90, -92, 135, 267),
