@@ -615,7 +615,7 @@ def _finish(
 
 
 ROPE_PITCH = 0.01  # m: vertex spacing of the rope fairing graph
-ROPE_WEIGHTS = Weights(  # measured best of the variants tried (docs/geometry.md)
+ROPE_WEIGHTS = Weights(  # chosen on the fixed sample of bench/bench_embed.py
     bend=0.0,
     repulse=0.02,
     radius=2.2,
@@ -627,7 +627,7 @@ ROPE_WEIGHTS = Weights(  # measured best of the variants tried (docs/geometry.md
     hinge=0.28,
     radius_min=2.2,
 )
-ROPE_POLISH = dataclasses.replace(  # then at the bounds' own scales: the measured best
+ROPE_POLISH = dataclasses.replace(  # then at the bounds' own scales (same sample)
     ROPE_WEIGHTS, repulse=0.1, radius=1.5, turn=0.0, radius_min=1.8
 )
 ROPE_STAGES = ((300, ROPE_WEIGHTS), (600, ROPE_WEIGHTS), (300, ROPE_POLISH))  # steps per candidate

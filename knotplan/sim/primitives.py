@@ -98,8 +98,8 @@ SELF_CROSS_TAIL = 0.09
 SELF_CROSS_REACH = 0.45
 SELF_CROSS_SHARE = 0.7
 #: Least distance along its own segment at which a kink at an end lays the end (the
-#: self-cross reach): a self-cross from straight made the kink on 0 of 16 seeds at 0.06-0.2 m,
-#: 1 of 4 at 0.25 m, 3 of 4 at 0.3 m, 4 of 4 at 0.35 m (docs/simulation.md).
+#: self-cross reach): with a shorter reach the dragged rope does not sweep a loop and the kink
+#: seldom forms, so such a kink is refused before the hand moves (docs/simulation.md).
 KINK_MIN_REACH = 0.3
 #: Rope next to the carried end that it does not cross (its own free part).
 OWN_CLEAR = 0.1
@@ -115,8 +115,8 @@ LIFT_OTHER_LAY_Z = 0.015
 #: preference: near the tip, so the sweep is short and the tail is not dragged.
 LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
 #: Least arclength from the lifted point to a passage where segment k lies under other rope:
-#: lifting a strand that rope rests on drags that rope along (overhand seed 9: the end's own
-#: tail, resting on segment k 3 cm from the lifted point, was carried along six times).
+#: lifting a strand that rope rests on drags that rope along (e.g. the end's own tail, when
+#: it rests on segment k a few centimetres from the lifted point).
 LIFT_OTHER_UNDER_CLEAR = 0.06
 #: How far short of segment k an end too far for lift-other is laid first.
 LIFT_OTHER_APPROACH = 0.035
@@ -135,13 +135,13 @@ TOW_TURN = 0.05
 #: An end this close to its approach point is moved there directly, whatever the route ``t``.
 NUDGE = 0.15
 #: Least distance from that lay point to rope other than segment k there and the end's own,
-#: in order of preference (a cramped face allows only the smaller ones: overhand seed 8).
+#: in order of preference (a cramped face allows only the smaller ones).
 APPROACH_ROOMS = (0.05, 0.035, 0.025)
 #: Kinks on inner segments (``R_I+`` away from both ends, ``R_I-`` of an inner kink): the held
 #: point is lifted this high and the hand turned half a turn, which twists the two strands
 #: hanging from it round each other once (or undoes that), then laid this far out to side
 #: ``d``. The least arclength from the held point to a crossing, and the least free room on
-#: side ``d`` there (docs/simulation.md: the heights tried).
+#: side ``d`` there (docs/simulation.md).
 TWIST_Z = 0.15
 TWIST_LAY = 0.08
 TWIST_CLEAR = 0.08
@@ -437,7 +437,7 @@ def _plan_endpoint_over(
         for route, finish in options:
             # prefer crossing where the face beyond is wide (the laid end keeps clear of its
             # edge); the length is the travel to the approach point, none when carried
-            # straight from the end (measured so: the straight carry wins unless it turns)
+            # straight from the end (so the straight carry wins unless it turns)
             cost = _path_len(route) - 2.0 * min(w, 0.12)
             # the dragged strand lies roughly along anchor -> via points -> A: penalise every
             # other piece of rope it would cross (the crossing at x is the only one wanted)
@@ -453,9 +453,7 @@ def _plan_endpoint_over(
         raise PrimitiveError(f"no collision-free approach to segment {k} from end {end}")
     if stop is not None:
         # the approach holds the end link itself: held by the second link, the last one
-        # trailed and folded back onto the tail, and the lift then crossed that fold twice
-        # (figure-eight on seeds 30..89, end link against second link: first attempts of
-        # C_T+(2,r,L,cw) 39/60 against 26/60, full runs 25/60 against 10/60)
+        # trails and folds back onto the tail, and the lift then crosses that fold twice
         gi = 0 if end == "I" else len(points) - 1
     yaw = _yaw_at(points, gi)
     if stop is None:
@@ -478,9 +476,9 @@ def _from_the_end(
     ``[(path, finish)]`` when the end lies on the start side and the line from it to ``x``
     meets segment k there at no more than 60 degrees off square, else ``[]``.
 
-    With only the approach point 6 cm off the segment, the end of the issue's figure-eight
-    seeds 0, 3, 4, 6, 9 (c7432f4), lying inside the lower loop, was carried to the loop's
-    far side, its 6-8 cm tail dragging the loop over the I tail.
+    Why: carried by way of the approach point 6 cm off the segment, an end lying inside a
+    loop with a short tail is taken to the loop's far side, and its tail drags the loop over
+    other rope; towed straight on, it crosses the near side the tip already points at.
     """
     v = x - e_xy
     dist = float(np.linalg.norm(v))
@@ -520,11 +518,11 @@ def _carry_tip_first(
     """Carry poses through ``waypoints`` that turn the held end link (grasped at ``grasp``
     with yaw ``yaw0``) to point along each leg, tip first, the way a towed rope's end lies.
 
-    Held at its grasp yaw instead, the end link kept pointing where the tail had pointed
-    before the carry, across the last leg, and the rope behind it was laid in a hook past the
-    hand and back (figure-eight seed 219 at 8e18cdc); the lift across that end then crossed
-    the tail twice. The hand turns in steps of at most :data:`TURN_STEP` along each leg: the
-    motion layer reads yaws modulo half turns (:func:`knotplan.sim.motion.unwrap_yaws`).
+    Held at its grasp yaw instead, the end link keeps pointing where the tail pointed before
+    the carry, across the last leg, and the rope behind it is laid in a hook past the hand and
+    back, which a later lift across that end crosses twice. The hand turns in steps of at
+    most :data:`TURN_STEP` along each leg: the motion layer reads yaws modulo half turns
+    (:func:`knotplan.sim.motion.unwrap_yaws`).
     """
     flip = math.pi if end == "I" else 0.0  # the I end's tip points against its tangent
     poses: list[HandPose] = []
@@ -724,8 +722,8 @@ def _plan_lift_other(
     the tip (:data:`LIFT_OTHER_DELTAS`); with ``tip`` (after an approach), when none of those
     sweeps cleanly, beyond the tip itself, the tail then allowed in the triangle up to where
     it first leaves it (:func:`_tip_sweeps`): the approach can leave a hook at the tip that
-    no point of the tail clears (figure-eight seeds 12, 15, 16, 18, 19: "no clean sweep"
-    after the approach, the attempt wasted). On the end's own segment X is at least
+    no point of the tail clears, and the approach would then have been made for nothing.
+    On the end's own segment X is at least
     ``own_clear`` along the string from the end: not a point of the tail itself.
     """
     bounds = segment_bounds(points)
@@ -813,11 +811,9 @@ def _plan_retract(points: np.ndarray, end: str) -> HandPlan:
     """Undo the end's crossing nearest to it: an end on top is carried back 4 cm past the
     crossing; an end underneath stays, and the strand over it is carried 4 cm past the end.
 
-    That strand is held :data:`RETRACT_UNDER_GRASP` to one side of the crossing, not at it.
-    On figure-eight seeds 120..179, held at the crossing, the fingers' centre was 0.1-1.2 cm
-    from other rope, and 10 of 56 under-retracts worked (19 left the rope unchanged); held
-    so, 0.2-3.7 cm (median 2.1) as planned on the same ropes, and in its own runs 12 of 31
-    worked (3 unchanged)."""
+    That strand is held :data:`RETRACT_UNDER_GRASP` to one side of the crossing, not at it:
+    held at the crossing, the fingers come within a centimetre of other rope (the end's own
+    tail under it) and carry it along; to the side they stay clear of it."""
     c, _ = _nearest_crossing(points, end)
     if c is None:
         raise PrimitiveError("no crossing to retract through")
@@ -873,11 +869,9 @@ def _retract_reaches(chain: np.ndarray, points: np.ndarray, end: str) -> bool:
     tips) is the one a retract planned on the link centres ``points`` finds (within 2 cm,
     measured from that end).
 
-    A crossing on the end link itself shows in the chain only, and the retract would undo
-    the next crossing instead (figure-eight seed 8 at c96a22f: the T tip curled back over
-    its own link, 7 mm from the tip, the link centres' nearest crossing 5 cm from it; seen
-    after 21 of 380 steps of figure-eight and overhand runs on seeds 0..9, all in the
-    seeds that failed)."""
+    A crossing on the end link itself (e.g. the tip curled back over its own link a few
+    millimetres from the tip) shows in the chain only, and a retract planned on the link
+    centres would undo the next crossing instead."""
     seen, reached = _nearest_crossing(chain, end)[1], _nearest_crossing(points, end)[1]
     return seen == reached or abs(seen - reached) <= 0.02
 
@@ -899,9 +893,7 @@ def _plan_straighten_tip(points: np.ndarray, end: str) -> HandPlan:
     the tip is laid straight on, 5 cm beyond the second link.
 
     Only for a curl: a tip whose last millimetres lie across other rope is retracted as
-    usual. Drawn back 3 cm by its end link instead, it came out as planned in 1 of 6 tries
-    (figure-eight seeds 270..299 at 6b5d39f), and seed 273, which the usual retract had
-    led on to the knot, was lost."""
+    usual (drawing it back by its end link seldom gives the planned state)."""
     gi, second, back = (0, 1, 3) if end == "I" else (len(points) - 1, len(points) - 2, -4)
     along = points[second, :2] - points[back, :2]  # outwards, towards the tip
     target = points[second, :2] + 0.05 * along / (np.linalg.norm(along) + 1e-12)
@@ -1057,8 +1049,8 @@ def plan_move(points: np.ndarray, move: MoveSpec | str, later: Sequence[str] = (
     ``later``: the plan's moves after this one. A self-cross whose end crosses again later
     (always by lifting another strand across it, see :func:`plan_is_executable`) ends with
     the open hand sliding off the tip, which straightens and lengthens that end's tail;
-    otherwise the hand lifts straight off (the longer tail only gets in the way: overhand
-    seed 0 then needed five failed steps, figure-eight 0 of 5 seeds without it)."""
+    otherwise the hand lifts straight off (a longer tail that does not cross again only gets
+    in the way of the other end's moves)."""
     spec = parse_move(move) if isinstance(move, str) else move
     pts = np.asarray(points, dtype=float)
     n_seg = len(segment_bounds(pts))
@@ -1110,9 +1102,8 @@ def perform_move(
     (:func:`_curled_tip`, :func:`_plan_straighten_tip`).
 
     Raises :class:`MoveRefused` when the move has no primitive (:func:`unsupported_reason`)
-    or fails before the hand first moves (planning or inverse kinematics): retrying it on the
-    same rope is futile (session 11's figure-eight logs, seeds 210..239: 24 of 24 such
-    retries failed the same way).
+    or fails before the hand first moves (planning or inverse kinematics): the rope is
+    untouched, so retrying it on the same rope fails the same way.
     """
     from knotplan.sim.rope import rope_chain, rope_points
 
@@ -1159,8 +1150,8 @@ def perform_move(
             after = rope_points(sim.rope)
             if passage_code(after) != passage_code(pts):
                 # segment k is no longer the segment the move names: lifting it would drag
-                # some other strand across (figure-eight seed 7 at 1bf1d5c: the approach
-                # pulled the curled I tail out of its crossing, then the T tail was lifted)
+                # some other strand across (e.g. when the approach pulled a tail out of its
+                # crossing)
                 raise PrimitiveError(
                     f"the approach to segment {spec.k} changed the crossings"
                 ) from None
@@ -1245,8 +1236,8 @@ def _wrist_paths(q: np.ndarray, legs: Sequence[Sequence[HandPose]]) -> list[np.n
     The grasp yaw is free up to half turns (the gripper is symmetric). J6 winds up over many
     moves (every yaw follows the previous one), and near its +-360 deg limit a path needs a
     2 pi jump: so when the paths with the plain yaw fail, the yaw half a turn towards J6 = 0,
-    then the other way, is tried (figure-eight seed 10 lost six attempts in a row so, each
-    before the rope was touched).
+    then the other way, is tried (without it every retry fails the same way, before the
+    rope is touched).
 
     Raises:
         knotplan.sim.rv6sl.IKError, knotplan.sim.motion.MotionError: no turn works.
@@ -1270,9 +1261,9 @@ def _retreat(points: np.ndarray, plan: HandPlan) -> list[HandPose]:
     when ``plan.slide_off`` is set (an end laid in open space: self-cross, approach).
 
     A rope end trailing at an angle through the open fingers can wedge between them and be
-    lifted with the hand (it was, in the figure-eight runs); sliding past the tip frees it
-    and leaves the end's tail straight. Not after an over-crossing: there the slide pushed
-    the end on across the narrow face beyond (overhand benchmark 2/10 with it).
+    lifted with the hand; sliding past the tip frees it and leaves the end's tail straight.
+    Not after an over-crossing: there the slide pushes the end on across the narrow face
+    beyond.
     """
     last = plan.carry[-1]
     path = []

@@ -24,8 +24,9 @@ relative orientation at its rest value (straight for a straight rope), error red
 ``bend_erp`` 0.05, impulse capped at ``bend_max_force`` (0.02) per step: a constant-force
 straightener. :func:`relax_bending` makes the current shape the rest shape (called at every
 release: the rope keeps the shape it is laid in, like a cotton cord, instead of springing
-back). Measured kink-loop widths after R_I+ (minor axis): limp (0 or 0.005) 1.8-2.8 cm
-hairpin; 0.02 about 8-10 cm round loop. ``bend_max_force = 0`` gives the old limp rope (the
+back). A limp rope folds a dragged end into a hairpin a few centimetres wide; with 0.02 the
+kink loop is a round one of about 8 cm (docs/simulation.md). ``bend_max_force = 0`` gives the
+limp rope (the
 tightest bend is then a radius of about one link pitch, where caps ``i`` and ``i+2`` touch).
 """
 
@@ -277,10 +278,10 @@ def rope_chain(rope: Rope) -> np.ndarray:
     where its end link's capsule ends (half a pitch beyond the last centre, along that link).
 
     The centres alone stop half a pitch short of each tip, so an end lying on a strand with
-    its last centre just short of it shows no crossing, or one too close to the endpoint to
-    tell (figure-eight seed 10 at e7ab568: "a crossing lies 0.000192 from an endpoint along
-    the chain"; the run ended there, unrecognised). The tips follow the ball joints' pivots:
-    each tip is its end link's centre mirrored through the pivot to its neighbour.
+    its last centre just short of it shows no crossing, or one too close to the endpoint for
+    the recogniser to accept, and the loop would have no state to go on from. The tips
+    follow the ball joints' pivots: each tip is its end link's centre mirrored through the
+    pivot to its neighbour.
     """
     c = rope.client
     centres = rope_points(rope)

@@ -150,9 +150,8 @@ def crossings_under_carries(p: Plan) -> int:
     with v = U), summed: the tie-break among equally cheap executable plans.
 
     A carried end drags its tail through the crossings it is anchored by, and in the
-    simulator that fails more often the more there are (figure-eight benchmark, seeds 0..19:
-    ``C_T+(2,l,U)`` at two crossings 7/14 attempts, ``C_T+(3,l,U)`` at three 7/27), so an
-    over-crossing is best made early. Cheaper plans still always win.
+    simulator that fails more often the more there are, so an over-crossing is best made
+    early. Cheaper plans still always win.
     """
     states = [p.start, *(st.state for st in p.steps)]
     return sum(
@@ -281,11 +280,10 @@ def retract_first(
     Not the cheapest plan overall (that needs the inverse-move search), but found in
     milliseconds: the fallback when that search runs out of time. Failed steps typically
     leave a wrong crossing at an end (a kink in the T tail, an end on the wrong side), which a
-    few retracts take away (figure-eight seed 16 at 4abd074: the search from
-    ``po:1U1L2L2U:-+:1`` outlived its 20 s and the run ended, while ``C_T-`` and the
-    original plan were there). Some states lead on only by retracting every crossing: with
-    at most three retracts, figure-eight seed 5 at e7ab568 ended in
-    ``po:1U2U3L4L4U3U1L2L:+-+-:1`` with three of its five failures left.
+    few retracts take away (from ``po:1U1L2L2U:-+:1`` the full search can outlive its
+    deadline while ``C_T-`` followed by the original plan is there). Some states lead on
+    only by retracting every crossing (``po:1U2U3L4L4U3U1L2L:+-+-:1`` needs four), hence the
+    default depth.
     """
     best: tuple[float, int, PlannedRun] | None = None
     # state code -> (retracts, their codes, segments before each, cost so far, state)
