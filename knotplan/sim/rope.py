@@ -24,10 +24,9 @@ relative orientation at its rest value (straight for a straight rope), error red
 ``bend_erp`` 0.05, impulse capped at ``bend_max_force`` (0.02) per step: a constant-force
 straightener. :func:`relax_bending` makes the current shape the rest shape (called at every
 release: the rope keeps the shape it is laid in, like a cotton cord, instead of springing
-back). A limp rope folds a dragged end into a hairpin a few centimetres wide; with 0.02 the
-kink loop is a round one of about 8 cm (docs/simulation.md). ``bend_max_force = 0`` gives the
-limp rope (the
-tightest bend is then a radius of about one link pitch, where caps ``i`` and ``i+2`` touch).
+back). A limp rope folds a dragged end into a narrow hairpin; with 0.02 a kink's loop comes
+out round (docs/simulation.md). ``bend_max_force = 0`` gives the limp rope (the tightest
+bend is then a radius of about one link pitch, where caps ``i`` and ``i+2`` touch).
 """
 
 from __future__ import annotations
