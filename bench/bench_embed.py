@@ -28,8 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from geom_states import levels, sample, shadows  # noqa: E402
 
-from knotplan.geometry import embed as embed_module  # noqa: E402
 from knotplan.core.notation import format_code  # noqa: E402
+from knotplan.geometry import embed as embed_module  # noqa: E402
 from knotplan.geometry.embed import ROPE_MAX_LENGTH, embed_with_quality  # noqa: E402
 from knotplan.geometry.recognize import RecognitionError, recognize  # noqa: E402
 
