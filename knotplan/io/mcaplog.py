@@ -1,8 +1,9 @@
 """MCAP logs of simulated executions, and a tolerant reader for replay.
 
 Written with the ``mcap`` package: zstd-compressed chunks, message indexes, summary section
-with statistics. Every channel uses ``json`` message encoding with a JSON Schema
-(``jsonschema`` schema encoding). Topics:
+with statistics. The topics a Foxglove user views use Foxglove's own schemas from the
+``foxglove-sdk`` package (protobuf message encoding, the schema's file descriptor set in the
+file); knotplan's own records are JSON with a JSON Schema. Topics:
 
 =================  ===========================  ==============================================
 topic              schema                       content
@@ -20,14 +21,12 @@ topic              schema                       content
 A metadata record ``knotplan`` carries the plan (JSON list of moves), costs, seed and
 versions, and a record ``knotplan.outcome`` written when the run ends carries ``success``
 (``true``/``false``) and the ``final`` state code (all values are strings, as MCAP requires).
-
-The Foxglove schemas below restate the field names and types of Foxglove's published JSON
-schemas (timestamps are ``{sec, nsec}`` objects; bytes are base64 strings).
+The reader decodes the protobuf topics it needs (``/camera``, ``/log``) with
+``mcap-protobuf-support`` from the schema stored in the file.
 """
 
 from __future__ import annotations
 
-import base64
 import json
 import struct
 from collections.abc import Iterable, Mapping, Sequence
@@ -37,10 +36,13 @@ from typing import IO, Any
 
 import numpy as np
 import zstandard
+from foxglove import messages as fm
+from google.protobuf.message import DecodeError
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+from mcap_protobuf.decoder import DecoderFactory
 
 __all__ = [
     "OUTCOME_RECORD",
@@ -61,118 +63,6 @@ _TIME = {
     "properties": {
         "sec": {"type": "integer", "minimum": 0},
         "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
-    },
-}
-_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
-_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
-_COLOR = {"type": "object", "properties": {k: {"type": "number"} for k in "rgba"}}
-_POSE = {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}}
-
-FRAME_TRANSFORM_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.FrameTransform",
-    "description": "A transform between two reference frames in 3D space",
-    "type": "object",
-    "properties": {
-        "timestamp": _TIME,
-        "parent_frame_id": {"type": "string"},
-        "child_frame_id": {"type": "string"},
-        "translation": _VEC3,
-        "rotation": _QUAT,
-    },
-}
-
-_SPHERE = {
-    "type": "object",
-    "properties": {"pose": _POSE, "size": _VEC3, "color": _COLOR},
-}
-_LINE = {
-    "type": "object",
-    "properties": {
-        "type": {"type": "integer", "description": "0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST"},
-        "pose": _POSE,
-        "thickness": {"type": "number"},
-        "scale_invariant": {"type": "boolean"},
-        "points": {"type": "array", "items": _VEC3},
-        "color": _COLOR,
-        "colors": {"type": "array", "items": _COLOR},
-        "indices": {"type": "array", "items": {"type": "integer", "minimum": 0}},
-    },
-}
-_DURATION = {
-    "type": "object",
-    "properties": {
-        "sec": {"type": "integer"},
-        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
-    },
-}
-SCENE_UPDATE_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.SceneUpdate",
-    "description": "An update to the entities displayed in a 3D scene",
-    "type": "object",
-    "properties": {
-        "deletions": {
-            "type": "array",
-            "items": {
-                "type": "object",
-                "properties": {
-                    "timestamp": _TIME,
-                    "type": {"type": "integer", "description": "0 MATCHING_ID, 1 ALL"},
-                    "id": {"type": "string"},
-                },
-            },
-        },
-        "entities": {
-            "type": "array",
-            "items": {
-                "type": "object",
-                "properties": {
-                    "timestamp": _TIME,
-                    "frame_id": {"type": "string"},
-                    "id": {"type": "string"},
-                    "lifetime": _DURATION,
-                    "frame_locked": {"type": "boolean"},
-                    "metadata": {
-                        "type": "array",
-                        "items": {
-                            "type": "object",
-                            "properties": {
-                                "key": {"type": "string"},
-                                "value": {"type": "string"},
-                            },
-                        },
-                    },
-                    "spheres": {"type": "array", "items": _SPHERE},
-                    "lines": {"type": "array", "items": _LINE},
-                },
-            },
-        },
-    },
-}
-COMPRESSED_IMAGE_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.CompressedImage",
-    "description": "A compressed image",
-    "type": "object",
-    "properties": {
-        "timestamp": _TIME,
-        "frame_id": {"type": "string"},
-        "data": {"type": "string", "contentEncoding": "base64"},
-        "format": {"type": "string"},
-    },
-}
-LOG_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.Log",
-    "description": "A log message",
-    "type": "object",
-    "properties": {
-        "timestamp": _TIME,
-        "level": {
-            "type": "integer",
-            "description": "0 UNKNOWN 1 DEBUG 2 INFO 3 WARNING 4 ERROR 5 FATAL",
-        },
-        "message": {"type": "string"},
-        "name": {"type": "string"},
-        "file": {"type": "string"},
-        "line": {"type": "integer", "minimum": 0},
     },
 }
 #: ``knotplan.Step``: one executed move. ``step`` counts from 0 over all attempts;
@@ -214,14 +104,19 @@ ROPE_POINTS_SCHEMA: dict[str, Any] = {
     "required": ["step", "points"],
 }
 
-_TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
-    "/tf": ("foxglove.FrameTransform", FRAME_TRANSFORM_SCHEMA),
-    "/rope": ("foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA),
-    "/camera": ("foxglove.CompressedImage", COMPRESSED_IMAGE_SCHEMA),
-    "/log": ("foxglove.Log", LOG_SCHEMA),
+#: knotplan's JSON topics: topic -> (schema name, JSON Schema).
+_JSON_TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
     "/steps": ("knotplan.Step", STEP_SCHEMA),
     "/rope_points": ("knotplan.RopePoints", ROPE_POINTS_SCHEMA),
 }
+#: Foxglove's topics: topic -> message class of ``foxglove.messages`` (protobuf).
+_FOXGLOVE_TOPICS = {
+    "/tf": fm.FrameTransform,
+    "/rope": fm.SceneUpdate,
+    "/camera": fm.CompressedImage,
+    "/log": fm.Log,
+}
+_LEVELS = {2: fm.LogLevel.Info, 3: fm.LogLevel.Warning, 4: fm.LogLevel.Error}
 
 LOG_INFO = 2
 LOG_WARNING = 3
@@ -229,8 +124,13 @@ LOG_ERROR = 4
 
 
 def _stamp(t: float) -> dict[str, int]:
-    ns = max(0, int(round(t * 1e9)))
+    ns = _ns(t)
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def _timestamp(t: float) -> fm.Timestamp:
+    ns = _ns(t)
+    return fm.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
 
 def _ns(t: float) -> int:
@@ -239,6 +139,10 @@ def _ns(t: float) -> int:
 
 def _points_list(points: np.ndarray) -> list[list[float]]:
     return [[round(float(v), 6) for v in row] for row in np.asarray(points, dtype=float)]
+
+
+_IDENTITY = fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+_ROPE_BLUE = fm.Color(r=0.1, g=0.4, b=0.9, a=1.0)
 
 
 class McapLogger:
@@ -254,15 +158,20 @@ class McapLogger:
         self._writer.start(profile="", library="knotplan.io.mcaplog")
         self._channels: dict[str, int] = {}
         self._seq: dict[str, int] = {}
-        for topic, (name, schema) in _TOPICS.items():
-            sid = self._writer.register_schema(
-                name=name, encoding="jsonschema", data=json.dumps(schema).encode()
-            )
-            self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=sid
-            )
-            self._seq[topic] = 0
+        for topic, (name, schema) in _JSON_TOPICS.items():
+            data = json.dumps(schema).encode()
+            self._register(topic, name, "jsonschema", data, "json")
+        for topic, cls in _FOXGLOVE_TOPICS.items():
+            s = cls.get_schema()
+            self._register(topic, s.name, s.encoding, s.data, "protobuf")
         self._closed = False
+
+    def _register(self, topic: str, name: str, encoding: str, data: bytes, msg_enc: str) -> None:
+        sid = self._writer.register_schema(name=name, encoding=encoding, data=data)
+        self._channels[topic] = self._writer.register_channel(
+            topic=topic, message_encoding=msg_enc, schema_id=sid
+        )
+        self._seq[topic] = 0
 
     def __enter__(self) -> McapLogger:
         return self
@@ -270,15 +179,18 @@ class McapLogger:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def _write(self, topic: str, t: float, msg: Mapping[str, Any]) -> None:
+    def _add(self, topic: str, t: float, data: bytes) -> None:
         self._writer.add_message(
             channel_id=self._channels[topic],
             log_time=_ns(t),
             publish_time=_ns(t),
             sequence=self._seq[topic],
-            data=json.dumps(msg, separators=(",", ":")).encode(),
+            data=data,
         )
         self._seq[topic] += 1
+
+    def _write(self, topic: str, t: float, msg: Mapping[str, Any]) -> None:
+        self._add(topic, t, json.dumps(msg, separators=(",", ":")).encode())
 
     def metadata(self, name: str, data: Mapping[str, Any]) -> None:
         """Add a metadata record; non-string values are JSON-encoded."""
@@ -291,79 +203,55 @@ class McapLogger:
     ) -> None:
         """``(parent, child, xyz, quaternion xyzw)`` tuples on ``/tf``."""
         for parent, child, xyz, q in frames:
-            self._write(
-                "/tf",
-                t,
-                {
-                    "timestamp": _stamp(t),
-                    "parent_frame_id": parent,
-                    "child_frame_id": child,
-                    "translation": dict(zip("xyz", map(float, xyz), strict=True)),
-                    "rotation": dict(zip("xyzw", map(float, q), strict=True)),
-                },
+            x, y, z = map(float, xyz)
+            qx, qy, qz, qw = map(float, q)
+            msg = fm.FrameTransform(
+                timestamp=_timestamp(t),
+                parent_frame_id=parent,
+                child_frame_id=child,
+                translation=fm.Vector3(x=x, y=y, z=z),
+                rotation=fm.Quaternion(x=qx, y=qy, z=qz, w=qw),
             )
+            self._add("/tf", t, msg.encode())
 
     def rope(self, t: float, points: np.ndarray, radius: float) -> None:
         """Rope as a SceneUpdate entity ``rope`` (spheres + line strip) in frame ``world``."""
-        pts = np.asarray(points, dtype=float)
-        ident = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
-        blue = {"r": 0.1, "g": 0.4, "b": 0.9, "a": 1.0}
-        vecs = [dict(zip("xyz", map(float, p), strict=True)) for p in pts]
-        entity = {
-            "timestamp": _stamp(t),
-            "frame_id": "world",
-            "id": "rope",
-            "lifetime": {"sec": 0, "nsec": 0},
-            "frame_locked": False,
-            "metadata": [],
-            "spheres": [
-                {
-                    "pose": {"position": v, "orientation": ident},
-                    "size": {"x": 2 * radius, "y": 2 * radius, "z": 2 * radius},
-                    "color": blue,
-                }
-                for v in vecs
-            ],
-            "lines": [
-                {
-                    "type": 0,
-                    "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": ident},
-                    "thickness": 2 * radius,
-                    "scale_invariant": False,
-                    "points": vecs,
-                    "color": blue,
-                    "colors": [],
-                    "indices": [],
-                }
-            ],
-        }
-        self._write("/rope", t, {"deletions": [], "entities": [entity]})
+        xyz = [tuple(map(float, row)) for row in np.asarray(points)]
+        size = fm.Vector3(x=2 * radius, y=2 * radius, z=2 * radius)
+        spheres = [
+            fm.SpherePrimitive(
+                pose=fm.Pose(position=fm.Vector3(x=a, y=b, z=c), orientation=_IDENTITY),
+                size=size,
+                color=_ROPE_BLUE,
+            )
+            for a, b, c in xyz
+        ]
+        line = fm.LinePrimitive(
+            type=fm.LinePrimitiveLineType.LineStrip,
+            pose=fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0), orientation=_IDENTITY),
+            thickness=2 * radius,
+            points=[fm.Point3(x=a, y=b, z=c) for a, b, c in xyz],
+            color=_ROPE_BLUE,
+        )
+        entity = fm.SceneEntity(
+            timestamp=_timestamp(t), frame_id="world", id="rope", spheres=spheres, lines=[line]
+        )
+        self._add("/rope", t, fm.SceneUpdate(entities=[entity]).encode())
 
     def image(self, t: float, jpeg: bytes, frame_id: str = "camera") -> None:
-        self._write(
-            "/camera",
-            t,
-            {
-                "timestamp": _stamp(t),
-                "frame_id": frame_id,
-                "data": base64.b64encode(jpeg).decode(),
-                "format": "jpeg",
-            },
+        msg = fm.CompressedImage(
+            timestamp=_timestamp(t), frame_id=frame_id, data=jpeg, format="jpeg"
         )
+        self._add("/camera", t, msg.encode())
 
     def log(self, t: float, message: str, level: int = LOG_INFO, name: str = "knotplan") -> None:
-        self._write(
-            "/log",
-            t,
-            {
-                "timestamp": _stamp(t),
-                "level": level,
-                "message": message,
-                "name": name,
-                "file": "",
-                "line": 0,
-            },
+        msg = fm.Log(
+            timestamp=_timestamp(t),
+            level=_LEVELS.get(level, fm.LogLevel.Unknown),
+            message=message,
+            name=name,
         )
+        self._add("/log", t, msg.encode())
 
     def rope_points(self, t: float, step: int, points: np.ndarray) -> None:
         self._write(
@@ -492,6 +380,7 @@ def read_log(path: str | Path, *, validate_crcs: bool = True) -> LogReadResult:
     count = 0
     complete = False
     error = ""
+    decode = _Decoder()
     with open(path, "rb") as raw:
         stream = _Counting(raw)
         reader = StreamReader(stream, validate_crcs=validate_crcs)  # type: ignore[arg-type]
@@ -506,10 +395,10 @@ def read_log(path: str | Path, *, validate_crcs: bool = True) -> LogReadResult:
                 elif isinstance(record, Metadata):
                     metadata[record.name] = dict(record.metadata)
                 elif isinstance(record, Message):
-                    topic = channels[record.channel_id].topic
-                    msg = json.loads(record.data)
+                    channel = channels[record.channel_id]
+                    msg = decode(channel, schemas.get(channel.schema_id), record.data)
                     count += 1
-                    _collect(topic, msg, record.log_time, steps, points, images, logs)
+                    _collect(channel.topic, msg, record.log_time, steps, points, images, logs)
             complete = True
         except (
             McapError,
@@ -519,6 +408,7 @@ def read_log(path: str | Path, *, validate_crcs: bool = True) -> LogReadResult:
             OSError,
             struct.error,
             zstandard.ZstdError,
+            DecodeError,
         ) as exc:
             error = f"{type(exc).__name__}: {exc}"
         stopped = stream.offset if complete else good
@@ -533,6 +423,29 @@ def read_log(path: str | Path, *, validate_crcs: bool = True) -> LogReadResult:
         stopped,
         error,
     )
+
+
+class _Decoder:
+    """Message bytes -> dict of the fields the reader uses: JSON as is; the protobuf topics
+    the reader needs (``/camera``, ``/log``) through ``mcap-protobuf-support`` with the
+    schema in the file; any other message as an empty dict (counted, not decoded)."""
+
+    NEEDED = {"/camera": ("data",), "/log": ("message",)}
+
+    def __init__(self) -> None:
+        self._factory = DecoderFactory()
+        self._decoders: dict[int, Any] = {}
+
+    def __call__(self, channel: Channel, schema: Schema | None, data: bytes) -> dict[str, Any]:
+        if channel.message_encoding == "json":
+            return json.loads(data)
+        fields = self.NEEDED.get(channel.topic)
+        if fields is None or channel.message_encoding != "protobuf" or schema is None:
+            return {}
+        if channel.id not in self._decoders:
+            self._decoders[channel.id] = self._factory.decoder_for("protobuf", schema)
+        msg = self._decoders[channel.id](data)
+        return {f: getattr(msg, f) for f in fields}
 
 
 def _collect(
@@ -562,7 +475,7 @@ def _collect(
     elif topic == "/rope_points":
         points.append((int(msg["step"]), np.array(msg["points"], dtype=float)))
     elif topic == "/camera":
-        images.append((t, base64.b64decode(msg["data"])))
+        images.append((t, bytes(msg["data"])))
     elif topic == "/log":
         logs.append(msg["message"])
 

@@ -250,21 +250,25 @@ def _sweep_shadows(groups: list[list]) -> list[tuple[object, float, list[str], s
 
 
 @pytest.mark.slow
-def test_full_sweep_through_four_crossings():
-    """Every state through 4 crossings, every over/under mask, the default (rope) layout:
+def test_rope_sweep_sample():
+    """Every shadow through 2 crossings and the fixed sample of ``bench/bench_embed.py`` (60
+    shadows at 3, 30 at 4 crossings), every over/under mask, the default (rope) layout:
     recognize(embed(S)) == S; prints how many shadows meet the rope bounds and the worst
-    clearance and bend radius. Shadows are spread over the machine's cores (forked workers;
-    the layout is per shadow); ``KNOTPLAN_SWEEP_WORKERS`` overrides the number of workers.
+    clearance and bend radius. The sweep over every shadow through 4 crossings is
+    ``python bench/bench_embed.py --all-four`` (docs/performance.md). Shadows are spread over
+    the machine's cores (forked workers); ``KNOTPLAN_SWEEP_WORKERS`` overrides their number.
 
     The smoothness floor holds for rope layouts. A shadow where neither the rope candidates
     nor their spline fallbacks read back gets the plain layout, which is printed and left
-    out of the minima: at 4 crossings ``(0,0,1,1,2,3,3,2)``, eps ``(1,-1,1,1)``, outer 11 does
-    (bend radius 1.0 mm; found by CI at 3c64c55 and again at 2365e37)."""
+    out of the minima."""
     import multiprocessing as mp
     import os
 
     t0 = time.perf_counter()
-    floor = {1: 4, 2: 30, 3: 215, 4: 1000}  # regression guard: measured 225, 1047 (geometry.md)
+    # regression guard on the shadows meeting both bounds (bench_embed.py: 56/60 and 13/30)
+    floor = {1: 4, 2: 30, 3: 50, 4: 10}
+    keep = {3: {s.word + s.eps + (s.outer,) for s in sample(shadows(LEVELS[3]), 60, seed=11)}}
+    keep[4] = {s.word + s.eps + (s.outer,) for s in sample(shadows(LEVELS[4]), 30, seed=11)}
     workers = int(os.environ.get("KNOTPLAN_SWEEP_WORKERS", 0)) or max(
         1, min(4, os.cpu_count() or 1)
     )
@@ -273,7 +277,8 @@ def test_full_sweep_through_four_crossings():
         for n in range(5):
             by: dict[tuple, list] = {}
             for d in LEVELS[n]:
-                by.setdefault((d.word, d.eps, d.outer), []).append(d)
+                if n < 3 or d.word + d.eps + (d.outer,) in keep[n]:
+                    by.setdefault((d.word, d.eps, d.outer), []).append(d)
             groups = list(by.values())
             chunks = [groups[i::workers] for i in range(workers)]
             results = [r for part in pool.map(_sweep_shadows, chunks) for r in part]
@@ -309,11 +314,15 @@ def test_full_sweep_through_four_crossings():
 
 
 @pytest.mark.slow
-def test_plain_sweep_through_four_crossings():
-    """The plain layout (``rope=False``) of every state through 4 crossings reads back."""
+def test_plain_sweep_sample():
+    """The plain layout (``rope=False``) of every state through 3 crossings and of every mask
+    of 200 sampled shadows at 4 reads back (``python bench/bench_plain_sweep.py 4``
+    does every state through 4)."""
+    keep = {s.word + s.eps + (s.outer,) for s in sample(shadows(LEVELS[4]), 200, seed=5)}
     for n in range(5):
         for d in LEVELS[n]:
-            _check(d)
+            if n < 4 or d.word + d.eps + (d.outer,) in keep:
+                _check(d)
 
 
 @pytest.mark.slow

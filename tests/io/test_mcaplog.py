@@ -95,3 +95,27 @@ def test_corrupted_chunk_stops_with_crc_error(tmp_path: Path) -> None:
     res = read_log(bad)
     assert not res.complete
     assert res.stopped_at < len(data) // 3 + 8192
+
+
+def test_foxglove_topics_use_foxglove_schemas_and_decode(tmp_path: Path) -> None:
+    """The viewer topics carry Foxglove's own protobuf schemas, and mcap's reader decodes
+    every message of the file with them (what Foxglove does on open)."""
+    from mcap_protobuf.decoder import DecoderFactory
+
+    path = tmp_path / "run.mcap"
+    _write(path, n=12)
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        names = {c.topic: reader.get_summary().schemas[c.schema_id].name
+                 for c in reader.get_summary().channels.values()}  # fmt: skip
+        decoded = {}
+        for _schema, channel, _message, msg in reader.iter_decoded_messages(
+            topics=["/tf", "/rope", "/camera", "/log"]
+        ):
+            decoded.setdefault(channel.topic, msg)
+    assert names["/tf"] == "foxglove.FrameTransform" and names["/rope"] == "foxglove.SceneUpdate"
+    assert names["/camera"] == "foxglove.CompressedImage" and names["/log"] == "foxglove.Log"
+    assert decoded["/tf"].child_frame_id == "link_1"
+    assert len(decoded["/rope"].entities[0].spheres) == 60
+    assert decoded["/camera"].format == "jpeg" and decoded["/camera"].data[:2] == b"\xff\xd8"
+    assert decoded["/log"].message == "tick 0"
