@@ -568,14 +568,14 @@ def _plain_cached(
         for name in CANDIDATES:
             try:
                 lay = _candidate(d, g, pos, name, spacing, length)
-                if recognize(np.c_[lay.points, _heights(d, lay, BUMP)]) == d:
+                if recognize(np.c_[lay.points, crossing_heights(d, lay, BUMP)]) == d:
                     return lay, g, pos
                 why = f"{name}: curve reads back as a different shadow"
             except (RecognitionError, _LayoutBroken) as exc:
                 why = f"{name}: {exc}"
     try:  # last resort: Tutte's drawing itself (exact, but often with tiny features)
         lay = _candidate(d, g, g.pos, "tutte-x", spacing, length)
-        if recognize(np.c_[lay.points, _heights(d, lay, BUMP)]) == d:
+        if recognize(np.c_[lay.points, crossing_heights(d, lay, BUMP)]) == d:
             return lay, g, g.pos
     except (RecognitionError, _LayoutBroken) as exc:
         why = f"tutte-x: {exc}"
@@ -821,7 +821,7 @@ def _edge_lengths(g: _Graph, pos: np.ndarray) -> np.ndarray:
 
 def _reads_back(d: Diagram, lay: Layout) -> bool:
     try:
-        return recognize(np.c_[lay.points, _heights(d, lay, BUMP)]) == d
+        return recognize(np.c_[lay.points, crossing_heights(d, lay, BUMP)]) == d
     except RecognitionError:
         return False
 
@@ -970,7 +970,7 @@ def _rope_box(length: float) -> float:
 
 def _quality(d: Diagram, lay: Layout) -> float:
     """min(clearance / ROPE_CLEARANCE, bend radius / ROPE_BEND_RADIUS): >= 1 is rope-like."""
-    m = chain_metrics(np.c_[lay.points, _heights(d, lay, BUMP)], lay.passage_s)
+    m = chain_metrics(np.c_[lay.points, crossing_heights(d, lay, BUMP)], lay.passage_s)
     return min(m["clearance"] / ROPE_CLEARANCE, m["bend_radius"] / ROPE_BEND_RADIUS)
 
 
@@ -1021,7 +1021,7 @@ def _refine_near(pts: np.ndarray, arc: np.ndarray, ps: np.ndarray, w: np.ndarray
     return np.vstack([pts[base] + t[:, None] * seg[base], pts[-1:]])
 
 
-def _heights(d: Diagram, lay: Layout, bump: float) -> np.ndarray:
+def crossing_heights(d: Diagram, lay: Layout, bump: float) -> np.ndarray:
     """Rope centre height: ``RADIUS`` on the table, raised by a smooth bump on over passages."""
     s = lay.arc
     z = np.full(len(s), RADIUS)
@@ -1109,7 +1109,7 @@ def embed_with_quality(
     """
     top = _max_length(length, max_length)
     lay = layout_2d(d, spacing=spacing, length=length, rope=rope is not False, max_length=top)
-    chain = np.c_[lay.points, _heights(d, lay, bump)]
+    chain = np.c_[lay.points, crossing_heights(d, lay, bump)]
     if check:
         try:
             back = recognize(chain, surface=d.surface)
