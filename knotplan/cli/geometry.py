@@ -17,6 +17,18 @@ from knotplan.cli.render import console, render_state
 from knotplan.core.describe import describe
 from knotplan.planning.targets import resolve_state
 
+DEPTH_SUFFIXES = (".npz", ".png")
+
+
+def _parse_xy(text: str | None) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected X,Y in metres, got {text!r}") from None
+    return (x, y)
+
 
 @click.command()
 @click.argument("file", type=click.Path(dir_okay=False))
@@ -26,21 +38,77 @@ from knotplan.planning.targets import resolve_state
 @surface_option
 @ends_option
 @json_option
+@click.option(
+    "--chain",
+    "chain_out",
+    type=click.Path(dir_okay=False),
+    help="Depth captures: write the recovered chain (.csv, .npy or .json).",
+)
+@click.option(
+    "--initial-end",
+    metavar="X,Y",
+    help="Depth captures: the I end is the rope end nearest this table point (metres).",
+)
+@click.option(
+    "--intrinsics",
+    type=click.Path(dir_okay=False),
+    help="PNG captures: intrinsics JSON (default STEM.intrinsics.json).",
+)
+@click.option(
+    "--pose",
+    type=click.Path(dir_okay=False),
+    help="PNG captures: camera-to-table pose JSON (default STEM.pose.json).",
+)
 @domain_errors
-def recognize(file, tol, surface, ends, as_json) -> None:
-    """Recognise the state of a 3D point chain (CSV, .npy or JSON; initial endpoint first).
+def recognize(file, tol, surface, ends, as_json, chain_out, initial_end, intrinsics, pose) -> None:
+    """Recognise the state of a 3D point chain (CSV, .npy or JSON; initial endpoint first), or of
+    a depth capture (.npz with depth, K, pose; or a 16-bit PNG in mm with JSON intrinsics and
+    pose; see docs/perception.md).
 
     \b
     Example:
         knotplan embed overhand -o overhand.csv && knotplan recognize overhand.csv
+        knotplan recognize capture.npz --initial-end 0.45,0.1 --chain rope.csv
     """
+    from pathlib import Path
+
     from knotplan.geometry.recognize import load_points
     from knotplan.geometry.recognize import recognize as recognize_chain
 
+    if Path(file).suffix.lower() in DEPTH_SUFFIXES:
+        _recognize_capture(file, ends, as_json, chain_out, _parse_xy(initial_end), intrinsics, pose)
+        return
+    if chain_out or initial_end or intrinsics or pose:
+        raise click.UsageError(
+            "--chain, --initial-end, --intrinsics, --pose are for depth captures"
+        )
     points = load_points(file)
     kwargs = {} if tol is None else {"tol": tol}
     rec = describe(recognize_chain(points, surface=surface, **kwargs), ends)
     emit_json(rec) if as_json else render_state(rec, f"{file}: {len(points)} points")
+
+
+def _recognize_capture(file, ends, as_json, chain_out, initial_end, intrinsics, pose) -> None:
+    from knotplan.geometry.capture import load_capture
+    from knotplan.geometry.chainfile import save_points
+    from knotplan.geometry.depth import recognize_depth
+
+    cap = load_capture(file, intrinsics=intrinsics, pose=pose)
+    res = recognize_depth(cap.depth, cap.K, cap.pose, initial_end=initial_end)
+    if chain_out:
+        save_points(res.chain, chain_out)
+    rec = describe(res.state, ends)
+    if as_json:
+        x, y = res.initial_end
+        emit_json(
+            rec | {"initial_end": [round(x, 4), round(y, 4)], "initial_end_rule": res.end_rule}
+        )
+        return
+    h, w = cap.depth.shape
+    x, y = res.initial_end
+    title = f"{file}: {w}x{h} depth, chain {len(res.chain)} points, I at ({x:.3f}, {y:.3f})"
+    render_state(rec, title)
+    console.print(f"I end: {res.end_rule}")
 
 
 def _embed_record(output, points, d, ends, quality, max_length) -> dict:

@@ -567,6 +567,23 @@ def _choose_end(hm: HeightMap, g: _Graph, initial_end, params) -> tuple[int, str
     ], "no hint: the end nearer the table origin (the robot base)"
 
 
+def _smooth(chain: np.ndarray, spacing: float, window: int = 5) -> np.ndarray:
+    """The chain without the pixel staircase: a moving average (ends kept), resampled every
+    ``spacing`` along its length."""
+    step = np.linalg.norm(np.diff(chain[:, :2], axis=0), axis=1)
+    chain = chain[np.r_[True, step > 1e-9]]
+    if len(chain) > window:
+        kernel = np.ones(window) / window
+        pad = window // 2
+        ext = np.vstack([np.repeat(chain[:1], pad, 0), chain, np.repeat(chain[-1:], pad, 0)])
+        avg = np.stack([np.convolve(ext[:, k], kernel, mode="valid") for k in range(3)], axis=1)
+        avg[0], avg[-1] = chain[0], chain[-1]
+        chain = avg
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(chain[:, :2], axis=0), axis=1))]
+    s = np.linspace(0.0, arc[-1], max(2, int(arc[-1] / spacing) + 1))
+    return np.stack([np.interp(s, arc, chain[:, k]) for k in range(3)], axis=1)
+
+
 def recognize_depth(
     depth,
     K,
@@ -592,7 +609,7 @@ def recognize_depth(
     tips = (_tip(g, cells, params), _tip(g, cells[::-1], params))
     cells = np.vstack([tips[0], cells, tips[1]])
     z = np.r_[z[0], z, z[-1]]
-    chain = np.c_[hm.xy(cells), np.maximum(z, 0.0)]
+    chain = _smooth(np.c_[hm.xy(cells), np.maximum(z, 0.0)], 1.5 * hm.cell)
     state = recognize(chain, surface=surface)
     px = tuple(hm.pixel(hm.xy(x.centre), x.z_over) for x in crossings.values() if x.over)
     return DepthResult(chain, state, (float(chain[0, 0]), float(chain[0, 1])), rule, px)
