@@ -138,6 +138,19 @@ def timing(frames) -> None:
         print(f"recognize_depth 640x480: median {med:.1f} ms, p90 {p90:.1f} ms over {len(times)}")
 
 
+def time_only(args) -> None:
+    """Render the first ``--time-frames`` states of the range and time their recognition."""
+    offset = OFFSET[args.range]
+    cam = camera_for_noise(args.noise_mm)
+    scene = Scene.open()
+    frames = []
+    for k, (_, d) in enumerate(states(offset, args.limit)[: args.time_frames]):
+        rng = np.random.default_rng(offset + k)
+        frames.append(capture(scene, placed_chain(d, rng, args.scale), cam, rng))
+    scene.close()
+    timing(frames)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--range", choices=sorted(OFFSET), default="tune")
@@ -145,7 +158,12 @@ def main() -> None:
     ap.add_argument("--noise-mm", type=float, default=1.0)
     ap.add_argument("--limit", type=int, default=None, help="sample this many states through 3")
     ap.add_argument("--time-frames", type=int, default=20)
-    run(ap.parse_args())
+    ap.add_argument("--time-only", action="store_true", help="only time --time-frames frames")
+    args = ap.parse_args()
+    if args.time_only:
+        time_only(args)
+    else:
+        run(args)
 
 
 if __name__ == "__main__":

@@ -97,7 +97,7 @@ class DepthResult:
 
 # -- 1. height map --------------------------------------------------------------------------------
 def _validate(depth, K, pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    depth = np.asarray(depth, dtype=np.float64)
+    depth = np.asarray(depth, dtype=np.float32)
     K = np.asarray(K, dtype=np.float64)
     pose = np.asarray(pose, dtype=np.float64)
     if depth.ndim != 2 or depth.shape[0] < 8 or depth.shape[1] < 8:
@@ -109,45 +109,56 @@ def _validate(depth, K, pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rot = pose[:3, :3]
     if np.abs(rot @ rot.T - np.eye(3)).max() > 1e-3 or np.linalg.det(rot) < 0:
         raise RecognitionError("pose rotation is not a proper rotation matrix")
-    depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0)
+    depth = np.where(depth > 0, depth, np.float32(0.0))  # NaN > 0 is False: no return
+    depth[np.isinf(depth)] = 0.0
     return depth, K, pose
 
 
-def _table_points(depth: np.ndarray, K: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    v, u = np.nonzero(depth > 0)
-    z = depth[v, u]
-    cam = np.c_[(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z]
-    return cam @ pose[:3, :3].T + pose[:3, 3]
+def _table_frame(depth: np.ndarray, K: np.ndarray, pose: np.ndarray, rows, cols):
+    """Table-frame x, y, z images of the window ``rows`` x ``cols`` (written out per component:
+    a matrix product would start BLAS threads, which cost more than the arithmetic)."""
+    zc = depth[rows, cols]
+    xc = ((np.arange(cols.start, cols.stop) - K[0, 2]) / K[0, 0])[None, :] * zc
+    yc = ((np.arange(rows.start, rows.stop) - K[1, 2]) / K[1, 1])[:, None] * zc
+    r, t = pose[:3, :3], pose[:3, 3]
+    return [r[k, 0] * xc + r[k, 1] * yc + r[k, 2] * zc + t[k] for k in range(3)]
 
 
 def height_map(depth, K, pose, params: DepthParams = DepthParams()) -> HeightMap:
     """The table-frame height map of the returns near the rope (step 1)."""
     depth, K, pose = _validate(depth, K, pose)
-    pts = _table_points(depth, K, pose)
-    if len(pts) == 0:
+    valid = depth > 0
+    if not valid.any():
         raise RecognitionError("the depth image has no returns")
-    near_table = np.abs(pts[:, 2]) < 0.01
-    offset = float(np.median(pts[near_table, 2])) if near_table.sum() > 100 else 0.0
-    pts[:, 2] -= offset
+    full = (slice(0, depth.shape[0]), slice(0, depth.shape[1]))
+    height = _table_frame(depth, K, pose, *full)[2]
+    table_z = height[valid & (np.abs(height) < 0.01)][::7]  # every 7th: as good a median
+    offset = float(np.median(table_z)) if len(table_z) > 100 else 0.0
     thr = params.level * 2 * params.radius
-    rope = pts[pts[:, 2] > 0.5 * thr]
-    if len(rope) == 0:
+    rows, cols = np.nonzero(valid & (height - offset > 0.5 * thr))
+    if len(rows) == 0:
         raise RecognitionError(f"no rope in view: no return higher than {0.5 * thr * 1e3:.1f} mm")
     dist = max(float(pose[2, 3]) - offset, 0.05)
     cell = float(np.clip(dist / K[0, 0], params.min_cell, params.max_cell))
-    lo = rope[:, :2].min(axis=0) - 0.03
-    hi = rope[:, :2].max(axis=0) + 0.03
+    pad = int(math.ceil(0.04 * K[0, 0] / dist)) + 16  # the 3 cm margin below, with parallax
+    win = (
+        slice(max(0, rows.min() - pad), min(depth.shape[0], rows.max() + pad + 1)),
+        slice(max(0, cols.min() - pad), min(depth.shape[1], cols.max() + pad + 1)),
+    )
+    x, y, z = (a[valid[win]] for a in _table_frame(depth, K, pose, *win))
+    z = z - offset
+    up = z > 0.5 * thr
+    lo = np.array([x[up].min(), y[up].min()]) - 0.03
+    hi = np.array([x[up].max(), y[up].max()]) + 0.03
     shape = tuple(np.ceil((hi - lo) / cell).astype(int) + 1)
-    inside = (pts[:, :2] >= lo).all(axis=1) & (pts[:, :2] <= hi).all(axis=1)
-    sel = pts[inside]
-    ij = np.floor((sel[:, :2] - lo) / cell + 0.5).astype(np.int64)
-    flat = ij[:, 0] * shape[1] + ij[:, 1]
-    z = np.full(shape[0] * shape[1], -np.inf)
-    np.maximum.at(z, flat, sel[:, 2])
-    z = z.reshape(shape)
-    z = _fill_holes(z)
-    z = ndimage.median_filter(z, size=3, mode="nearest")
-    return HeightMap(z, float(lo[0]), float(lo[1]), cell, K, pose)
+    inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+    i = np.floor((x[inside] - lo[0]) / cell + 0.5).astype(np.int64)
+    j = np.floor((y[inside] - lo[1]) / cell + 0.5).astype(np.int64)
+    grid = np.full(shape[0] * shape[1], -np.inf)
+    np.maximum.at(grid, i * shape[1] + j, z[inside])
+    grid = _fill_holes(grid.reshape(shape))
+    grid = ndimage.median_filter(grid.astype(np.float32), size=3, mode="nearest")
+    return HeightMap(grid, float(lo[0]), float(lo[1]), cell, K, pose)
 
 
 def _fill_holes(z: np.ndarray, passes: int = 2) -> np.ndarray:

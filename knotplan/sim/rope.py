@@ -38,6 +38,8 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
+from knotplan.sim.camera import tube_mesh
+
 __all__ = [
     "Rope",
     "RopeParams",
@@ -153,8 +155,18 @@ def create_rope(
     col = p.createCollisionShape(
         p.GEOM_CAPSULE, radius=params.radius, height=cyl, physicsClientId=client
     )
+    # The visual is a 16-sided capsule mesh a full pitch long between its cap centres, so
+    # neighbours overlap and the rope looks continuous to a depth camera; the collision
+    # capsules (tips touching) would show a bead chain dipping to half height at every joint
+    # (docs/perception.md). Physics is unchanged.
+    half = params.pitch / 2
+    verts, tris = tube_mesh(np.array([[0.0, 0.0, -half], [0.0, 0.0, half]]), params.radius)
     vis = p.createVisualShape(
-        p.GEOM_CAPSULE, radius=params.radius, length=cyl, rgbaColor=rgba, physicsClientId=client
+        p.GEOM_MESH,
+        vertices=verts.tolist(),
+        indices=tris.ravel().astype(int).tolist(),
+        rgbaColor=rgba,
+        physicsClientId=client,
     )
     tangents = np.gradient(pts, axis=0)
     bodies = []

@@ -1,0 +1,84 @@
+"""Camera perception for the closed loop: park the arm out of view, take a depth frame, recognise.
+
+The loop's default perception (``docs/perception.md``): the arm is parked to the side, away
+from the fixed overhead camera's view (:data:`VIEW_PARK`), a depth frame is rendered with the
+simulated camera and read by :func:`knotplan.geometry.depth.recognize_depth`. One image cannot
+tell the I end from the T end; :func:`orient` takes the labelling closest to the ends' previous
+positions (every primitive moves at most one end, so the end that stayed fixes the other).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from knotplan.core.canonical import canonical_code
+from knotplan.geometry.capture import Capture
+from knotplan.geometry.depth import DepthResult, recognize_depth
+from knotplan.sim.camera import REALSENSE_D415, DepthCamera, look_down_pose, render_depth
+from knotplan.sim.motion import HandPose, MotionError, park
+from knotplan.sim.world import Sim
+
+__all__ = ["VIEW_PARK", "Perception", "Observation", "observe", "orient"]
+
+#: The TCP parked beside the robot (x = 0), out of the overhead camera's view.
+VIEW_PARK = HandPose(0.0, 0.35, 0.35, 0.0)
+
+
+@dataclass(frozen=True)
+class Perception:
+    """The fixed overhead depth camera of the loop: ``height`` above ``centre``."""
+
+    camera: DepthCamera = REALSENSE_D415
+    centre: tuple[float, float] = (0.55, 0.0)
+    height: float = 0.75
+
+    @property
+    def pose(self) -> np.ndarray:
+        return look_down_pose(self.centre, self.height)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One capture, what was read from it (chain from I, canonical code) or why not."""
+
+    capture: Capture
+    chain: np.ndarray | None
+    code: str
+    error: str = ""
+
+
+def orient(res: DepthResult, ends: tuple[np.ndarray, np.ndarray] | None):
+    """(chain, state) with I chosen by the previous I and T positions ``ends`` (else as is)."""
+    if ends is None:
+        return res.chain, res.state
+    a, b = res.chain[0, :2], res.chain[-1, :2]
+    pi, pt = (np.asarray(e, dtype=float)[:2] for e in ends)
+    d = [np.hypot(*(a - pi)), np.hypot(*(a - pt)), np.hypot(*(b - pi)), np.hypot(*(b - pt))]
+    swap = int(np.argmin(d)) in (1, 2)  # the closest match labels both ends
+    return (res.chain[::-1].copy(), res.state.reversed()) if swap else (res.chain, res.state)
+
+
+def observe(
+    sim: Sim,
+    perception: Perception,
+    rng: np.random.Generator | None,
+    ends: tuple[np.ndarray, np.ndarray] | None,
+) -> Observation:
+    """Park out of view, capture, recognise; the arm is left parked (the primitives start with
+    their own approach)."""
+    try:
+        park(sim, VIEW_PARK)
+    except MotionError:
+        pass  # recognition refuses the frame if the arm is in the way
+    sim.settle(0.5)
+    cap = render_depth(sim.client, perception.camera, perception.pose, rng)
+    from knotplan.geometry.recognize import RecognitionError
+
+    try:
+        res = recognize_depth(cap.depth, cap.K, cap.pose)
+    except RecognitionError as exc:
+        return Observation(cap, None, "", str(exc))
+    chain, state = orient(res, ends)
+    return Observation(cap, chain, canonical_code(state))
