@@ -151,6 +151,68 @@ def time_only(args) -> None:
     timing(frames)
 
 
+def settled(args) -> None:
+    """Embedded states laid as the simulated rope and settled; depth against the link centres.
+
+    Every state through 2 crossings and random 3- and 4-crossing ones (``--settled N`` in all),
+    laid out by ``embed``, placed as the 60-link rope (``place_chain``) with seeded friction
+    and pose, settled for up to 3 s; the arm is set aside out of view (joint 1 turned 90
+    degrees), the rope is read from its link centres (the truth) and from the overhead depth
+    camera, I/T oriented by the true ends' positions (as the loop does from the previous
+    step). Counted: equal to the truth, refused, wrong; states whose link centres cannot be
+    read (touching in the projection) are listed apart.
+    """
+    import pybullet as p
+
+    from knotplan.core.canonical import canonical_code
+    from knotplan.geometry.embed import embed
+    from knotplan.geometry.recognize import recognize_code
+    from knotplan.sim.camera import render_depth
+    from knotplan.sim.execute import place_chain
+    from knotplan.sim.perception import Perception, orient
+    from knotplan.sim.rope import rope_chain
+    from knotplan.sim.world import Q_HOME, connect, create_world
+
+    offset = OFFSET[args.range]
+    rng = random.Random(offset + 11)
+    pool = [d for lev in levels(2) for d in lev]
+    while len(pool) < args.settled:
+        pool.append(random_state(rng.choice((3, 3, 4)), rng))
+    per = Perception(camera=camera_for_noise(args.noise_mm))
+    client = connect()
+    c = collections.Counter()
+    reasons: collections.Counter = collections.Counter()
+    for k, d in enumerate(pool[: args.settled]):
+        nrng = np.random.default_rng(offset + k)
+        sim = create_world(client, place_chain(embed(d)), rng=nrng)
+        q = Q_HOME.copy()
+        q[0] += math.pi / 2
+        for j, qj in zip(sim.arm.joints, q, strict=True):
+            p.resetJointState(sim.arm.body, j, qj, physicsClientId=client)
+        sim.command(q)
+        sim.settle(3.0)
+        truth_chain = rope_chain(sim.rope)
+        try:
+            truth = recognize_code(truth_chain)
+        except RecognitionError:
+            c["truth unreadable"] += 1
+            continue
+        cap = render_depth(client, per.camera, per.pose, nrng)
+        try:
+            res = recognize_depth(cap.depth, cap.K, cap.pose)
+        except RecognitionError as exc:
+            c["refused"] += 1
+            reasons[str(exc).split(" at ")[0].split(" (")[0][:70]] += 1
+            continue
+        _, state = orient(res, (truth_chain[0], truth_chain[-1]))
+        c["recognised" if canonical_code(state) == truth else "WRONG"] += 1
+    print(f"settled ropes, range {args.range}, noise {args.noise_mm} mm")
+    line("settled", c)
+    print(f"  truth unreadable (not counted): {c['truth unreadable']}")
+    for text, n in reasons.most_common():
+        print(f"  refused {n:4d}: {text}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--range", choices=sorted(OFFSET), default="tune")
@@ -159,8 +221,11 @@ def main() -> None:
     ap.add_argument("--limit", type=int, default=None, help="sample this many states through 3")
     ap.add_argument("--time-frames", type=int, default=20)
     ap.add_argument("--time-only", action="store_true", help="only time --time-frames frames")
+    ap.add_argument("--settled", type=int, default=0, help="N settled simulated ropes instead")
     args = ap.parse_args()
-    if args.time_only:
+    if args.settled:
+        settled(args)
+    elif args.time_only:
         time_only(args)
     else:
         run(args)
