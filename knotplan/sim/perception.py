@@ -18,9 +18,10 @@ from knotplan.geometry.capture import Capture
 from knotplan.geometry.depth import DepthResult, recognize_depth
 from knotplan.sim.camera import REALSENSE_D415, DepthCamera, look_down_pose, render_depth
 from knotplan.sim.motion import HandPose, MotionError, park
+from knotplan.sim.rv6sl import IKError
 from knotplan.sim.world import Sim
 
-__all__ = ["VIEW_PARK", "Perception", "Observation", "observe", "orient"]
+__all__ = ["VIEW_PARK", "CameraObserver", "Perception", "Observation", "observe", "orient"]
 
 #: The TCP parked beside the robot (x = 0), out of the overhead camera's view.
 VIEW_PARK = HandPose(0.0, 0.35, 0.35, 0.0)
@@ -65,15 +66,20 @@ def observe(
     perception: Perception,
     rng: np.random.Generator | None,
     ends: tuple[np.ndarray, np.ndarray] | None,
+    back: HandPose | None = None,
 ) -> Observation:
-    """Park out of view, capture, recognise; the arm is left parked (the primitives start with
-    their own approach)."""
+    """Park out of view, capture, recognise, and park back at ``back`` (if given)."""
     try:
         park(sim, VIEW_PARK)
-    except MotionError:
+    except (MotionError, IKError):
         pass  # recognition refuses the frame if the arm is in the way
     sim.settle(0.5)
     cap = render_depth(sim.client, perception.camera, perception.pose, rng)
+    if back is not None:
+        try:
+            park(sim, back)
+        except (MotionError, IKError):
+            pass
     from knotplan.geometry.recognize import RecognitionError
 
     try:
@@ -82,3 +88,37 @@ def observe(
         return Observation(cap, None, "", str(exc))
     chain, state = orient(res, ends)
     return Observation(cap, chain, canonical_code(state))
+
+
+class CameraObserver:
+    """The loop's observation by camera: ``(sim) -> (chain, code)`` with the I/T labelling
+    carried from one observation to the next (starting from the known start chain).
+
+    A refused frame gives code ``""`` (unrecognised, as the link-centre path's failures) and the
+    true link centres as the chain the loop goes on planning motions from; ``frames`` keeps
+    every observation (for the log).
+    """
+
+    def __init__(
+        self,
+        start: np.ndarray,
+        perception: Perception = Perception(),
+        rng: np.random.Generator | None = None,
+        back: HandPose | None = None,
+    ):
+        start = np.asarray(start, dtype=float)
+        self.ends = (start[0].copy(), start[-1].copy())
+        self.perception = perception
+        self.rng = rng
+        self.back = back
+        self.frames: list[Observation] = []
+
+    def __call__(self, sim: Sim) -> tuple[np.ndarray, str]:
+        from knotplan.sim.rope import rope_chain
+
+        ob = observe(sim, self.perception, self.rng, self.ends, self.back)
+        self.frames.append(ob)
+        if ob.chain is None:
+            return rope_chain(sim.rope), ""
+        self.ends = (ob.chain[0].copy(), ob.chain[-1].copy())
+        return ob.chain, ob.code
