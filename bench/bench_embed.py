@@ -28,27 +28,28 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from geom_states import levels, sample, shadows  # noqa: E402
 
-from knotplan import embed as embed_module  # noqa: E402
 from knotplan.core.notation import format_code  # noqa: E402
-from knotplan.geometry.embed import ROPE_MAX_LENGTH, embed_with_quality  # noqa: E402
+from knotplan.geometry import rope  # noqa: E402
+from knotplan.geometry.embed import embed_with_quality  # noqa: E402
 from knotplan.geometry.recognize import RecognitionError, recognize  # noqa: E402
+from knotplan.geometry.rope import ROPE_MAX_LENGTH  # noqa: E402
 
 SAMPLE = {3: 60, 4: 30}  # shadows per crossing number
 WITHIN = (ROPE_MAX_LENGTH, 1.2, 1.5, 2.0, 3.0)  # m: length thresholds of the summary
 LIST_OVER = 40  # list the lengths over 1.0 m only if there are at most this many
 
 _grown: list[bool] = []  # set by the wrapper below: the default 1.0 m path missed the bounds
-_rope_grow = embed_module._rope_grow
+_rope_grow = rope.rope_grow
 
 
 def _counting_grow(*args, **kwargs):
-    """``_rope_grow`` runs exactly when no 1.0 m candidate met both bounds (the default path's
+    """``rope_grow`` runs exactly when no 1.0 m candidate met both bounds (the default path's
     answer, at no extra cost)."""
     _grown.append(True)
     return _rope_grow(*args, **kwargs)
 
 
-embed_module._rope_grow = _counting_grow
+rope.rope_grow = _counting_grow
 
 
 def measure(d, max_length: float | None) -> dict:

@@ -19,7 +19,8 @@ import numpy as np
 
 from knotplan.core.diagram import Diagram
 from knotplan.errors import KnotplanError
-from knotplan.geometry.embed import BUMP, Layout, _heights, face_at, layout_2d
+from knotplan.geometry.embed import layout_2d
+from knotplan.geometry.layout import BUMP, Layout, chain_heights, face_at
 from knotplan.geometry.recognize import find_passages
 
 __all__ = ["DrawError", "draw", "draw_plan", "drawing_curve", "label_boxes", "label_points"]
@@ -44,7 +45,7 @@ class _Shape:
 def drawing_curve(d: Diagram) -> np.ndarray:
     """The (N,3) chain a drawing of ``d`` shows (xy as drawn, z with the over strand raised)."""
     lay = layout_2d(d, rope=True)
-    return np.c_[lay.points, _heights(d, lay, BUMP)]
+    return np.c_[lay.points, chain_heights(d, lay, BUMP)]
 
 
 def label_points(d: Diagram, lay: Layout, grid: int = 48) -> list[tuple[float, float]]:

@@ -218,17 +218,7 @@ def find_passages(
     seglen = np.hypot(*(xy[1:] - xy[:-1]).T)
     arc = np.r_[0.0, np.cumsum(seglen)]
     sin_min = math.sin(math.radians(min_angle))
-    # Fold-back: neighbouring pieces anti-parallel within min_angle overlap in the projection.
-    d = xy[1:] - xy[:-1]
-    if len(d) >= 2:
-        dots = np.einsum("ij,ij->i", d[:-1], d[1:])
-        crs = np.abs(_cross2(d[:-1, 0], d[:-1, 1], d[1:, 0], d[1:, 1]))
-        fold = (dots < 0) & (crs <= sin_min * seglen[:-1] * seglen[1:])
-        if fold.any():
-            k = int(np.argmax(fold)) + 1
-            raise RecognitionError(
-                f"chain folds back on itself at point {k} (turn within {min_angle} deg of 180)"
-            )
+    _check_fold_back(xy, seglen, min_angle)
     i, j = _candidate_pairs(xy, touch_tol)
     P = xy
     ri = P[i + 1] - P[i]
@@ -262,10 +252,31 @@ def find_passages(
     s1 = arc[ci] + t * seglen[ci]
     s2 = arc[cj] + u * seglen[cj]
     _check_touching(P, i[~hit], j[~hit], arc, seglen, s1, s2, touch_tol, min_gap)
-    ncross = len(ci)
-    seg = np.r_[ci, cj]
-    par = np.r_[t, u]
-    s = np.r_[s1, s2]
+    return _along_the_chain(np.r_[ci, cj], np.r_[t, u], np.r_[s1, s2], P, arc, min_gap)
+
+
+def _check_fold_back(xy: np.ndarray, seglen: np.ndarray, min_angle: float) -> None:
+    """Fold-back: neighbouring pieces anti-parallel within ``min_angle`` overlap in the
+    projection, so no crossing there can be read; :class:`RecognitionError` if any do."""
+    sin_min = math.sin(math.radians(min_angle))
+    d = xy[1:] - xy[:-1]
+    if len(d) >= 2:
+        dots = np.einsum("ij,ij->i", d[:-1], d[1:])
+        crs = np.abs(_cross2(d[:-1, 0], d[:-1, 1], d[1:, 0], d[1:, 1]))
+        fold = (dots < 0) & (crs <= sin_min * seglen[:-1] * seglen[1:])
+        if fold.any():
+            k = int(np.argmax(fold)) + 1
+            raise RecognitionError(
+                f"chain folds back on itself at point {k} (turn within {min_angle} deg of 180)"
+            )
+
+
+def _along_the_chain(
+    seg: np.ndarray, par: np.ndarray, s: np.ndarray, P: np.ndarray, arc: np.ndarray, min_gap: float
+) -> Passages:
+    """The passages in order along the chain: ``seg``/``par``/``s`` hold the first passage of
+    each crossing, then the second (same order); checked to lie ``min_gap`` apart."""
+    ncross = len(seg) // 2
     order = np.lexsort((par, seg))
     rank = np.empty(2 * ncross, dtype=np.int64)
     rank[order] = np.arange(2 * ncross)

@@ -35,6 +35,7 @@ from knotplan.knots.knottable import (
 __all__ = [
     "KnotNameError",
     "KnotType",
+    "GaussCode",
     "Laurent",
     "alexander_polynomial",
     "braid_to_diagram",
@@ -56,16 +57,19 @@ __all__ = [
     "writhe",
 ]
 
-Diagram = tuple[tuple[int, ...], tuple[bool, ...], tuple[int, ...]]
+#: A closed knot diagram as signed Gauss code: the crossing labels along the strand, whether
+#: each passage is the over one, and each crossing's sign (not a
+#: :class:`knotplan.core.diagram.Diagram`, which is an open string state with its faces).
+GaussCode = tuple[tuple[int, ...], tuple[bool, ...], tuple[int, ...]]
 Legs = tuple[tuple[int, int, int, int], ...]
 
 
 # ---------------------------------------------------------------------------------------------
-# Diagram plumbing
+# Gauss code plumbing
 # ---------------------------------------------------------------------------------------------
 
 
-def _as_diagram(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> Diagram:
+def _as_diagram(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> GaussCode:
     """Validate and freeze a diagram: every crossing passed twice, once over, sign ±1."""
     w, o, s = tuple(int(c) for c in word), tuple(bool(b) for b in over), tuple(int(x) for x in sign)
     n = len(s)
@@ -85,7 +89,7 @@ def _as_diagram(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) 
     return w, o, s
 
 
-def _relabel(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> Diagram:
+def _relabel(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> GaussCode:
     """Renumber crossings by first passage (signs follow their crossings)."""
     new_word, new_sign = relabel_by_first_passage(word, sign)
     return new_word, tuple(over), new_sign
@@ -96,12 +100,12 @@ def writhe(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> in
     return int(sum(sign))
 
 
-def mirror_diagram(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> Diagram:
+def mirror_diagram(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> GaussCode:
     """Mirror image through the table plane: every crossing switched, every sign negated."""
     return tuple(word), tuple(not b for b in over), tuple(-x for x in sign)
 
 
-def reduce_kinks(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> Diagram:
+def reduce_kinks(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) -> GaussCode:
     """Remove Reidemeister-I kinks (crossings whose passages are cyclically adjacent), repeatedly.
 
     The closure's knot type is unchanged; only the writhe changes. Result is relabelled.
@@ -216,7 +220,7 @@ def is_planar(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) ->
     return faces == n + 2
 
 
-def random_planar_diagram(rng: random.Random, n: int, kink_free: bool = False) -> Diagram:
+def random_planar_diagram(rng: random.Random, n: int, kink_free: bool = False) -> GaussCode:
     """Random sphere-realisable closed n-crossing diagram by rejection sampling (for tests and
     benchmarks): random Gauss code, over/under and signs, kept only if planar."""
     while True:
@@ -513,7 +517,7 @@ def determinant(word: Sequence[int], over: Sequence[bool], sign: Sequence[int]) 
 # ---------------------------------------------------------------------------------------------
 
 
-def pd_to_diagram(pd: Sequence[Sequence[int]] | str) -> Diagram:
+def pd_to_diagram(pd: Sequence[Sequence[int]] | str) -> GaussCode:
     """Convert a knot PD code (KnotInfo/KnotAtlas: X[a,b,c,d], a = incoming under strand,
     counter-clockwise, edges labelled consecutively along the orientation) to (word, over, sign).
     """
@@ -552,7 +556,7 @@ def pd_to_diagram(pd: Sequence[Sequence[int]] | str) -> Diagram:
     return _relabel(word, over, signs)
 
 
-def braid_to_diagram(braid: Sequence[int] | str) -> Diagram:
+def braid_to_diagram(braid: Sequence[int] | str) -> GaussCode:
     """Closure of a braid word (KnotInfo style: ``[1,-2,1]``, σ_i positive) as a knot diagram.
 
     Positive σ_i: the strand moving from position i to i+1 passes over (a positive crossing).
@@ -584,7 +588,7 @@ def braid_to_diagram(braid: Sequence[int] | str) -> Diagram:
     return _relabel(word, over, [1 if g > 0 else -1 for g in gens])
 
 
-def knotinfo_diagram(name: str) -> Diagram:
+def knotinfo_diagram(name: str) -> GaussCode:
     """(word, over, sign) of a KnotInfo prime knot from its PD code; ``m`` prefix mirrors it."""
     base = name.removeprefix("m")
     diagram = pd_to_diagram(knotinfo_record(base).pd)

@@ -341,19 +341,23 @@ def urdf_text(*, finger_friction: float = 1.5) -> str:
     ``finger_right`` (0..FINGER_OPEN m, closing towards the flange y=0 plane), and a fixed
     zero-mass ``tcp`` link at the TCP for convenience.
     """
-    efforts = (300, 300, 150, 40, 40, 20)
     out = ['<?xml version="1.0"?>', '<robot name="rv6sl">']
-    out.append(
+    out += _arm_urdf()
+    out += _gripper_urdf(finger_friction)
+    out.append("</robot>")
+    return "\n".join(out)
+
+
+def _arm_urdf() -> list[str]:
+    """URDF elements of the base, the six links and joints of the DH table, and the flange."""
+    efforts = (300, 300, 150, 40, 40, 20)
+    base = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.06], [0, 0, 0, 1.0]])
+    out = [
         '<link name="base_link">'
         + _inertial(15.0, 0.2)
-        + _capsule(
-            0.06,
-            0.1,
-            np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.06], [0, 0, 0, 1.0]]),
-            "0.25 0.25 0.28 1",
-        )
+        + _capsule(0.06, 0.1, base, "0.25 0.25 0.28 1")
         + "</link>"
-    )
+    ]
     parent_fixed = np.eye(4)
     for i, row in enumerate(DH, start=1):
         jt = parent_fixed @ dh_transform(0.0, 0.0, 0.0, row.theta_offset)
@@ -375,16 +379,19 @@ def urdf_text(*, finger_friction: float = 1.5) -> str:
         '<joint name="flange_joint" type="fixed"><parent link="link_6"/><child link="flange"/>'
         f"{_origin(parent_fixed)}</joint>"
     )
+    return out
+
+
+def _gripper_urdf(finger_friction: float) -> list[str]:
+    """URDF elements of the palm on the flange, the two prismatic fingers and the TCP."""
     palm_t = np.eye(4)
     palm_t[2, 3] = PALM_LEN / 2
-    out.append(
+    out = [
         f'<link name="palm">{_inertial(0.4, 0.06)}'
-        f"{_box((0.03, 0.09, PALM_LEN), palm_t, '0.2 0.2 0.2 1')}</link>"
-    )
-    out.append(
+        f"{_box((0.03, 0.09, PALM_LEN), palm_t, '0.2 0.2 0.2 1')}</link>",
         '<joint name="palm_joint" type="fixed"><parent link="flange"/><child link="palm"/>'
-        '<origin xyz="0 0 0" rpy="0 0 0"/></joint>'
-    )
+        '<origin xyz="0 0 0" rpy="0 0 0"/></joint>',
+    ]
     contact = (
         f'<contact><lateral_friction value="{finger_friction}"/>'
         '<rolling_friction value="0.001"/><spinning_friction value="0.001"/></contact>'
@@ -410,5 +417,4 @@ def urdf_text(*, finger_friction: float = 1.5) -> str:
         '<joint name="tcp_joint" type="fixed"><parent link="flange"/><child link="tcp"/>'
         f'<origin xyz="0 0 {TCP_OFFSET}" rpy="0 0 0"/></joint>'
     )
-    out.append("</robot>")
-    return "\n".join(out)
+    return out

@@ -16,7 +16,8 @@ from knotplan.geometry.draw import (
     label_boxes,
     label_points,
 )
-from knotplan.geometry.embed import face_at, layout_2d
+from knotplan.geometry.embed import layout_2d
+from knotplan.geometry.layout import face_at
 from knotplan.geometry.recognize import recognize
 
 

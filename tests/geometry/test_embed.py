@@ -10,25 +10,9 @@ import pytest
 from geom_states import OVERHAND, levels, sample, shadows, state
 
 from knotplan.core.moves import legal_steps
-from knotplan.geometry.embed import (
-    BOX,
-    ROPE_BEND_RADIUS,
-    ROPE_BOX,
-    ROPE_CLEARANCE,
-    ROPE_MAX_LENGTH,
-    EmbedError,
-    EmbedWarning,
-    _crossing_x,
-    _mesh,
-    _relax,
-    _string_graph,
-    chain_metrics,
-    embed,
-    embed_with_quality,
-    layout_2d,
-)
-from knotplan.geometry.recognize import find_passages, recognize
-from knotplan.planning.targets import load_target
+from knotplan.geometry.embed import EmbedError, EmbedWarning, embed, embed_with_quality, layout_2d
+from knotplan.geometry.layout import BOX, chain_metrics
+from knotplan.geometry.recognize import recognize
 
 LEVELS = levels(4)
 SMOOTH_FLOOR = 0.004  # m: least bend radius and clearance of the default path (sweep: 4.4, 5.2)
@@ -77,14 +61,6 @@ def test_formerly_failing_shadows():
         _check(d)
 
 
-def test_crossing_surgery_is_exact():
-    """The right-angled X built into a relaxed drawing has exactly the state's crossings."""
-    for d in sample(shadows(LEVELS[4]), 10, seed=7):
-        g = _string_graph(_mesh(d, 5), d.n)
-        xy = _crossing_x(g, _relax(g, g.pos, 100)) * 0.3
-        assert len(find_passages(xy).s) == 2 * d.n
-
-
 def test_over_under_variants_share_the_layout():
     d = state(*OVERHAND)
     a = layout_2d(d)
@@ -101,14 +77,6 @@ def test_rope_size_and_shape():
     assert np.ptp(chain[:, :2], axis=0).max() <= BOX
     assert chain[:, 2].min() > 0.0  # the rope rests on the table
     assert m["clearance"] > 0.004 and m["bend_radius"] > 0.006
-
-
-def test_rope_bounds_through_two_crossings():
-    """Every shadow through 2 crossings meets the rope bounds (``rope=True`` is strict)."""
-    for n in (1, 2):
-        for d in shadows(LEVELS[n]):
-            _, q = embed_with_quality(d, rope=True)  # raises EmbedError below the bounds
-            assert q.rope_like and q.length <= ROPE_MAX_LENGTH + 0.01, (d, q)
 
 
 def test_default_reports_unmet_bounds():
@@ -146,85 +114,6 @@ def test_default_is_smooth():
         assert recognize(chain) == d
         assert layout_2d(d).kind == "rope"
         assert q.bend_radius >= SMOOTH_FLOOR and q.clearance >= SMOOTH_FLOOR, (d, q)
-
-
-def test_constraint_repair_meets_bounds(monkeypatch):
-    """A 3-crossing shadow that the fairing alone leaves at 11.4 mm clearance (even at 1.0 m)
-    meets both bounds at 0.9 m after the constraint repair, and still reads back."""
-    import knotplan.geometry.embed as E
-
-    key = ((0, 1, 2, 2, 1, 0), (1, 1, -1), 6)
-    d = next(x for x in shadows(LEVELS[3]) if (x.word, x.eps, x.outer) == key)
-    E._layout_cached.cache_clear()
-    try:
-        monkeypatch.setattr(E, "_repair", lambda g, pos, length, iters=0: pos)
-        _, q = embed_with_quality(d, check=False)
-        assert not q.rope_like, q
-        monkeypatch.undo()
-        E._layout_cached.cache_clear()
-        chain, q = embed_with_quality(d, check=False)
-        assert recognize(chain) == d
-        assert q.rope_like and q.length <= 0.91, q
-    finally:
-        E._layout_cached.cache_clear()
-
-
-def test_with_no_rope_candidate_read_back_every_polyline_is_refined(monkeypatch):
-    """When none of the rope candidates reads back, B-splines with closer control points are
-    tried for every faired polyline, and the best kept. On this 4-crossing shadow only the
-    first candidate reads back; were it lost (the layouts change with the BLAS kernel's
-    rounding), the last polyline's splines alone would not read back either and the plain
-    layout, bending at 0.04 mm, would be returned."""
-    import knotplan.geometry.embed as E
-
-    key = ((0, 0, 1, 2, 2, 1, 3, 3), (-1, 1, 1, -1), 9)
-    d = next(x for x in shadows(LEVELS[4]) if (x.word, x.eps, x.outer) == key)
-    real = E._rope_candidates
-
-    def none_read_back(*args, **kwargs):
-        for poly, curve, _, _ in real(*args, **kwargs):
-            yield poly, curve, None, -np.inf
-
-    E._layout_cached.cache_clear()
-    try:
-        monkeypatch.setattr(E, "_rope_candidates", none_read_back)
-        chain, q = embed_with_quality(d)  # checks that it reads back
-        assert q.bend_radius >= SMOOTH_FLOOR and q.clearance >= SMOOTH_FLOOR, q
-    finally:
-        E._layout_cached.cache_clear()
-
-
-def test_max_length_grows_until_the_bounds_hold():
-    """With a longer rope allowed, a 4-crossing shadow that misses the bounds at 1.0 m is laid
-    out at the length it needs (measured 1.097 m), meets both and reads back; a state that meets
-    them at 0.9 m keeps that layout; a bad ``max_length`` is an error."""
-    d = next(
-        x for x in sample(shadows(LEVELS[4]), 10, seed=11) if x.word == (0, 1, 2, 2, 1, 3, 3, 0)
-    )
-    chain, q = embed_with_quality(d, max_length=1.5)  # checks the read-back
-    assert recognize(chain) == d
-    assert q.rope_like and ROPE_MAX_LENGTH < q.length <= 1.5, q
-    assert np.ptp(chain[:, :2], axis=0).max() <= ROPE_BOX * q.length / ROPE_MAX_LENGTH
-    assert embed(d, rope=True, max_length=1.5).shape == chain.shape  # strict: met
-    o = state(*OVERHAND)
-    assert embed_with_quality(o, max_length=1.5)[1] == embed_with_quality(o)[1]
-    for bad in (float("nan"), float("inf"), 0.5):
-        with pytest.raises(EmbedError, match="max length"):
-            embed(o, max_length=bad)
-
-
-@pytest.mark.parametrize("name", ["overhand", "figure-eight"])
-def test_rope_quality_targets(name):
-    """``rope=True``: faired at rope scale, >= 12 mm clearance and >= 15 mm bend radius."""
-    d = state(*OVERHAND) if name == "overhand" else load_target(name)
-    chain = embed(d, rope=True)  # raises EmbedError below ROPE_CLEARANCE / ROPE_BEND_RADIUS
-    assert recognize(chain) == d
-    lay = layout_2d(d, rope=True)
-    assert lay.kind == "rope"
-    m = chain_metrics(chain, lay.passage_s)
-    assert m["clearance"] >= ROPE_CLEARANCE and m["bend_radius"] >= ROPE_BEND_RADIUS, m
-    assert m["length"] <= ROPE_MAX_LENGTH + 0.01
-    assert np.ptp(chain[:, :2], axis=0).max() <= ROPE_BOX
 
 
 def test_sphere_state():

@@ -8,8 +8,8 @@ import pytest
 
 from knotplan.sim.execute import ExecutionError, execute_plan, straight_rope
 from knotplan.sim.geometry import find_crossings, passage_code, segment_bounds
-from knotplan.sim.primitives import PrimitiveError, parse_move, plan_move
-from knotplan.sim.primitives import execute_plan as run_hand_plan
+from knotplan.sim.primitives import PrimitiveError, plan_move
+from knotplan.sim.primitives.hand import execute_hand_plan
 from knotplan.sim.rope import RopeParams, rope_points
 from knotplan.sim.world import SimConfig, connect, create_world
 
@@ -18,12 +18,21 @@ OVERHAND_CODES = ["1U- 1L-", "1U- 2L- 1L- 2U-", "1U- 2L- 3U- 1L- 2U- 3L-"]
 FIGURE_EIGHT_PLAN = ("R_I+(1,l,-,ccw)", "C_T+(2,r,L,cw)", "C_T+(2,l,U)", "C_I+(5,r,L)")
 
 
-def test_parse_move() -> None:
-    m = parse_move("C_T+(2,r,U,ccw)")
-    assert (m.kind, m.k, m.d, m.vs, m.t) == ("C_T+", 2, "r", "U", "ccw")
-    assert parse_move("C_T-").kind == "C_T-"
-    with pytest.raises(PrimitiveError):
-        parse_move("X(1)")
+def test_moves_are_read_by_the_one_grammar() -> None:
+    """The simulator reads moves with :func:`knotplan.core.notation.parse_move` and refuses
+    text that is no move, or a move it has no kind of primitive for, with a PrimitiveError."""
+    from knotplan.core.notation import parse_move
+    from knotplan.sim.primitives.common import as_move
+
+    m = as_move("C_T+(2,r,U,ccw)")
+    assert m == parse_move("C_T+(2,r,U,ccw)") and as_move(m) is m
+    assert (m.kind, m.segs, m.sides, m.mark, m.t) == ("C_T+", (2,), ("r",), "U", "ccw")
+    assert as_move("C_T-").kind == "C_T-"
+    for bad in ("X(1)", "C_T+(3,l,X)", "R_II+(1,l,2,r,U)"):
+        with pytest.raises(PrimitiveError):
+            as_move(bad)
+    with pytest.raises(PrimitiveError, match="not a move the simulator knows"):
+        plan_move(straight_rope(), "R_III(1,2,3)")
 
 
 def test_geometry_of_a_drawn_crossing() -> None:
@@ -44,7 +53,7 @@ def test_cross_endpoint_over_straight_segment_gives_one_crossing() -> None:
         sim = create_world(cid, straight_rope(), limp)
         sim.settle(0.5)
         plan = plan_move(rope_points(sim.rope), "C_T+(1,r,U,ccw)")
-        run_hand_plan(sim, plan)
+        execute_hand_plan(sim, plan)
         pts = rope_points(sim.rope)
         crossings = find_crossings(pts)
         assert len(crossings) == 1
@@ -111,16 +120,16 @@ def test_stop_after_runs_the_first_moves_as_the_full_plan_would() -> None:
 def test_a_tip_curled_onto_its_own_link_is_laid_straight() -> None:
     """The T tip curled back across its own link before the last: the recogniser's chain
     (centres and tips) crosses 1 cm from the tip, the centres do not."""
-    from knotplan.sim.primitives import _curled_tip, _plan_straighten_tip, _retract_reaches
+    from knotplan.sim.primitives.crossings import curled_tip, plan_straighten_tip, retract_reaches
 
     xs = np.arange(59) * 0.016
     centres = np.stack([xs, np.zeros(59), np.full(59, 0.006)], axis=1)
     centres = np.concatenate([centres, [[xs[-1] + 0.004, 0.014, 0.012]]])  # end link turned up
     chain = np.concatenate([[[-0.008, 0.0, 0.006]], centres, [[xs[-1] - 0.006, -0.004, 0.018]]])
     assert len(segment_bounds(chain)) == 3 and len(segment_bounds(centres)) == 1
-    assert not _retract_reaches(chain, centres, "T") and _curled_tip(chain, centres, "T")
-    assert _retract_reaches(chain[:-2], centres[:-1], "T")  # without the curl: nothing to miss
-    hp = _plan_straighten_tip(centres, "T")
+    assert not retract_reaches(chain, centres, "T") and curled_tip(chain, centres, "T")
+    assert retract_reaches(chain[:-2], centres[:-1], "T")  # without the curl: nothing to miss
+    hp = plan_straighten_tip(centres, "T")
     assert hp.grasp_index == len(centres) - 1
     assert hp.carry[-1].x == pytest.approx(centres[-2, 0] + 0.05)  # on, beyond the second link
     # a T tip only its last 4 mm across the I tail is out of reach too, but no curl
@@ -131,8 +140,8 @@ def test_a_tip_curled_onto_its_own_link_is_laid_straight() -> None:
     )
     centres = np.column_stack([xy, np.full(len(xy), 0.006)])
     chain = np.concatenate([[[0.5, -0.068, 0.006]], centres, [[0.504, 0.0, 0.018]]])
-    assert len(segment_bounds(chain)) == 3 and not _retract_reaches(chain, centres, "T")
-    assert not _curled_tip(chain, centres, "T")
+    assert len(segment_bounds(chain)) == 3 and not retract_reaches(chain, centres, "T")
+    assert not curled_tip(chain, centres, "T")
 
 
 def test_a_kink_at_an_end_is_undone() -> None:
@@ -165,7 +174,7 @@ def test_an_inner_kink_is_planned_as_a_twist() -> None:
     import math
 
     from knotplan.sim.geometry import arclength, point_at
-    from knotplan.sim.primitives import TWIST_CLEAR, TWIST_Z, _plan_untwist_kink
+    from knotplan.sim.primitives.kinks import TWIST_CLEAR, TWIST_Z, plan_untwist_kink
 
     pts = _embedded("po:1U1L:-:1")
     s, (s0, s1) = arclength(pts), segment_bounds(pts)[1]
@@ -187,14 +196,14 @@ def test_an_inner_kink_is_planned_as_a_twist() -> None:
     assert un.carry[-1].yaw - un.yaw == pytest.approx(math.pi)  # back from a clockwise twist
     assert max(c.z for c in un.carry) == pytest.approx(min(0.5 * (s1 - s0), TWIST_Z))
     with pytest.raises(PrimitiveError, match="not the loop of a kink"):
-        _plan_untwist_kink(kinked, 2)
+        plan_untwist_kink(kinked, 2)
     assert loop.s_first == pytest.approx(s0) and loop.s_second == pytest.approx(s1)
 
 
 def test_a_kink_round_the_rest_tows_the_end_round_it() -> None:
     """``RM_I+(out)`` from straight (the T end on top): the hand goes out to the far side,
     past the I end and round it, before it crosses the T end's segment."""
-    from knotplan.sim.primitives import ROUND_MARGIN
+    from knotplan.sim.primitives.kinks import ROUND_MARGIN
 
     pts = straight_rope()
     plan = plan_move(pts, "R_I+(1,l,+,cw)")
@@ -306,14 +315,14 @@ def test_an_end_kink_is_made_or_undone_as_an_end_cross() -> None:
         for d in level:
             for st in legal_steps(d, kinds=("R_I+", "R_I-")):
                 m, k = str(st.move), st.move.segs[0]
-                sub = stand_in(parse_move(m), d.nsegments)
+                sub = stand_in(parse_notation(m), d.nsegments)
                 ends = (1, d.nsegments) if st.move.kind == "R_I+" else (2, d.nsegments - 1)
                 if k not in ends:
-                    assert sub.text == m  # an inner kink has no stand-in
+                    assert str(sub) == m  # an inner kink has no stand-in
                     continue
-                checked += sub.text != m  # (the end on top is its own primitive)
-                other = apply_move(d, parse_notation(sub.text)).state
-                assert canonical_code(other) == canonical_code(st.state), (d, m, sub.text)
+                checked += str(sub) != m  # (the end on top is its own primitive)
+                other = apply_move(d, parse_notation(str(sub))).state
+                assert canonical_code(other) == canonical_code(st.state), (d, m, str(sub))
             for st in legal_steps(d, kinds=("R_I+", "C_I+", "C_T+")):
                 if (c := canonical_code(st.state)) not in seen:
                     seen.add(c)
@@ -425,17 +434,18 @@ def test_a_given_plan_is_checked_against_the_states_it_expects() -> None:
 
 def test_retreat_slides_off_the_tip_only_when_asked() -> None:
     from knotplan.sim.motion import HandPose
-    from knotplan.sim.primitives import HandPlan, _retreat
+    from knotplan.sim.primitives import HandPlan
+    from knotplan.sim.primitives.hand import retreat
 
     pts = np.stack([np.linspace(0.0, 0.5, 30), np.zeros(30), np.full(30, 0.006)], axis=1)
     lay = (HandPose(0.5, 0.0, 0.012, 0.0),)
-    path = _retreat(pts, HandPlan(28, 0.0, lay, "approach", slide_off=0.04))
+    path = retreat(pts, HandPlan(28, 0.0, lay, "approach", slide_off=0.04))
     assert path[0].x == pytest.approx(0.54) and path[0].z < 0.02 and path[-1].z > 0.05
-    path = _retreat(pts, HandPlan(29, 0.0, lay, "approach", slide_off=0.04))
+    path = retreat(pts, HandPlan(29, 0.0, lay, "approach", slide_off=0.04))
     assert path[0].x == pytest.approx(0.54)  # held by the end link: on along the last link
-    path = _retreat(pts, HandPlan(0, 0.0, lay, "approach", slide_off=0.04))
+    path = retreat(pts, HandPlan(0, 0.0, lay, "approach", slide_off=0.04))
     assert path[0].x == pytest.approx(-0.04)  # the I end, held by its end link
-    path = _retreat(pts, HandPlan(28, 0.0, lay, "over"))
+    path = retreat(pts, HandPlan(28, 0.0, lay, "over"))
     assert len(path) == 1 and path[0].x == 0.5  # straight up
 
 
@@ -505,7 +515,7 @@ def test_a_kink_needs_a_long_enough_end_segment() -> None:
     """Too short a self-cross makes no loop (0 of 16 seeds at 0.2 m or less), so it is refused
     before the hand moves; on or under the end alike."""
     from knotplan.sim.geometry import arclength
-    from knotplan.sim.primitives import KINK_MIN_REACH, SELF_CROSS_SHARE, _plan_self_cross
+    from knotplan.sim.primitives.kinks import KINK_MIN_REACH, SELF_CROSS_SHARE, plan_self_cross
 
     pts = straight_rope()
     s = arclength(pts)
@@ -515,7 +525,7 @@ def test_a_kink_needs_a_long_enough_end_segment() -> None:
     with pytest.raises(PrimitiveError, match="too short for a kink"):
         plan_move(short, "R_I+(1,l,-,ccw)")
     with pytest.raises(PrimitiveError, match="too short for a kink"):
-        _plan_self_cross(short, "T", "l", False, stop=0.035)
+        plan_self_cross(short, "T", "l", False, stop=0.035)
 
 
 def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
@@ -574,7 +584,7 @@ def _recorded(name: str) -> np.ndarray:
 
 
 def test_lift_other_keeps_clear_of_rope_resting_on_the_strand(monkeypatch) -> None:
-    import knotplan.sim.primitives as prim
+    import knotplan.sim.primitives.crossings as prim
     from knotplan.sim.geometry import arclength
 
     # the T tail lies across segment 3 near its start
@@ -593,26 +603,26 @@ def test_lift_other_keeps_clear_of_rope_resting_on_the_strand(monkeypatch) -> No
 
 
 def test_approach_in_a_cramped_face_accepts_less_room(monkeypatch) -> None:
-    import knotplan.sim.primitives as prim
+    import knotplan.sim.primitives.crossings as prim
 
     # the T tip lies in a narrow gap beside segment 3
     pts = _recorded("overhand-seed8-after-step2.json")
     with pytest.raises(PrimitiveError):
         plan_move(pts, "C_T+(3,l,L)")  # no clean sweep: an approach is needed first
-    plan = prim._plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
+    plan = prim.plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
     assert plan.grasp_index == len(pts) - 1 and plan.slide_off > 0  # held by the end link
     monkeypatch.setattr(prim, "APPROACH_ROOMS", prim.APPROACH_ROOMS[:1])
     with pytest.raises(PrimitiveError):
-        prim._plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
+        prim.plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
 
 
 def test_after_an_approach_the_lift_may_sweep_past_a_hooked_tip() -> None:
-    import knotplan.sim.primitives as prim
+    import knotplan.sim.primitives.crossings as prim
 
     pts = _recorded("figure-eight-seed12-after-approach.json")  # hook at the T tip
     with pytest.raises(PrimitiveError):
-        prim._plan_lift_other(pts, "T", 2)  # no point of the tail clears the hook
-    plan = prim._plan_lift_other(pts, "T", 2, tip=True)
+        prim.plan_lift_other(pts, "T", 2)  # no point of the tail clears the hook
+    plan = prim.plan_lift_other(pts, "T", 2, tip=True)
     lay = np.array([plan.carry[-1].x, plan.carry[-1].y])
     x = pts[plan.grasp_index, :2]
     tip = pts[-1, :2]
@@ -626,7 +636,7 @@ def test_an_over_crossing_tows_the_end_on_instead_of_backing_it_up(monkeypatch) 
     straight on over it, not first backed up to an approach point 6 cm off the segment and
     then carried across the loop (the path that failed on figure-eight seed 9).
     Recorded as the link centres, the chain the run plans on."""
-    import knotplan.sim.primitives as prim
+    import knotplan.sim.primitives.crossings as prim
 
     pts = _recorded("figure-eight-seed9-before-step3.json")
     assert passage_code(pts) == "1U- 2U+ 1L- 2L+"
@@ -635,7 +645,7 @@ def test_an_over_crossing_tows_the_end_on_instead_of_backing_it_up(monkeypatch) 
     def turning() -> float:
         plan = plan_move(pts, "C_T+(2,l,U)")
         path = [pts[-1, :2]] + [np.array([c.x, c.y]) for c in plan.carry]
-        return prim._turning(heading, path)
+        return prim.turning(heading, path)
 
     assert turning() < 0.6  # within about 35 degrees of where the tip points
     monkeypatch.setattr(prim, "_from_the_end", lambda *args: [])
@@ -644,31 +654,31 @@ def test_an_over_crossing_tows_the_end_on_instead_of_backing_it_up(monkeypatch) 
 
 
 def test_the_lift_follows_an_approach_only_if_that_kept_the_crossings(monkeypatch) -> None:
-    import knotplan.sim.primitives as prim
+    import knotplan.sim.primitives.dispatch as prim
 
     seen: list[str] = []
-    real = prim._plan_lift_other
+    real = prim.plan_lift_other
 
     def spy(points, *args, **kwargs):
         seen.append(passage_code(points))
         return real(points, *args, **kwargs)
 
-    approach = prim._plan_endpoint_over
+    approach = prim.plan_endpoint_over
 
     def over(points, end, k, d, t, stop=None):
         return approach(points, end, k, d, t)  # the end laid across segment k, not short of it
 
-    monkeypatch.setattr(prim, "_plan_lift_other", spy)
+    monkeypatch.setattr(prim, "plan_lift_other", spy)
     cases = [
         # the T end 50 cm away is carried round the string next to segment 2, then lifted across
         ("figure-eight-seed0-after-step1.json", "C_T+(2,r,L,cw)", True),
         # an approach that crossed segment 2 (as one that pulls a tail out of its crossing or
-        # lays it across other rope does: figure-eight seed 7 at 1bf1d5c): no lift
+        # lays it across other rope does): no lift
         ("figure-eight-seed0-after-step1.json", "C_T+(2,r,L,cw)", False),
     ]
     for name, move, kept in cases:
         seen.clear()
-        monkeypatch.setattr(prim, "_plan_endpoint_over", approach if kept else over)
+        monkeypatch.setattr(prim, "plan_endpoint_over", approach if kept else over)
         cid = connect()
         try:
             sim = create_world(cid, _recorded(name), rng=np.random.default_rng(200))
@@ -687,7 +697,7 @@ def test_the_lift_follows_an_approach_only_if_that_kept_the_crossings(monkeypatc
 
 
 def test_an_under_retract_holds_the_upper_strand_clear_of_the_end(monkeypatch) -> None:
-    import knotplan.sim.primitives as prim
+    import knotplan.sim.primitives.crossings as prim
     from knotplan.sim.geometry import arclength
 
     # the figure-eight's first under-crossing went wrong: the T end lies under a strand,
@@ -720,11 +730,11 @@ def test_an_approach_turns_the_hand_to_carry_the_end_tip_first() -> None:
     the motion layer as planned, the last along the last leg (T end: its tangent)."""
     import math
 
-    import knotplan.sim.primitives as prim
+    import knotplan.sim.primitives.crossings as prim
     from knotplan.sim.motion import unwrap_yaws
 
     pts = _recorded("figure-eight-seed219-after-kink.json")
-    plan = prim._plan_endpoint_over(pts, "T", 2, "r", "cw", stop=prim.LIFT_OTHER_APPROACH)
+    plan = prim.plan_endpoint_over(pts, "T", 2, "r", "cw", stop=prim.LIFT_OTHER_APPROACH)
     yaws = [plan.yaw, *(c.yaw for c in plan.carry)]
     steps = np.abs(np.diff(yaws))
     assert steps.max() <= prim.TURN_STEP + 1e-9
@@ -749,7 +759,8 @@ def test_an_approach_lays_the_end_tip_first(monkeypatch) -> None:
     sensitive to the last digit of the start, hence several and their mean)."""
     import math
 
-    import knotplan.sim.primitives as prim
+    import knotplan.sim.primitives.common as common
+    import knotplan.sim.primitives.crossings as prim
 
     pts0 = _recorded("figure-eight-seed219-after-kink.json")
 
@@ -759,10 +770,10 @@ def test_an_approach_lays_the_end_tip_first(monkeypatch) -> None:
         try:
             sim = create_world(client, pts0, rng=np.random.default_rng(seed))
             sim.settle(1.0)
-            hand = prim._plan_endpoint_over(
+            hand = prim.plan_endpoint_over(
                 rope_points(sim.rope), "T", 2, "r", "cw", stop=prim.LIFT_OTHER_APPROACH
             )
-            run_hand_plan(sim, hand)
+            execute_hand_plan(sim, hand)
             after = rope_points(sim.rope)
         finally:
             p.disconnect(client)
@@ -773,8 +784,8 @@ def test_an_approach_lays_the_end_tip_first(monkeypatch) -> None:
     assert np.mean([end_angle(seed) for seed in range(4)]) < 60
     monkeypatch.setattr(
         prim,
-        "_carry_tip_first",
-        lambda grasp, waypoints, yaw0, end, lift, lay_z: prim._carry(
+        "carry_tip_first",
+        lambda grasp, waypoints, yaw0, end, lift, lay_z: common.carry(
             list(waypoints), yaw0, lift, lay_z
         ),
     )

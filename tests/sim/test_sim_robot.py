@@ -148,7 +148,7 @@ def test_park_unwinds_the_wrist() -> None:
 
 
 def test_a_wound_up_wrist_grasps_with_the_yaw_half_a_turn_back() -> None:
-    from knotplan.sim.primitives import _wrist_paths
+    from knotplan.sim.primitives.hand import wrist_paths
 
     cid = connect()
     try:
@@ -160,7 +160,7 @@ def test_a_wound_up_wrist_grasps_with_the_yaw_half_a_turn_back() -> None:
         carry = [HandPose(0.60, 0.05, 0.03, 4.2), HandPose(0.60, 0.05, 0.015, 4.2)]
         with pytest.raises(MotionError):  # the plain yaw needs a 2 pi wrist jump
             hand_path(sim.q_cmd, approach)
-        paths = _wrist_paths(sim.q_cmd, [approach, lift, carry])
+        paths = wrist_paths(sim.q_cmd, [approach, lift, carry])
         joints = np.vstack(paths)
         assert np.max(np.abs(np.diff(joints, axis=0))) <= 0.5
         assert np.all(joints[:, 5] >= rv6sl.JOINT_LOWER[5] - 1e-9)

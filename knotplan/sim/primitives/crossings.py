@@ -1,0 +1,549 @@
+"""Crossing an endpoint over or under a strand, and retracting it (``C_I±``, ``C_T±``).
+
+* ``C_I+(k,d,U[,t])`` / ``C_T+(k,d,U[,t])`` — **carry the endpoint over**: grasp the second
+  link from that end, lift to ``LIFT`` (5 cm), travel to an approach point ``A`` 6 cm from
+  segment ``k`` on the start side, pass over segment ``k`` and lay the end at ``B`` on the far
+  side (half the free width of the face there, at most 5 cm). The crossing point on segment
+  ``k`` is chosen among its interior points as the one with the shortest collision-free hand
+  path from the end; when the end is in the outer face and ``t`` is given, the path goes
+  round the string's convex hull (inflated by 8 cm) counter-clockwise for ``ccw`` (string on
+  the left of the motion) or clockwise for ``cw``. A direct path may also go straight from
+  the end over segment ``k`` (:func:`_from_the_end`); direct paths pay for turning away
+  from where the tip points (:data:`TOW_TURN`).
+* ``C_I+(k,d,L[,t])`` / ``C_T+(k,d,L[,t])`` — **lift the other strand**: the endpoint cannot
+  pass under with one hand, so a point of segment ``k`` is lifted 3 cm and laid 1.2-3 cm
+  beyond the endpoint's own segment, 1.5-4.5 cm from the end (:func:`plan_lift_other`), so
+  that the end is left on the other side of segment ``k``. An end too far for that is first
+  carried next to segment ``k`` (:func:`plan_endpoint_over` with ``stop``), held by its end
+  link, the hand turning so that the end goes tip first (:func:`carry_tip_first`).
+* ``C_I-`` / ``C_T-`` — **retract the endpoint** through the crossing nearest to it: if the
+  end passes over there it is lifted and carried back across the strand (4 cm beyond); if
+  under, the upper strand is lifted and moved past the endpoint (:func:`plan_retract`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from knotplan.sim.geometry import arclength, find_crossings, point_at, segment_bounds
+from knotplan.sim.motion import HandPose
+from knotplan.sim.primitives.common import (
+    LIFT,
+    SLIDE_OFF,
+    HandPlan,
+    PrimitiveError,
+    carry,
+    end_info,
+    free_width,
+    hull_path,
+    index_at,
+    left,
+    path_len,
+    resample_dense,
+    segments_cross,
+    yaw_at,
+)
+
+__all__ = [
+    "LIFT_OTHER_APPROACH",
+    "carry_tip_first",
+    "curled_tip",
+    "nearest_crossing",
+    "plan_endpoint_over",
+    "plan_lift_other",
+    "plan_retract",
+    "plan_straighten_tip",
+    "retract_reaches",
+    "turning",
+]
+
+APPROACH = 0.06
+#: How far beyond the crossed segment an endpoint carried over is laid (at most half the free
+#: width of the face there).
+OVER_DEPTH = 0.05
+#: Rope next to the carried end that it does not cross (its own free part).
+OWN_CLEAR = 0.1
+#: Lift-other (under-crossing) geometry: carry height of the lifted strand, preferred distance
+#: from the lifted point to the lay point, how far beyond the end's tail it may be laid (the
+#: farthest clean one is preferred: the laid strand must overlap the tail, not just touch it),
+#: lay height.
+LIFT_OTHER_Z = 0.03
+LIFT_OTHER_REACH = 0.04
+LIFT_OTHER_BEYOND = (0.03, 0.02, 0.012)
+LIFT_OTHER_LAY_Z = 0.015
+#: Where on the end's tail (distance from the end) the lifted strand is laid, in order of
+#: preference: near the tip, so the sweep is short and the tail is not dragged.
+LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
+#: Least arclength from the lifted point to a passage where segment k lies under other rope:
+#: lifting a strand that rope rests on drags that rope along (an end's own tail resting on
+#: segment k a few cm from the lifted point is carried along with it).
+LIFT_OTHER_UNDER_CLEAR = 0.06
+#: How far short of segment k an end too far for lift-other is laid first.
+LIFT_OTHER_APPROACH = 0.035
+#: How far along the upper strand from the crossing a retract of an end lying under it grasps
+#: that strand (on the side clearer of other rope): grasped at the crossing, the 2 cm wide
+#: fingers pinch the end's tail under it as well and carry it along.
+RETRACT_UNDER_GRASP = 0.03
+#: Largest turn of the hand between two carry poses of :func:`carry_tip_first` (under the
+#: quarter turn beyond which the motion layer would read the yaw the other way round).
+TURN_STEP = math.radians(60)
+#: Cost (m of hand path) per radian the towed end's path turns, from where its tip points, in an
+#: over-crossing carried straight (see :func:`_from_the_end`).
+TOW_TURN = 0.05
+#: An end this close to its approach point is moved there directly, whatever the route ``t``.
+NUDGE = 0.15
+#: Least distance from that lay point to rope other than segment k there and the end's own,
+#: in order of preference (a cramped face allows only the smaller ones).
+APPROACH_ROOMS = (0.05, 0.035, 0.025)
+
+
+@dataclass(frozen=True)
+class _EndView:
+    """The rope as seen from the end being carried: its arclengths ``s``, grasp index ``gi``,
+    the end's arclength and xy, all xy, the rope other than the end's free 10 cm
+    (``others``), the end's own stretch (``own``: arclength bounds), the crossing anchoring
+    its tail, the rope the dragged strand must not cross (``rest``) and where the tip
+    points (``heading``)."""
+
+    s: np.ndarray
+    gi: int
+    s_end: float
+    e_xy: np.ndarray
+    xy: np.ndarray
+    others: np.ndarray
+    own: tuple[float, float]
+    anchor: np.ndarray
+    rest: np.ndarray
+    heading: np.ndarray
+
+    @classmethod
+    def of(cls, points: np.ndarray, end: str, bounds: list) -> _EndView:
+        s = arclength(points)
+        gi, s_end, e_xy = end_info(points, end)
+        xy = points[:, :2]
+        # the end's own free part may not be used as the target
+        near = (0.0, 0.1) if end == "I" else (s[-1] - 0.1, s[-1])
+        others = xy[(s < near[0]) | (s > near[1])]
+        own = (0.0, OWN_CLEAR) if end == "I" else (s[-1] - OWN_CLEAR, s[-1])
+        tail = bounds[0] if end == "I" else bounds[-1]
+        s_anchor = tail[1] if end == "I" else tail[0]
+        anchor = point_at(points, s_anchor)[0][:2]
+        # rope the dragged strand must not cross: all but the end's own segment and 3 cm round
+        # the anchor crossing (the segment k piece at x is crossed on purpose, after A)
+        keep = (s < tail[0] - 0.03) | (s > tail[1] + 0.03)
+        back = point_at(points, 0.03 if end == "I" else s_end - 0.03)[0][:2]
+        heading = e_xy - back  # where the tip points
+        return cls(s, gi, s_end, e_xy, xy, others, own, anchor, xy[keep], heading)
+
+
+def plan_endpoint_over(
+    points: np.ndarray, end: str, k: int, d: str, t: str, stop: float | None = None
+) -> HandPlan:
+    """Carry the end over segment ``k`` from side ``d``; with ``stop``, lay it that far short
+    of the segment instead (the approach of an under-crossing, no crossing made).
+
+    The crossing point is the best of 15 interior points of segment ``k``
+    (:func:`_over_options`): the least tier of room (``stop`` only, :data:`APPROACH_ROOMS`),
+    then the least cost. An approach holds the end link itself, not the second link: held by
+    the second link, the end link trails, folds back onto the tail, and the lift then crosses
+    that fold twice."""
+    bounds = segment_bounds(points)
+    if not 1 <= k <= len(bounds):
+        raise PrimitiveError(f"segment {k} does not exist (rope has {len(bounds)} segments)")
+    view = _EndView.of(points, end, bounds)
+    s0, s1 = bounds[k - 1]
+    best: tuple[int, float, list[np.ndarray]] | None = None
+    for frac in np.linspace(0.15, 0.85, 15):
+        sx = s0 + frac * (s1 - s0)
+        if view.own[0] <= sx <= view.own[1]:
+            continue
+        for option in _over_options(points, view, sx, d, t, stop, len(bounds)):
+            if best is None or option[:2] < best[:2]:
+                best = option
+    if best is None:
+        raise PrimitiveError(f"no collision-free approach to segment {k} from end {end}")
+    gi = view.gi if stop is None else 0 if end == "I" else len(points) - 1
+    yaw = yaw_at(points, gi)
+    if stop is None:
+        return HandPlan(
+            gi, yaw, carry(best[2], yaw, LIFT, 0.012), f"carry end {end} over segment {k}"
+        )
+    poses = carry_tip_first(points[gi, :2], best[2], yaw, end, LIFT, 0.012)
+    return HandPlan(gi, yaw, poses, f"carry end {end} next to segment {k}", SLIDE_OFF)
+
+
+def _over_options(
+    points: np.ndarray,
+    view: _EndView,
+    sx: float,
+    d: str,
+    t: str,
+    stop: float | None,
+    n_bounds: int,
+) -> list[tuple[int, float, list[np.ndarray]]]:
+    """``(tier, cost, waypoints)`` of each way to cross segment ``k`` at arclength ``sx``
+    from side ``d``: via the approach point (round the hull for ``t`` when the end has a
+    crossing behind it or the direct line is blocked), or straight from the end
+    (:func:`_from_the_end`); with ``stop``, only to the lay point short of the segment, its
+    tier the first of :data:`APPROACH_ROOMS` it has room for."""
+    e_xy, xy, s, others = view.e_xy, view.xy, view.s, view.others
+    x3, tan = point_at(points, sx)
+    x = x3[:2]
+    n = left(tan)
+    start = -n if d == "r" else n
+    a = x + APPROACH * start
+    w = free_width(x, -start, xy, 0.03, s, sx)
+    b = x - start * min(OVER_DEPTH, 0.4 * w)
+    path = [e_xy, a]
+    direct_free = not segments_cross(
+        e_xy + 0.02 * (a - e_xy) / (np.linalg.norm(a - e_xy) + 1e-9), a, others
+    )
+    nudge = stop is not None and direct_free and np.linalg.norm(a - e_xy) < NUDGE
+    # with a crossing behind the end, go round the hull even when the direct line is free:
+    # the dragged strand then bends in a wide U instead of landing on its own lying part;
+    # an end already next to the segment (a retried approach) is only nudged
+    routed = bool(t and n_bounds > 1 and not nudge) or not direct_free
+    if routed:
+        if not t:
+            return []
+        path = [e_xy, *hull_path(e_xy, a, others, t), a]
+        if any(segments_cross(p, q, others) for p, q in zip(path[1:], path[2:], strict=False)):
+            return []
+    tier = 0
+    if stop is None:
+        options = [(path, [x, b])]
+        if not routed:
+            options += _from_the_end(e_xy, x, -start, xy, others, s, sx)
+    else:
+        # the strand will be lifted across the laid end: keep other rope out of the way
+        lay = x + stop * start
+        far = (np.abs(s - sx) > 0.06) & ((s < view.own[0]) | (s > view.own[1]))
+        room = float(np.min(np.linalg.norm(xy[far] - lay, axis=1)))
+        tier = next((i for i, r in enumerate(APPROACH_ROOMS) if room >= r), -1)
+        if tier < 0:
+            return []
+        options = [(path, [lay])]
+    out = []
+    for route, finish in options:
+        # prefer crossing where the face beyond is wide (the laid end keeps clear of its
+        # edge); the length is the travel to the approach point, none when carried
+        # straight from the end (the straight carry wins unless it turns)
+        cost = path_len(route) - 2.0 * min(w, 0.12)
+        # the dragged strand lies roughly along anchor -> via points -> A: penalise every
+        # other piece of rope it would cross (the crossing at x is the only one wanted)
+        strand = [view.anchor, *route[1:]]
+        cost += 1.0 * sum(
+            segments_cross(q0, q1, view.rest) for q0, q1 in zip(strand, strand[1:], strict=False)
+        )
+        if stop is None and not routed:
+            cost += TOW_TURN * turning(view.heading, [*route, *finish])
+        out.append((tier, cost, [*route[1:], *finish]))
+    return out
+
+
+def _from_the_end(
+    e_xy: np.ndarray,
+    x: np.ndarray,
+    beyond: np.ndarray,
+    xy: np.ndarray,
+    others: np.ndarray,
+    s: np.ndarray,
+    sx: float,
+) -> list[tuple[list[np.ndarray], list[np.ndarray]]]:
+    """The over-crossing at ``x`` carried straight from the end, without the approach point:
+    ``[(path, finish)]`` when the end lies on the start side and the line from it to ``x``
+    meets segment k there at no more than 60 degrees off square, else ``[]``.
+
+    Why: an end lying inside a loop and pointing at segment k, carried to the approach
+    point 6 cm off the segment first, is taken to the loop's far side and back, its tail
+    dragging the loop over other rope; carried straight on, its tail follows it.
+    """
+    v = x - e_xy
+    dist = float(np.linalg.norm(v))
+    if dist < 0.01 or float(np.dot(e_xy - x, -beyond)) < 0.01:
+        return []
+    u = v / dist
+    if float(np.dot(u, beyond)) < 0.5:
+        return []
+    if dist > 0.035 and segments_cross(e_xy + 0.02 * u, x - 0.015 * u, others):
+        return []
+    w = free_width(x, u, xy, 0.03, s, sx)
+    return [([e_xy], [x, x + u * min(OVER_DEPTH, 0.4 * w)])]
+
+
+def turning(heading: np.ndarray, poly: Sequence[np.ndarray]) -> float:
+    """Total turn (rad) of the polyline ``poly`` entered along ``heading`` (legs under 5 mm
+    are skipped): how far the towed end's tail must fold."""
+    total, prev = 0.0, np.asarray(heading, dtype=float)
+    for q0, q1 in zip(poly, poly[1:], strict=False):
+        leg = np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float)
+        if np.linalg.norm(leg) < 0.005:
+            continue
+        cos = float(np.dot(prev, leg) / (np.linalg.norm(prev) * np.linalg.norm(leg) + 1e-12))
+        total += math.acos(max(-1.0, min(1.0, cos)))
+        prev = leg
+    return total
+
+
+def carry_tip_first(
+    grasp: np.ndarray,
+    waypoints: Sequence[np.ndarray],
+    yaw0: float,
+    end: str,
+    lift: float,
+    lay_z: float,
+) -> tuple[HandPose, ...]:
+    """Carry poses through ``waypoints`` that turn the held end link (grasped at ``grasp``
+    with yaw ``yaw0``) to point along each leg, tip first, the way a towed rope's end lies.
+
+    Held at its grasp yaw instead, the end link keeps pointing where the tail pointed before
+    the carry, across the last leg, and the rope behind it is laid in a hook past the hand
+    and back, which a lift across that end then crosses twice. The hand turns in steps of at
+    most :data:`TURN_STEP` along each leg: the motion layer reads yaws modulo half turns
+    (:func:`knotplan.sim.motion.unwrap_yaws`).
+    """
+    flip = math.pi if end == "I" else 0.0  # the I end's tip points against its tangent
+    poses: list[HandPose] = []
+    yaw, here = yaw0, np.asarray(grasp, dtype=float)
+    for w in waypoints:
+        w = np.asarray(w, dtype=float)
+        leg = w - here
+        turn = 0.0
+        if np.linalg.norm(leg) > 1e-6:
+            turn = (math.atan2(leg[1], leg[0]) + flip - yaw + math.pi) % (2 * math.pi) - math.pi
+        n = max(1, math.ceil(abs(turn) / TURN_STEP))
+        for i in range(1, n + 1):
+            q = here + leg * i / n
+            poses.append(HandPose(float(q[0]), float(q[1]), lift, yaw + turn * i / n))
+        yaw, here = yaw + turn, w
+    poses.append(HandPose(float(here[0]), float(here[1]), lay_z, yaw))
+    return tuple(poses)
+
+
+def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    def side(p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+        return (p2[0] - p1[0]) * (q[:, 1] - p1[1]) - (p2[1] - p1[1]) * (q[:, 0] - p1[0])
+
+    s1, s2, s3 = side(a, b), side(b, c), side(c, a)
+    return ((s1 >= 0) & (s2 >= 0) & (s3 >= 0)) | ((s1 <= 0) & (s2 <= 0) & (s3 <= 0))
+
+
+@dataclass(frozen=True)
+class _Tail:
+    """The end whose tail a lifted strand is laid across: the rope resampled densely
+    (``dense``, arclengths ``sd``), the end's arclength ``e_s`` and xy, its tail's length, the
+    dense points ordered tip first (``from_tip``) and the end (``"I"``/``"T"``)."""
+
+    dense: np.ndarray
+    sd: np.ndarray
+    e_s: float
+    e_xy: np.ndarray
+    tail_len: float
+    from_tip: np.ndarray
+    end: str
+
+
+def plan_lift_other(
+    points: np.ndarray, end: str, k: int, tip: bool = False, own_clear: float = OWN_CLEAR
+) -> HandPlan:
+    """Lift a point X of segment k and lay it across the end's tail so the end changes side.
+
+    The strand near X is dragged along into a V whose tip is the lay point L; the V sweeps
+    roughly the triangle (X - 5 cm, X + 5 cm along the strand, L). X and L are chosen so
+    that this triangle holds the endpoint and no rope other than the end's tail tip and the
+    strand at X itself (:func:`_lift_lays`); X is kept :data:`LIFT_OTHER_UNDER_CLEAR` from
+    where segment k lies under other rope unless no such X sweeps cleanly. L lies beyond a
+    point of the tail near the tip (:data:`LIFT_OTHER_DELTAS`); with ``tip`` (after an
+    approach), when none of those sweeps cleanly, beyond the tip itself, the tail then
+    allowed in the triangle up to where it first leaves it (:func:`_tip_sweeps`): an
+    approach can leave a hook at the tip that no point of the tail clears. On the end's own
+    segment X is at least ``own_clear`` along the string from the end: not a point of the
+    tail itself.
+    """
+    bounds = segment_bounds(points)
+    if not 1 <= k <= len(bounds):
+        raise PrimitiveError(f"segment {k} does not exist")
+    dense = resample_dense(points)
+    sd = arclength(dense)
+    e_s = 0.0 if end == "I" else float(arclength(points)[-1])
+    tail = bounds[0] if end == "I" else bounds[-1]
+    e_xy = points[0, :2] if end == "I" else points[-1, :2]
+    from_tip = np.argsort(np.abs(sd - e_s), kind="stable")  # dense points, tip first
+    view = _Tail(dense, sd, e_s, e_xy, tail[1] - tail[0], from_tip, end)
+    s0, s1 = bounds[k - 1]
+    under = np.array(
+        [c.s_second if c.first_over else c.s_first for c in find_crossings(points)] or [np.inf]
+    )
+    xs = np.linspace(s0 + 0.1 * (s1 - s0), s1 - 0.1 * (s1 - s0), 40)
+    if k == (1 if end == "I" else len(bounds)):
+        # the end's own segment (a kink under the end): not the tail that was brought round
+        xs = xs[np.abs(xs - e_s) > own_clear]
+    best: tuple[float, np.ndarray, np.ndarray, float] | None = None
+    for tip_based in (False, True) if tip else (False,):
+        for sx in xs:
+            # a point with rope resting near it only when nothing else sweeps cleanly
+            penalty = 1.0 if np.min(np.abs(under - sx)) < LIFT_OTHER_UNDER_CLEAR else 0.0
+            for cost, x, lay in _lift_lays(points, view, float(sx), tip_based, penalty):
+                if best is None or cost < best[0]:
+                    best = (cost, x, lay, float(sx))
+        if best is not None:
+            break
+    if best is None:
+        raise PrimitiveError(f"no clean sweep of segment {k} across end {end}")
+    _, x, lay, sx = best
+    gi = index_at(points, sx)
+    yaw = yaw_at(points, gi)
+    return HandPlan(
+        gi,
+        yaw,
+        carry([x, lay], yaw, LIFT_OTHER_Z, LIFT_OTHER_LAY_Z),
+        f"lift segment {k} across end {end}",
+    )
+
+
+def _lift_lays(
+    points: np.ndarray, view: _Tail, sx: float, tip_based: bool, penalty: float
+) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """``(cost, X, L)`` for each lay point L of the strand lifted at arclength ``sx`` whose
+    swept triangle holds the end and sweeps cleanly: beyond a point of the tail
+    (:data:`LIFT_OTHER_DELTAS` from the tip) or, ``tip_based``, beyond the tip itself, by each
+    of :data:`LIFT_OTHER_BEYOND`. The cost prefers a lift of about :data:`LIFT_OTHER_REACH`,
+    near the tip, laid far beyond, and adds ``penalty``."""
+    dense, sd, e_s = view.dense, view.sd, view.e_s
+    x3, tan = point_at(points, sx)
+    x = x3[:2]
+    out = []
+    for delta in (0.0,) if tip_based else LIFT_OTHER_DELTAS:
+        if delta > view.tail_len - 0.008:
+            continue
+        p_s = e_s + delta if view.end == "I" else e_s - delta
+        p_xy = point_at(points, p_s)[0][:2]
+        u = p_xy - x
+        dist = float(np.linalg.norm(u))
+        if dist < 0.02:
+            continue
+        for beyond in LIFT_OTHER_BEYOND:
+            lay = p_xy + beyond * u / dist
+            tri = (x - 0.05 * tan, x + 0.05 * tan, lay)
+            if not _in_triangle(view.e_xy[None, :], *tri)[0]:
+                continue
+            inside = _in_triangle(dense[:, :2], *tri) & (np.abs(sd - sx) >= 0.06)
+            if tip_based:
+                clean = _tip_sweeps(inside, view.from_tip)
+            else:
+                clean = not np.any(inside & (np.abs(sd - e_s) >= delta + 0.02))
+            if not clean:
+                continue
+            cost = abs(dist - LIFT_OTHER_REACH) + 0.5 * delta - 0.5 * beyond + penalty
+            out.append((cost, x, lay))
+    return out
+
+
+def _tip_sweeps(inside: np.ndarray, from_tip: np.ndarray) -> bool:
+    """Whether the rope points ``inside`` the swept triangle are one stretch from the tip:
+    walking back from the tip (``from_tip``: dense indices, tip first), the tail may be inside
+    until it first leaves, and no rope after that may enter (it would be crossed too)."""
+    walk = inside[from_tip]
+    left = int(np.argmin(walk)) if not walk.all() else len(walk)
+    return not walk[left:].any()
+
+
+def plan_retract(points: np.ndarray, end: str) -> HandPlan:
+    """Undo the end's crossing nearest to it: an end on top is carried back 4 cm past the
+    crossing; an end underneath stays, and the strand over it is carried 4 cm past the end.
+
+    That strand is held :data:`RETRACT_UNDER_GRASP` to one side of the crossing (the side
+    with more room), not at it: at the crossing the fingers' centre is within about a
+    centimetre of the end's tail, and the 2 cm wide fingers pinch it too; beside it they hold
+    the upper strand alone (docs/simulation.md: how often each came out)."""
+    c, _ = nearest_crossing(points, end)
+    if c is None:
+        raise PrimitiveError("no crossing to retract through")
+    s_c, end_over = (c.s_first, c.first_over) if end == "I" else (c.s_second, not c.first_over)
+    x3, tan = point_at(points, s_c)
+    x = x3[:2]
+    back = -tan if end == "T" else tan  # from the crossing, away from the end's side
+    if end_over:
+        gi = 1 if end == "I" else len(points) - 2
+        target = x + 0.04 * back
+        yaw = yaw_at(points, gi)
+        return HandPlan(gi, yaw, carry([x, target], yaw, LIFT, 0.012), f"retract end {end} over")
+    # end under: move the upper strand past the endpoint, grasped RETRACT_UNDER_GRASP from
+    # the crossing and carried as the crossing point itself would be
+    s_other = c.s_second if end == "I" else c.s_first
+    s = arclength(points)
+    xy = points[:, :2]
+
+    def room(s_grasp: float) -> float:
+        g = point_at(points, s_grasp)[0][:2]
+        return float(np.min(np.linalg.norm(xy[np.abs(s - s_grasp) > 0.04] - g, axis=1)))
+
+    s_grasp = max((s_other - RETRACT_UNDER_GRASP, s_other + RETRACT_UNDER_GRASP), key=room)
+    g = point_at(points, s_grasp)[0][:2]
+    gi = index_at(points, s_grasp)
+    e_xy = points[0, :2] if end == "I" else points[-1, :2]
+    u = (e_xy - x) / (np.linalg.norm(e_xy - x) + 1e-9)
+    target = e_xy + 0.04 * u
+    yaw = yaw_at(points, gi)
+    return HandPlan(
+        gi,
+        yaw,
+        carry([g, target + (g - x)], yaw, 0.045, 0.012),
+        f"retract end {end} by moving the upper strand",
+    )
+
+
+def nearest_crossing(pts: np.ndarray, end: str):
+    """The crossing nearest ``end`` along the chain ``pts`` and its distance from that end
+    (``(None, inf)`` without crossings)."""
+    cs = find_crossings(pts)
+    if not cs:
+        return None, math.inf
+    if end == "I":
+        c = min(cs, key=lambda c: c.s_first)
+        return c, c.s_first
+    c = max(cs, key=lambda c: c.s_second)
+    return c, float(arclength(pts)[-1]) - c.s_second
+
+
+def retract_reaches(chain: np.ndarray, points: np.ndarray, end: str) -> bool:
+    """Whether the crossing nearest ``end`` in the recognised ``chain`` (link centres and
+    tips) is the one a retract planned on the link centres ``points`` finds (within 2 cm,
+    measured from that end).
+
+    A crossing on the end link itself (a tip curled back over its own link, millimetres from
+    the tip) shows in the chain only; a retract planned on the link centres would undo the
+    next crossing instead."""
+    seen, reached = nearest_crossing(chain, end)[1], nearest_crossing(points, end)[1]
+    return seen == reached or abs(seen - reached) <= 0.02
+
+
+def curled_tip(chain: np.ndarray, points: np.ndarray, end: str) -> bool:
+    """Whether the crossing nearest ``end`` is the tip curled back onto its own rope (the
+    crossing's other passage within 5 cm of that end), out of the link centres' sight
+    (:func:`retract_reaches`)."""
+    if retract_reaches(chain, points, end):
+        return False
+    c, _ = nearest_crossing(chain, end)
+    if c is None:
+        return False
+    return c.s_second < 0.05 if end == "I" else c.s_first > float(arclength(chain)[-1]) - 0.05
+
+
+def plan_straighten_tip(points: np.ndarray, end: str) -> HandPlan:
+    """Undo a tip curled back onto its own rope (:func:`curled_tip`): held by its end link,
+    the tip is laid straight on, 5 cm beyond the second link.
+
+    Only for a curl: a tip whose last millimetres lie across other rope is retracted as
+    usual. Laid straight on, the curl opens; drawn back by its end link, it seldom does."""
+    gi, second, back = (0, 1, 3) if end == "I" else (len(points) - 1, len(points) - 2, -4)
+    along = points[second, :2] - points[back, :2]  # outwards, towards the tip
+    target = points[second, :2] + 0.05 * along / (np.linalg.norm(along) + 1e-12)
+    yaw = yaw_at(points, gi)
+    return HandPlan(
+        gi, yaw, carry([points[gi, :2], target], yaw, 0.03, 0.012), f"straighten end {end}"
+    )

@@ -1,0 +1,108 @@
+"""Running a hand plan on the simulated arm: joint paths, grasp, carry, release, retreat."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from knotplan.sim.gripper import close_on_link, open_fingers, release
+from knotplan.sim.motion import HandPose, MotionError, hand_path, move_hand, run_joint_path
+from knotplan.sim.primitives.common import CLEAR_Z, GRASP_Z, HandPlan
+from knotplan.sim.rope import relax_bending, rope_points
+from knotplan.sim.rv6sl import IKError
+from knotplan.sim.world import Sim
+
+__all__ = ["execute_hand_plan", "hand_paths", "retreat", "run_hand_plan", "wrist_paths"]
+
+
+def execute_hand_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None:
+    """Approach, grasp, carry, lay, release, retreat; then let the rope settle.
+
+    Raises:
+        knotplan.sim.gripper.GraspError, knotplan.sim.rv6sl.IKError,
+        knotplan.sim.motion.MotionError: the physical execution failed.
+    """
+    run_hand_plan(sim, plan, hand_paths(sim, plan), speed_scale=speed_scale)
+
+
+def hand_paths(sim: Sim, plan: HandPlan) -> list[np.ndarray]:
+    """The joint paths of ``plan`` (to the grasp, then each held leg), all planned from the
+    arm's commanded pose before the hand moves (:func:`wrist_paths`)."""
+    g = rope_points(sim.rope)[plan.grasp_index]
+    approach = [
+        HandPose(g[0], g[1], CLEAR_Z, plan.yaw),
+        HandPose(g[0], g[1], GRASP_Z + 0.03, plan.yaw),
+        HandPose(g[0], g[1], GRASP_Z, plan.yaw),
+    ]
+    lift = [HandPose(g[0], g[1], plan.carry[0].z, plan.yaw)]
+    return wrist_paths(sim.q_cmd, [approach, lift, list(plan.carry)])
+
+
+def run_hand_plan(
+    sim: Sim, plan: HandPlan, paths: list[np.ndarray], *, speed_scale: float = 0.15
+) -> None:
+    """Execute ``plan`` along its joint ``paths`` (:func:`hand_paths`): grasp, carry, lay,
+    release, retreat, settle."""
+    open_fingers(sim, 0.015)
+    to_grasp, *held = paths
+    run_joint_path(sim, to_grasp, speed_scale=speed_scale)
+    grasp = close_on_link(sim, plan.grasp_index)
+    try:
+        for path in held:
+            run_joint_path(sim, path, speed_scale=speed_scale)
+    finally:
+        if sim.rope.params.bend_max_force > 0:
+            relax_bending(sim.rope)  # the laid shape is kept, not sprung back
+        release(sim, grasp)  # never leave the weld behind, also when a motion fails
+    move_hand(sim, retreat(rope_points(sim.rope), plan), speed_scale=speed_scale)
+    sim.settle(3.0)
+
+
+def wrist_paths(q: np.ndarray, legs: Sequence[Sequence[HandPose]]) -> list[np.ndarray]:
+    """Joint paths of the hand motion's ``legs`` (approach, then the held legs), all planned
+    before the hand moves.
+
+    The grasp yaw is free up to half turns (the gripper is symmetric). J6 winds up over many
+    moves (every yaw follows the previous one), and near its +-360 deg limit a path needs a
+    2 pi jump: so when the paths with the plain yaw fail, the yaw half a turn towards J6 = 0,
+    then the other way, is tried (otherwise every move planned near the limit fails before
+    the rope is touched, and so does its retry).
+
+    Raises:
+        knotplan.sim.rv6sl.IKError, knotplan.sim.motion.MotionError: no turn works.
+    """
+    unwind = -1 if q[5] > 0 else 1
+    err: Exception | None = None
+    for turn in (0, unwind, -unwind):
+        try:
+            paths = [hand_path(q, legs[0], turn=turn)]
+            for leg in legs[1:]:
+                paths.append(hand_path(paths[-1][-1], leg))
+            return paths
+        except (IKError, MotionError) as exc:
+            err = exc
+    assert err is not None
+    raise err
+
+
+def retreat(points: np.ndarray, plan: HandPlan) -> list[HandPose]:
+    """Hand path after the fingers open: up to :data:`CLEAR_Z`, sliding off the tip first
+    when ``plan.slide_off`` is set (an end laid in open space: self-cross, approach).
+
+    A rope end trailing at an angle through the open fingers can wedge between them and be
+    lifted with the hand; sliding past the tip frees it and leaves the end's tail straight.
+    Not after an over-crossing: there the slide pushes the end on across the narrow face
+    beyond.
+    """
+    last = plan.carry[-1]
+    path = []
+    if plan.slide_off > 0:
+        i_end = plan.grasp_index <= 1  # held by the I end's first or second link
+        tip = points[0 if i_end else -1, :2]
+        u = tip - points[1 if i_end else -2, :2]
+        x, y = (float(v) for v in tip + plan.slide_off * u / (np.linalg.norm(u) + 1e-9))
+        path.append(HandPose(x, y, last.z + 0.004, last.yaw))
+        last = path[-1]
+    path.append(HandPose(last.x, last.y, CLEAR_Z, last.yaw))
+    return path
