@@ -1,4 +1,4 @@
-"""``knotplan execute`` and ``knotplan replay`` through click's CliRunner (one short run)."""
+"""CLI tests of the simulation commands (knotplan.cli.sim): execute and replay, end to end."""
 
 from __future__ import annotations
 
