@@ -33,8 +33,8 @@ from knotplan.geometry.layout import (
     StringGraph,
     bspline,
     build_mesh,
-    chain_heights,
     chain_metrics,
+    crossing_heights,
     crossing_x,
     finish_layout,
     mesh_string_graph,
@@ -143,14 +143,14 @@ def _plain_cached(
         for name in CANDIDATES:
             try:
                 lay = _candidate(d, g, pos, name, spacing, length)
-                if recognize(np.c_[lay.points, chain_heights(d, lay, BUMP)]) == d:
+                if recognize(np.c_[lay.points, crossing_heights(d, lay, BUMP)]) == d:
                     return lay, g, pos
                 why = f"{name}: curve reads back as a different shadow"
             except (RecognitionError, LayoutBroken) as exc:
                 why = f"{name}: {exc}"
     try:  # last resort: Tutte's drawing itself (exact, but often with tiny features)
         lay = _candidate(d, g, g.pos, "tutte-x", spacing, length)
-        if recognize(np.c_[lay.points, chain_heights(d, lay, BUMP)]) == d:
+        if recognize(np.c_[lay.points, crossing_heights(d, lay, BUMP)]) == d:
             return lay, g, g.pos
     except (RecognitionError, LayoutBroken) as exc:
         why = f"tutte-x: {exc}"
@@ -234,7 +234,7 @@ def embed_with_quality(
     """
     top = _max_length(length, max_length)
     lay = layout_2d(d, spacing=spacing, length=length, rope=rope is not False, max_length=top)
-    chain = np.c_[lay.points, chain_heights(d, lay, bump)]
+    chain = np.c_[lay.points, crossing_heights(d, lay, bump)]
     if check:
         try:
             back = recognize(chain, surface=d.surface)

@@ -7,9 +7,9 @@ Tutte's barycentric embedding with that ring on a circle is planar (Floater's th
 rotation given by ``eps`` and the marked outer face unbounded (:func:`build_mesh`). The string
 through that mesh is a plane graph (:class:`StringGraph`) which :mod:`knotplan.geometry.relax`
 moves about; this module also holds what turns a drawing into a :class:`Layout`: the
-right-angled crossings built in (:func:`crossing_x`), B-splines, scaling to rope size within a
-square, the over strand's height bump (:func:`chain_heights`) and the chain's clearance and bend
-radius (:func:`chain_metrics`). Units are metres once a drawing is scaled.
+right-angled crossings built in (:func:`crossing_x`), B-splines, scaling to rope size within
+a square, the over strand's height bump (:func:`crossing_heights`) and the chain's clearance
+and bend radius (:func:`chain_metrics`). Units are metres once a drawing is scaled.
 """
 
 from __future__ import annotations
@@ -31,8 +31,9 @@ __all__ = [
     "StringGraph",
     "bspline",
     "build_mesh",
-    "chain_heights",
+    "crossing_heights",
     "chain_metrics",
+    "crossing_heights",
     "crossing_x",
     "face_at",
     "finish_layout",
@@ -388,7 +389,7 @@ def _refine_near(pts: np.ndarray, arc: np.ndarray, ps: np.ndarray, w: np.ndarray
     return np.vstack([pts[base] + t[:, None] * seg[base], pts[-1:]])
 
 
-def chain_heights(d: Diagram, lay: Layout, bump: float) -> np.ndarray:
+def crossing_heights(d: Diagram, lay: Layout, bump: float) -> np.ndarray:
     """Rope centre height: ``RADIUS`` on the table, raised by a smooth bump on over passages."""
     s = lay.arc
     z = np.full(len(s), RADIUS)

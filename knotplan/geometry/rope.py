@@ -24,8 +24,8 @@ from knotplan.geometry.layout import (
     LayoutBroken,
     StringGraph,
     bspline,
-    chain_heights,
     chain_metrics,
+    crossing_heights,
     finish_layout,
     incidence,
     resample,
@@ -55,7 +55,7 @@ ROPE_BEND_RADIUS = 0.015  # m: rope bound on the least bend radius (``rope=True`
 ROPE_MAX_LENGTH = 1.0  # m: a rope layout may grow to this length ...
 ROPE_BOX = 0.6  # m: ... and this square
 ROPE_PITCH = 0.01  # m: vertex spacing of the rope fairing graph
-ROPE_WEIGHTS = Weights(  # measured best of the variants tried (docs/geometry.md)
+ROPE_WEIGHTS = Weights(  # chosen on the fixed sample of bench/bench_embed.py
     bend=0.0,
     repulse=0.02,
     radius=2.2,
@@ -67,7 +67,7 @@ ROPE_WEIGHTS = Weights(  # measured best of the variants tried (docs/geometry.md
     hinge=0.28,
     radius_min=2.2,
 )
-ROPE_POLISH = dataclasses.replace(  # then at the bounds' own scales: the measured best
+ROPE_POLISH = dataclasses.replace(  # then at the bounds' own scales (same sample)
     ROPE_WEIGHTS, repulse=0.1, radius=1.5, turn=0.0, radius_min=1.8
 )
 ROPE_STAGES = ((300, ROPE_WEIGHTS), (600, ROPE_WEIGHTS), (300, ROPE_POLISH))  # steps per candidate
@@ -297,7 +297,7 @@ def _edge_lengths(g: StringGraph, pos: np.ndarray) -> np.ndarray:
 
 def _reads_back(d: Diagram, lay: Layout) -> bool:
     try:
-        return recognize(np.c_[lay.points, chain_heights(d, lay, BUMP)]) == d
+        return recognize(np.c_[lay.points, crossing_heights(d, lay, BUMP)]) == d
     except RecognitionError:
         return False
 
@@ -446,5 +446,5 @@ def rope_box(length: float) -> float:
 
 def rope_quality(d: Diagram, lay: Layout) -> float:
     """min(clearance / ROPE_CLEARANCE, bend radius / ROPE_BEND_RADIUS): >= 1 is rope-like."""
-    m = chain_metrics(np.c_[lay.points, chain_heights(d, lay, BUMP)], lay.passage_s)
+    m = chain_metrics(np.c_[lay.points, crossing_heights(d, lay, BUMP)], lay.passage_s)
     return min(m["clearance"] / ROPE_CLEARANCE, m["bend_radius"] / ROPE_BEND_RADIUS)

@@ -79,8 +79,8 @@ LIFT_OTHER_LAY_Z = 0.015
 #: preference: near the tip, so the sweep is short and the tail is not dragged.
 LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
 #: Least arclength from the lifted point to a passage where segment k lies under other rope:
-#: lifting a strand that rope rests on drags that rope along (an end's own tail resting on
-#: segment k a few cm from the lifted point is carried along with it).
+#: lifting a strand that rope rests on drags that rope along (e.g. the end's own tail, when
+#: it rests on segment k a few centimetres from the lifted point).
 LIFT_OTHER_UNDER_CLEAR = 0.06
 #: How far short of segment k an end too far for lift-other is laid first.
 LIFT_OTHER_APPROACH = 0.035
@@ -231,7 +231,7 @@ def _over_options(
     for route, finish in options:
         # prefer crossing where the face beyond is wide (the laid end keeps clear of its
         # edge); the length is the travel to the approach point, none when carried
-        # straight from the end (the straight carry wins unless it turns)
+        # straight from the end (so the straight carry wins unless it turns)
         cost = path_len(route) - 2.0 * min(w, 0.12)
         # the dragged strand lies roughly along anchor -> via points -> A: penalise every
         # other piece of rope it would cross (the crossing at x is the only one wanted)
@@ -258,9 +258,9 @@ def _from_the_end(
     ``[(path, finish)]`` when the end lies on the start side and the line from it to ``x``
     meets segment k there at no more than 60 degrees off square, else ``[]``.
 
-    Why: an end lying inside a loop and pointing at segment k, carried to the approach
-    point 6 cm off the segment first, is taken to the loop's far side and back, its tail
-    dragging the loop over other rope; carried straight on, its tail follows it.
+    Why: carried by way of the approach point 6 cm off the segment, an end lying inside a
+    loop with a short tail is taken to the loop's far side, and its tail drags the loop over
+    other rope; towed straight on, it crosses the near side the tip already points at.
     """
     v = x - e_xy
     dist = float(np.linalg.norm(v))
@@ -301,8 +301,8 @@ def carry_tip_first(
     with yaw ``yaw0``) to point along each leg, tip first, the way a towed rope's end lies.
 
     Held at its grasp yaw instead, the end link keeps pointing where the tail pointed before
-    the carry, across the last leg, and the rope behind it is laid in a hook past the hand
-    and back, which a lift across that end then crosses twice. The hand turns in steps of at
+    the carry, across the last leg, and the rope behind it is laid in a hook past the hand and
+    back, which a later lift across that end crosses twice. The hand turns in steps of at
     most :data:`TURN_STEP` along each leg: the motion layer reads yaws modulo half turns
     (:func:`knotplan.sim.motion.unwrap_yaws`).
     """
@@ -360,7 +360,8 @@ def plan_lift_other(
     point of the tail near the tip (:data:`LIFT_OTHER_DELTAS`); with ``tip`` (after an
     approach), when none of those sweeps cleanly, beyond the tip itself, the tail then
     allowed in the triangle up to where it first leaves it (:func:`_tip_sweeps`): an
-    approach can leave a hook at the tip that no point of the tail clears. On the end's own
+    approach can leave a hook at the tip that no point of the tail clears, and the approach
+    would then have been made for nothing. On the end's own
     segment X is at least ``own_clear`` along the string from the end: not a point of the
     tail itself.
     """
@@ -456,10 +457,9 @@ def plan_retract(points: np.ndarray, end: str) -> HandPlan:
     """Undo the end's crossing nearest to it: an end on top is carried back 4 cm past the
     crossing; an end underneath stays, and the strand over it is carried 4 cm past the end.
 
-    That strand is held :data:`RETRACT_UNDER_GRASP` to one side of the crossing (the side
-    with more room), not at it: at the crossing the fingers' centre is within about a
-    centimetre of the end's tail, and the 2 cm wide fingers pinch it too; beside it they hold
-    the upper strand alone (docs/simulation.md: how often each came out)."""
+    That strand is held :data:`RETRACT_UNDER_GRASP` to one side of the crossing, not at it:
+    held at the crossing, the fingers come within a centimetre of other rope (the end's own
+    tail under it) and carry it along; to the side they stay clear of it."""
     c, _ = nearest_crossing(points, end)
     if c is None:
         raise PrimitiveError("no crossing to retract through")
@@ -515,9 +515,9 @@ def retract_reaches(chain: np.ndarray, points: np.ndarray, end: str) -> bool:
     tips) is the one a retract planned on the link centres ``points`` finds (within 2 cm,
     measured from that end).
 
-    A crossing on the end link itself (a tip curled back over its own link, millimetres from
-    the tip) shows in the chain only; a retract planned on the link centres would undo the
-    next crossing instead."""
+    A crossing on the end link itself (e.g. the tip curled back over its own link a few
+    millimetres from the tip) shows in the chain only, and a retract planned on the link
+    centres would undo the next crossing instead."""
     seen, reached = nearest_crossing(chain, end)[1], nearest_crossing(points, end)[1]
     return seen == reached or abs(seen - reached) <= 0.02
 
@@ -539,7 +539,7 @@ def plan_straighten_tip(points: np.ndarray, end: str) -> HandPlan:
     the tip is laid straight on, 5 cm beyond the second link.
 
     Only for a curl: a tip whose last millimetres lie across other rope is retracted as
-    usual. Laid straight on, the curl opens; drawn back by its end link, it seldom does."""
+    usual (drawing it back by its end link seldom gives the planned state)."""
     gi, second, back = (0, 1, 3) if end == "I" else (len(points) - 1, len(points) - 2, -4)
     along = points[second, :2] - points[back, :2]  # outwards, towards the tip
     target = points[second, :2] + 0.05 * along / (np.linalg.norm(along) + 1e-12)

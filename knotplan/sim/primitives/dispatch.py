@@ -132,7 +132,7 @@ def unsupported_reason(move: str, n_segments: int) -> str | None:
 def weak_reason(move: str, n_segments: int) -> str | None:
     """Why ``move``, which has a primitive, seldom comes out on the arm (None: it is not
     one of those). Plans for ``--to`` and ``--knot`` avoid such moves; a user's plan runs
-    them (docs/simulation.md: how each was measured).
+    them (docs/performance.md: how each was measured).
 
     >>> weak_reason("R_I-(3)", 5)
     'an inner kink, untwisted by one held point (came out 3 of 16 times)'
@@ -222,8 +222,8 @@ def plan_move(points: np.ndarray, move: Move | str, later: Sequence[str] = ()) -
     ``later``: the plan's moves after this one. A self-cross whose end crosses again later
     (always by lifting another strand across it, see :func:`plan_is_executable`) ends with
     the open hand sliding off the tip, which straightens and lengthens that end's tail;
-    otherwise the hand lifts straight off (a longer tail only gets in the way of the moves
-    that follow)."""
+    otherwise the hand lifts straight off (a longer tail that does not cross again only gets
+    in the way of the other end's moves)."""
     pts = np.asarray(points, dtype=float)
     n_seg = len(segment_bounds(pts))
     spec = stand_in(as_move(move), n_seg)
@@ -324,7 +324,7 @@ def _under_crossing(
     after = rope_points(sim.rope)
     if passage_code(after) != passage_code(pts):
         # segment k is no longer the segment the move names: lifting it would drag some
-        # other strand across
+        # other strand across (e.g. when the approach pulled a tail out of its crossing)
         raise PrimitiveError(f"the approach to segment {k} changed the crossings") from None
     if named.kind != "R_I+":
         return [approach], plan_lift_other(after, end, k, tip=True)

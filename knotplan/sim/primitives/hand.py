@@ -66,8 +66,8 @@ def wrist_paths(q: np.ndarray, legs: Sequence[Sequence[HandPose]]) -> list[np.nd
     The grasp yaw is free up to half turns (the gripper is symmetric). J6 winds up over many
     moves (every yaw follows the previous one), and near its +-360 deg limit a path needs a
     2 pi jump: so when the paths with the plain yaw fail, the yaw half a turn towards J6 = 0,
-    then the other way, is tried (otherwise every move planned near the limit fails before
-    the rope is touched, and so does its retry).
+    then the other way, is tried (without it every retry fails the same way, before the
+    rope is touched).
 
     Raises:
         knotplan.sim.rv6sl.IKError, knotplan.sim.motion.MotionError: no turn works.

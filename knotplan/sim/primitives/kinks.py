@@ -62,14 +62,14 @@ SELF_CROSS_TAIL = 0.09
 SELF_CROSS_REACH = 0.45
 SELF_CROSS_SHARE = 0.7
 #: Least distance along its own segment at which a kink at an end lays the end (the
-#: self-cross reach): a shorter self-cross seldom closes the loop into a kink; from 0.3 m
-#: on it mostly does (docs/simulation.md gives the rates by reach).
+#: self-cross reach): with a shorter reach the dragged rope does not sweep a loop and the kink
+#: seldom forms, so such a kink is refused before the hand moves (docs/simulation.md).
 KINK_MIN_REACH = 0.3
 #: Kinks on inner segments (``R_I+`` away from both ends, ``R_I-`` of an inner kink): the held
 #: point is lifted this high and the hand turned half a turn, which twists the two strands
 #: hanging from it round each other once (or undoes that), then laid this far out to side
 #: ``d``. The least arclength from the held point to a crossing, and the least free room on
-#: side ``d`` there (docs/simulation.md: how the height was chosen).
+#: side ``d`` there (docs/simulation.md).
 TWIST_Z = 0.15
 TWIST_LAY = 0.08
 TWIST_CLEAR = 0.08
