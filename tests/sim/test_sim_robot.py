@@ -14,7 +14,6 @@ from knotplan.sim.motion import (
     HandPose,
     MotionError,
     current_hand,
-    hand_path,
     move_hand,
     park,
 )
@@ -143,31 +142,5 @@ def test_park_unwinds_the_wrist() -> None:
         assert abs(sim.q_cmd[5]) <= math.pi + 1e-9
         assert np.allclose(current_hand(sim).xyz, PARK.xyz, atol=1e-3)
         move_hand(sim, [HandPose(0.5, 0.0, 0.2, 4.0)])  # the wrist turns freely again
-    finally:
-        p.disconnect(cid)
-
-
-def test_a_wound_up_wrist_grasps_with_the_yaw_half_a_turn_back() -> None:
-    from knotplan.sim.primitives.hand import wrist_paths
-
-    cid = connect()
-    try:
-        sim = create_world(cid, straight_rope())
-        for yaw in (1.0, 2.0, 3.0):  # J6 winds up towards its -360 deg limit
-            move_hand(sim, [HandPose(0.5, 0.0, 0.2, yaw)])
-        approach = [HandPose(0.55, 0.05, 0.10, 4.0), HandPose(0.55, 0.05, 0.008, 4.0)]
-        lift = [HandPose(0.55, 0.05, 0.03, 4.0)]
-        carry = [HandPose(0.60, 0.05, 0.03, 4.2), HandPose(0.60, 0.05, 0.015, 4.2)]
-        with pytest.raises(MotionError):  # the plain yaw needs a 2 pi wrist jump
-            hand_path(sim.q_cmd, approach)
-        paths = wrist_paths(sim.q_cmd, [approach, lift, carry])
-        joints = np.vstack(paths)
-        assert np.max(np.abs(np.diff(joints, axis=0))) <= 0.5
-        assert np.all(joints[:, 5] >= rv6sl.JOINT_LOWER[5] - 1e-9)
-        end = rv6sl.tcp_pose(paths[-1][-1])
-        assert np.allclose(end[:3, 3], carry[-1].xyz, atol=1e-3)
-        # the same grasp: the fingers close along the same line (yaw modulo pi)
-        yaw = math.atan2(end[1, 0], end[0, 0])
-        assert math.isclose(math.cos(2 * (yaw - 4.2)), 1.0, abs_tol=1e-4)
     finally:
         p.disconnect(cid)

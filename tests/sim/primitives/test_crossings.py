@@ -1,0 +1,230 @@
+"""Crossing an endpoint over or under a strand and retracting it, planned on recorded ropes
+and run on the simulated arm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pytest
+from sim_ropes import recorded
+
+from knotplan.sim.execute import straight_rope
+from knotplan.sim.geometry import find_crossings, passage_code, segment_bounds
+from knotplan.sim.primitives import PrimitiveError, plan_move
+from knotplan.sim.primitives.hand import execute_hand_plan
+from knotplan.sim.rope import RopeParams, rope_points
+from knotplan.sim.world import SimConfig, connect, create_world
+
+
+def test_cross_endpoint_over_straight_segment_gives_one_crossing() -> None:
+    cid = connect()
+    try:
+        # limp rope: the stiff default cannot close the 14 cm loop this short crossing makes
+        # (it gives 2 crossings; docs/simulation.md)
+        limp = SimConfig(rope=RopeParams(bend_max_force=0.0))
+        sim = create_world(cid, straight_rope(), limp)
+        sim.settle(0.5)
+        plan = plan_move(rope_points(sim.rope), "C_T+(1,r,U,ccw)")
+        execute_hand_plan(sim, plan)
+        pts = rope_points(sim.rope)
+        crossings = find_crossings(pts)
+        assert len(crossings) == 1
+        c = crossings[0]
+        assert not c.first_over  # the terminal end (second passage) lies on top
+        assert c.gap > 0.008
+        assert c.eps == 1  # d = r: the new crossing has eps = +1
+    finally:
+        p.disconnect(cid)
+
+
+def test_a_tip_curled_onto_its_own_link_is_laid_straight() -> None:
+    """The T tip curled back across its own link before the last: the recogniser's chain
+    (centres and tips) crosses 1 cm from the tip, the centres do not."""
+    from knotplan.sim.primitives.crossings import curled_tip, plan_straighten_tip, retract_reaches
+
+    xs = np.arange(59) * 0.016
+    centres = np.stack([xs, np.zeros(59), np.full(59, 0.006)], axis=1)
+    centres = np.concatenate([centres, [[xs[-1] + 0.004, 0.014, 0.012]]])  # end link turned up
+    chain = np.concatenate([[[-0.008, 0.0, 0.006]], centres, [[xs[-1] - 0.006, -0.004, 0.018]]])
+    assert len(segment_bounds(chain)) == 3 and len(segment_bounds(centres)) == 1
+    assert not retract_reaches(chain, centres, "T") and curled_tip(chain, centres, "T")
+    assert retract_reaches(chain[:-2], centres[:-1], "T")  # without the curl: nothing to miss
+    hp = plan_straighten_tip(centres, "T")
+    assert hp.grasp_index == len(centres) - 1
+    assert hp.carry[-1].x == pytest.approx(centres[-2, 0] + 0.05)  # on, beyond the second link
+    # a T tip only its last 4 mm across the I tail is out of reach too, but no curl
+    legs = [((0.5, -0.06), (0.5, 0.06)), ((0.5, 0.06), (0.3, 0.06)), ((0.3, 0.06), (0.3, 0.0))]
+    legs.append(((0.3, 0.0), (0.496, 0.0)))
+    xy = np.concatenate(
+        [np.linspace(a, b, 9)[:-1] for a, b in legs[:-1]] + [np.linspace(*legs[-1], 13)]
+    )
+    centres = np.column_stack([xy, np.full(len(xy), 0.006)])
+    chain = np.concatenate([[[0.5, -0.068, 0.006]], centres, [[0.504, 0.0, 0.018]]])
+    assert len(segment_bounds(chain)) == 3 and not retract_reaches(chain, centres, "T")
+    assert not curled_tip(chain, centres, "T")
+
+
+def test_lift_other_keeps_clear_of_rope_resting_on_the_strand(monkeypatch) -> None:
+    import knotplan.sim.primitives.crossings as prim
+    from knotplan.sim.geometry import arclength
+
+    # the T tail lies across segment 3 near its start
+    pts = recorded("overhand-seed9-after-step2.json")
+    assert passage_code(pts) == "1U- 2L- 1L- 2U-"
+    s = arclength(pts)
+    under = [c.s_second if c.first_over else c.s_first for c in find_crossings(pts)]
+
+    def clearance() -> float:
+        plan = plan_move(pts, "C_T+(3,l,L)")
+        return min(abs(s[plan.grasp_index] - u) for u in under)
+
+    assert clearance() >= prim.LIFT_OTHER_UNDER_CLEAR - 0.008  # within half a link
+    monkeypatch.setattr(prim, "LIFT_OTHER_UNDER_CLEAR", 0.0)
+    assert clearance() < 0.06  # without the rule the lift starts next to the tail
+
+
+def test_approach_in_a_cramped_face_accepts_less_room(monkeypatch) -> None:
+    import knotplan.sim.primitives.crossings as prim
+
+    # the T tip lies in a narrow gap beside segment 3
+    pts = recorded("overhand-seed8-after-step2.json")
+    with pytest.raises(PrimitiveError):
+        plan_move(pts, "C_T+(3,l,L)")  # no clean sweep: an approach is needed first
+    plan = prim.plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
+    assert plan.grasp_index == len(pts) - 1 and plan.slide_off > 0  # held by the end link
+    monkeypatch.setattr(prim, "APPROACH_ROOMS", prim.APPROACH_ROOMS[:1])
+    with pytest.raises(PrimitiveError):
+        prim.plan_endpoint_over(pts, "T", 3, "l", "", stop=prim.LIFT_OTHER_APPROACH)
+
+
+def test_after_an_approach_the_lift_may_sweep_past_a_hooked_tip() -> None:
+    import knotplan.sim.primitives.crossings as prim
+
+    pts = recorded("figure-eight-seed12-after-approach.json")  # hook at the T tip
+    with pytest.raises(PrimitiveError):
+        prim.plan_lift_other(pts, "T", 2)  # no point of the tail clears the hook
+    plan = prim.plan_lift_other(pts, "T", 2, tip=True)
+    lay = np.array([plan.carry[-1].x, plan.carry[-1].y])
+    x = pts[plan.grasp_index, :2]
+    tip = pts[-1, :2]
+    # laid beyond the tip, seen from the lifted point: the tip ends inside the V
+    assert np.dot(lay - tip, tip - x) > 0
+    assert 0.012 - 1e-9 <= np.linalg.norm(lay - tip) <= 0.03 + 1e-9
+
+
+def test_an_over_crossing_tows_the_end_on_instead_of_backing_it_up(monkeypatch) -> None:
+    """The T end lies inside the lower loop, its tip pointing at segment 2: the end is carried
+    straight on over it, not first backed up to an approach point 6 cm off the segment and
+    then carried across the loop (the path that failed on figure-eight seed 9).
+    Recorded as the link centres, the chain the run plans on."""
+    import knotplan.sim.primitives.crossings as prim
+
+    pts = recorded("figure-eight-seed9-before-step3.json")
+    assert passage_code(pts) == "1U- 2U+ 1L- 2L+"
+    heading = pts[-1, :2] - pts[-3, :2]
+
+    def turning() -> float:
+        plan = plan_move(pts, "C_T+(2,l,U)")
+        path = [pts[-1, :2]] + [np.array([c.x, c.y]) for c in plan.carry]
+        return prim.turning(heading, path)
+
+    assert turning() < 0.6  # within about 35 degrees of where the tip points
+    monkeypatch.setattr(prim, "_from_the_end", lambda *args: [])
+    monkeypatch.setattr(prim, "TOW_TURN", 0.0)
+    assert turning() > 2.0  # backed up to the approach point behind the tip first
+
+
+def test_an_under_retract_holds_the_upper_strand_clear_of_the_end(monkeypatch) -> None:
+    import knotplan.sim.primitives.crossings as prim
+    from knotplan.sim.geometry import arclength
+
+    # the figure-eight's first under-crossing went wrong: the T end lies under a strand,
+    # 1-2 cm past the crossing
+    pts = recorded("figure-eight-seed120-T-end-under.json")
+    assert passage_code(pts) == "1U- 2U- 3U+ 1L- 3L+ 2L-"
+    s = arclength(pts)
+    crossing = np.array(max(find_crossings(pts), key=lambda c: c.s_second).xy)
+
+    def grasp() -> tuple[float, float]:
+        """(distance from the fingers' centre to other rope, from the end to where the hand
+        motion carries the crossing point)"""
+        plan = plan_move(pts, "C_T-")
+        assert plan.strategy == "retract end T by moving the upper strand"
+        g = pts[plan.grasp_index, :2]
+        near = np.abs(s - s[plan.grasp_index]) <= 0.04
+        room = np.min(np.linalg.norm(pts[~near, :2] - g, axis=1))
+        first, last = (np.array([c.x, c.y]) for c in (plan.carry[0], plan.carry[-1]))
+        return float(room), float(np.linalg.norm(crossing + last - first - pts[-1, :2]))
+
+    room, past = grasp()
+    assert room > 0.02  # the 2 cm wide fingers hold the upper strand alone
+    assert past == pytest.approx(0.04, abs=0.005)  # the crossing point is carried past the end
+    monkeypatch.setattr(prim, "RETRACT_UNDER_GRASP", 0.0)
+    assert grasp()[0] < 0.01  # held at the crossing, they pinch the T tail as well
+
+
+def test_an_approach_turns_the_hand_to_carry_the_end_tip_first() -> None:
+    """The planned yaws of an approach round the hull: steps of at most TURN_STEP, read by
+    the motion layer as planned, the last along the last leg (T end: its tangent)."""
+    import math
+
+    import knotplan.sim.primitives.crossings as prim
+    from knotplan.sim.motion import unwrap_yaws
+
+    pts = recorded("figure-eight-seed219-after-kink.json")
+    plan = prim.plan_endpoint_over(pts, "T", 2, "r", "cw", stop=prim.LIFT_OTHER_APPROACH)
+    yaws = [plan.yaw, *(c.yaw for c in plan.carry)]
+    steps = np.abs(np.diff(yaws))
+    assert steps.max() <= prim.TURN_STEP + 1e-9
+    assert abs(yaws[-1] - yaws[0]) > math.pi  # round the hull: more than a half turn
+    # the motion layer keeps every yaw as planned (no half turn read the other way)
+    assert [c.yaw for c in unwrap_yaws(plan.yaw, plan.carry)] == pytest.approx(yaws[1:])
+    leg = _last_leg(plan)
+    assert math.cos(plan.carry[-1].yaw - math.atan2(leg[1], leg[0])) > 0.99  # tip first
+
+
+def _last_leg(hand) -> np.ndarray:
+    """The last leg (over 2 cm) of a hand plan's carry."""
+    legs = [np.array([c.x, c.y]) for c in hand.carry]
+    return legs[-1] - next(q for q in reversed(legs) if np.linalg.norm(q - legs[-1]) > 0.02)
+
+
+@pytest.mark.slow
+def test_an_approach_lays_the_end_tip_first(monkeypatch) -> None:
+    """Carried next to a segment, the T end points along the last leg of the carry; held at
+    its grasp yaw it lay across that leg, hooked back past the hand. Four seeded replays of
+    the approach on the rope of figure-eight seed 219 after its kink (the laid end is
+    sensitive to the last digit of the start, hence several and their mean)."""
+    import math
+
+    import knotplan.sim.primitives.common as common
+    import knotplan.sim.primitives.crossings as prim
+
+    pts0 = recorded("figure-eight-seed219-after-kink.json")
+
+    def end_angle(seed: int) -> float:
+        """Degrees between the laid end link and the carry's last leg."""
+        client = p.connect(p.DIRECT)
+        try:
+            sim = create_world(client, pts0, rng=np.random.default_rng(seed))
+            sim.settle(1.0)
+            hand = prim.plan_endpoint_over(
+                rope_points(sim.rope), "T", 2, "r", "cw", stop=prim.LIFT_OTHER_APPROACH
+            )
+            execute_hand_plan(sim, hand)
+            after = rope_points(sim.rope)
+        finally:
+            p.disconnect(client)
+        leg, tail = _last_leg(hand), after[-1, :2] - after[-2, :2]
+        cos = np.dot(leg, tail) / np.linalg.norm(leg) / np.linalg.norm(tail)
+        return math.degrees(math.acos(float(np.clip(cos, -1, 1))))
+
+    assert np.mean([end_angle(seed) for seed in range(4)]) < 60
+    monkeypatch.setattr(
+        prim,
+        "carry_tip_first",
+        lambda grasp, waypoints, yaw0, end, lift, lay_z: common.carry(
+            list(waypoints), yaw0, lift, lay_z
+        ),
+    )
+    assert np.mean([end_angle(seed) for seed in range(4)]) > 75  # across the leg
