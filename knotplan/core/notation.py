@@ -126,6 +126,20 @@ def _pdata_parse(text: str) -> tuple[list[int], list[bool], dict[int, int]]:
     body = text.strip()
     if body in ("", "[]", "()", "-", "empty"):
         return [], [], {}
+    rows = _pdata_rows(body)
+    labels = _pdata_columns(rows)
+    cols = _pdata_crossings(rows, labels)
+    over = [x == "U" for x in rows[3]]
+    eps = {}
+    for lab, (a, _b) in cols.items():
+        sign = 1 if rows[2][a] == "+" else -1
+        eps[lab] = sign if over[a] else -sign
+    return labels, over, eps
+
+
+def _pdata_rows(body: str) -> list[list[str]]:
+    """The five rows of P-data text, checked for shape: equal lengths, an even count, and a
+    first row counting the passages."""
     rows = [r.split() for r in re.split(r"[;\n/]", body.replace(",", " ")) if r.strip()]
     if len(rows) != 5:
         raise NotationError(
@@ -141,6 +155,12 @@ def _pdata_parse(text: str) -> tuple[list[int], list[bool], dict[int, int]]:
     for i, x in enumerate(rows[0]):
         if x != str(i + 1):
             raise NotationError(f"P-data row 1 must count passages 1..{m}; column {i + 1} is {x!r}")
+    return rows
+
+
+def _pdata_columns(rows: list[list[str]]) -> list[int]:
+    """Every column's entries checked one by one (a positive crossing number, a sign, U or L, the
+    value that sign and U/L give); returns the crossing numbers."""
     labels = []
     for i, x in enumerate(rows[1]):
         if not x.isdigit() or int(x) < 1:
@@ -161,6 +181,12 @@ def _pdata_parse(text: str) -> tuple[list[int], list[bool], dict[int, int]]:
                 f"P-data row 5, column {i + 1}: value {x!r} contradicts {rows[2][i]}/{rows[3][i]} "
                 f"(which is {want})"
             )
+    return labels
+
+
+def _pdata_crossings(rows: list[list[str]], labels: list[int]) -> dict[int, list[int]]:
+    """The two columns of each crossing, checked: passed exactly twice, with one sign, once U
+    and once L."""
     cols: dict[int, list[int]] = {}
     for i, lab in enumerate(labels):
         cols.setdefault(lab, []).append(i)
@@ -177,12 +203,7 @@ def _pdata_parse(text: str) -> tuple[list[int], list[bool], dict[int, int]]:
             raise NotationError(
                 f"P-data: crossing {lab} is {rows[3][a]} in both columns {a + 1} and {b + 1}"
             )
-    over = [x == "U" for x in rows[3]]
-    eps = {}
-    for lab, (a, _b) in cols.items():
-        sign = 1 if rows[2][a] == "+" else -1
-        eps[lab] = sign if over[a] else -sign
-    return labels, over, eps
+    return cols
 
 
 # -- Face List -------------------------------------------------------------------------------------

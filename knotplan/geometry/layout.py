@@ -14,6 +14,7 @@ and bend radius (:func:`chain_metrics`). Units are metres once a drawing is scal
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -31,7 +32,6 @@ __all__ = [
     "StringGraph",
     "bspline",
     "build_mesh",
-    "crossing_heights",
     "chain_metrics",
     "crossing_heights",
     "crossing_x",
@@ -74,8 +74,11 @@ class Layout:
 
 
 # -- the thickened triangulation ------------------------------------------------------------------
-@dataclass
+@dataclass(frozen=True)
 class Mesh:
+    """The thickened triangulation of a diagram (:func:`build_mesh`): a triangulated disk whose
+    boundary ring (``fixed``) is the outer face, and the string through it."""
+
     pos: np.ndarray  # (V,2)
     tris: np.ndarray  # (T,3) counter-clockwise
     edges: np.ndarray  # (E,2)
@@ -133,8 +136,7 @@ def build_mesh(d: Diagram, k: int | list[int]) -> Mesh:
     ang = -2 * np.pi * np.arange(len(ring_out)) / len(ring_out)
     pos[ring_out] = np.c_[np.cos(ang), np.sin(ang)]
     mesh = Mesh(pos, np.array(tris), np.array(sorted(edges)), fixed, string, is_cross, centres)
-    mesh.pos = _tutte(mesh)
-    return mesh
+    return dataclasses.replace(mesh, pos=_tutte(mesh))
 
 
 def _tutte(mesh: Mesh) -> np.ndarray:
@@ -191,7 +193,7 @@ def incidence(edges: np.ndarray, nv: int) -> np.ndarray:
     return inc
 
 
-@dataclass
+@dataclass(frozen=True)
 class StringGraph:
     """The string as a plane graph: polyline of vertex ids (a crossing appears twice)."""
 

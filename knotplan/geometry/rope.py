@@ -116,8 +116,7 @@ def _fine_graph(
     g = string_graph(np.array(ids), pos, n)
     need = np.array([_segment_need(d, j) for j in range(len(counts))])
     unit = length / counts.sum()  # metres per mean edge length
-    g.rest_min = np.repeat(need / counts / unit, counts)
-    return g
+    return dataclasses.replace(g, rest_min=np.repeat(need / counts / unit, counts))
 
 
 def _allot(d: Diagram, cur: np.ndarray, length: float) -> np.ndarray:

@@ -96,6 +96,7 @@ class HandPlan:
 
 
 def left(t: np.ndarray) -> np.ndarray:
+    """The 2D direction ``t`` turned a quarter turn counter-clockwise (``z x t``)."""
     return np.array([-t[1], t[0]])
 
 
@@ -177,20 +178,25 @@ def hull_path(
 
 
 def path_len(path: list[np.ndarray]) -> float:
+    """Length of the polyline through the points ``path``."""
     return float(sum(np.linalg.norm(b - a) for a, b in zip(path, path[1:], strict=False)))
 
 
 def yaw_at(points: np.ndarray, index: int) -> float:
+    """Heading (rad) of the chain's tangent at point ``index``: the grasp yaw there."""
     s = arclength(points)
     _, t = point_at(points, float(s[index]))
     return math.atan2(t[1], t[0])
 
 
 def index_at(points: np.ndarray, s_query: float) -> int:
+    """Index of the chain point nearest arclength ``s_query``."""
     return int(np.argmin(np.abs(arclength(points) - s_query)))
 
 
 def carry(waypoints: list[np.ndarray], yaw: float, lift: float, lay_z: float) -> tuple:
+    """Carry poses: through the xy ``waypoints`` at height ``lift`` and yaw ``yaw``, then down
+    to ``lay_z`` at the last."""
     poses = [HandPose(float(w[0]), float(w[1]), lift, yaw) for w in waypoints]
     last = waypoints[-1]
     poses.append(HandPose(float(last[0]), float(last[1]), lay_z, yaw))
