@@ -1,5 +1,5 @@
-"""Moves run on the simulated arm through the executor and the closed loop, judged from the
-recognised state (the primitives themselves: ``tests/sim/primitives/``)."""
+"""The executor (knotplan.sim.execute) and the closed loop (knotplan.sim.run), judged from
+the recognised state of the real simulation (the primitives: ``tests/sim/primitives/``)."""
 
 from __future__ import annotations
 
