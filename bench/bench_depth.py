@@ -165,11 +165,12 @@ def settled(args) -> None:
     import pybullet as p
 
     from knotplan.core.canonical import canonical_code
+    from knotplan.geometry.depth import orient
     from knotplan.geometry.embed import embed
     from knotplan.geometry.recognize import recognize_code
     from knotplan.sim.camera import render_depth
     from knotplan.sim.execute import place_chain
-    from knotplan.sim.perception import Perception, orient
+    from knotplan.sim.perception import Perception
     from knotplan.sim.rope import rope_chain
     from knotplan.sim.world import Q_HOME, connect, create_world
 

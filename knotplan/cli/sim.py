@@ -29,16 +29,34 @@ from knotplan.cli.render import err_console, render_execution, render_plan_warni
     help="Failed attempts allowed (each followed by a retry or a replan); a move refused "
     "before the arm moves is replanned around without counting.",
 )
+@click.option(
+    "--perception",
+    type=click.Choice(["camera", "truth"]),
+    default="camera",
+    show_default=True,
+    help="Read each state from the simulated depth camera, or from the rope's link centres.",
+)
 @json_option
 @domain_errors
 def execute_cmd(
-    plan_path, target, knot, start, log_path, seed, gui, costs_path, max_retries, as_json
+    plan_path,
+    target,
+    knot,
+    start,
+    log_path,
+    seed,
+    gui,
+    costs_path,
+    max_retries,
+    perception,
+    as_json,
 ) -> None:
     """Execute a plan on the simulated RV-6SL, recognising the rope after every step.
 
     \b
     Example:
         knotplan execute --to overhand --seed 0 --log run.mcap
+        knotplan execute --to overhand --seed 0 --perception truth --log truth.mcap
         knotplan plan --to overhand --json > p.json && knotplan execute --plan p.json --log p.mcap
     """
     from knotplan.planning.plan import read_plan
@@ -62,6 +80,7 @@ def execute_cmd(
         gui=gui,
         max_retries=max_retries,
         planned=planned,
+        perception=perception,
     )
     rec = res.to_dict()
     if as_json:

@@ -31,7 +31,7 @@ from skimage.morphology import remove_small_holes, skeletonize
 from knotplan.core.diagram import Diagram
 from knotplan.geometry.recognize import RecognitionError, recognize
 
-__all__ = ["DepthParams", "DepthResult", "HeightMap", "height_map", "recognize_depth"]
+__all__ = ["DepthParams", "DepthResult", "HeightMap", "height_map", "orient", "recognize_depth"]
 
 
 @dataclass(frozen=True)
@@ -624,3 +624,14 @@ def recognize_depth(
     state = recognize(chain, surface=surface)
     px = tuple(hm.pixel(hm.xy(x.centre), x.z_over) for x in crossings.values() if x.over)
     return DepthResult(chain, state, (float(chain[0, 0]), float(chain[0, 1])), rule, px)
+
+
+def orient(res: DepthResult, ends: tuple[np.ndarray, np.ndarray] | None):
+    """(chain, state) with I chosen by the previous I and T positions ``ends`` (else as is)."""
+    if ends is None:
+        return res.chain, res.state
+    a, b = res.chain[0, :2], res.chain[-1, :2]
+    pi, pt = (np.asarray(e, dtype=float)[:2] for e in ends)
+    d = [np.hypot(*(a - pi)), np.hypot(*(a - pt)), np.hypot(*(b - pi)), np.hypot(*(b - pt))]
+    swap = int(np.argmin(d)) in (1, 2)  # the closest match labels both ends
+    return (res.chain[::-1].copy(), res.state.reversed()) if swap else (res.chain, res.state)

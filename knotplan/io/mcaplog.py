@@ -14,6 +14,9 @@ topic              schema                       content
                                                 line strip through them
 ``/camera``        ``foxglove.CompressedImage`` JPEG from the overhead camera, frame ``camera``
 ``/log``           ``foxglove.Log``             human-readable progress lines
+``/depth``         ``foxglove.RawImage``        camera perception: depth frame (32FC1 metres)
+                                                after each move, frame ``depth_camera``
+``/depth_info``    ``knotplan.DepthInfo``       its K, camera-to-table pose, recovered chain
 ``/steps``         ``knotplan.Step``            one per executed move (see :data:`STEP_SCHEMA`)
 ``/rope_points``   ``knotplan.RopePoints``      raw link centres at every step boundary
 =================  ===========================  ==============================================
@@ -104,10 +107,28 @@ ROPE_POINTS_SCHEMA: dict[str, Any] = {
     "required": ["step", "points"],
 }
 
+#: The camera model of each depth frame on ``/depth`` and the chain recovered from it.
+DEPTH_INFO_SCHEMA: dict[str, Any] = {
+    "title": "knotplan.DepthInfo",
+    "type": "object",
+    "properties": {
+        "timestamp": {"type": "object"},
+        "step": {"type": "integer"},
+        "K": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+        "pose": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+        "chain": {
+            "type": ["array", "null"],
+            "items": {"type": "array", "items": {"type": "number"}},
+        },
+    },
+    "required": ["step", "K", "pose"],
+}
+
 #: knotplan's JSON topics: topic -> (schema name, JSON Schema).
 _JSON_TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
     "/steps": ("knotplan.Step", STEP_SCHEMA),
     "/rope_points": ("knotplan.RopePoints", ROPE_POINTS_SCHEMA),
+    "/depth_info": ("knotplan.DepthInfo", DEPTH_INFO_SCHEMA),
 }
 #: Foxglove's topics: topic -> message class of ``foxglove.messages`` (protobuf).
 _FOXGLOVE_TOPICS = {
@@ -115,6 +136,7 @@ _FOXGLOVE_TOPICS = {
     "/rope": fm.SceneUpdate,
     "/camera": fm.CompressedImage,
     "/log": fm.Log,
+    "/depth": fm.RawImage,
 }
 _LEVELS = {2: fm.LogLevel.Info, 3: fm.LogLevel.Warning, 4: fm.LogLevel.Error}
 
@@ -253,6 +275,25 @@ class McapLogger:
         )
         self._add("/log", t, msg.encode())
 
+    def depth(self, t: float, step: int, cap, chain: np.ndarray | None) -> None:
+        """A depth frame (``foxglove.RawImage``, 32FC1 metres, frame ``depth_camera``) on
+        ``/depth`` and its K, camera-to-table pose and recovered chain on ``/depth_info``."""
+        depth = np.ascontiguousarray(cap.depth, dtype="<f4")
+        h, w = depth.shape
+        msg = fm.RawImage(
+            timestamp=_timestamp(t), frame_id="depth_camera", width=w, height=h,
+            encoding="32FC1", step=4 * w, data=depth.tobytes(),
+        )  # fmt: skip
+        self._add("/depth", t, msg.encode())
+        info = {
+            "timestamp": _stamp(t),
+            "step": step,
+            "K": np.asarray(cap.K, dtype=float).tolist(),
+            "pose": np.asarray(cap.pose, dtype=float).tolist(),
+            "chain": None if chain is None else _points_list(chain),
+        }
+        self._write("/depth_info", t, info)
+
     def rope_points(self, t: float, step: int, points: np.ndarray) -> None:
         self._write(
             "/rope_points",
@@ -345,6 +386,8 @@ class LogReadResult:
     complete: bool
     stopped_at: int
     error: str
+    #: ``(step, depth (H,W) float32 m, K, pose, recovered chain or None)`` per logged frame
+    depth_frames: tuple[tuple[int, np.ndarray, np.ndarray, np.ndarray, Any], ...] = ()
 
 
 class _Counting:
@@ -381,6 +424,7 @@ def read_log(path: str | Path, *, validate_crcs: bool = True) -> LogReadResult:
     complete = False
     error = ""
     decode = _Decoder()
+    frames: list[tuple[str, dict[str, Any]]] = []
     with open(path, "rb") as raw:
         stream = _Counting(raw)
         reader = StreamReader(stream, validate_crcs=validate_crcs)  # type: ignore[arg-type]
@@ -399,6 +443,8 @@ def read_log(path: str | Path, *, validate_crcs: bool = True) -> LogReadResult:
                     msg = decode(channel, schemas.get(channel.schema_id), record.data)
                     count += 1
                     _collect(channel.topic, msg, record.log_time, steps, points, images, logs)
+                    if channel.topic in ("/depth", "/depth_info"):
+                        frames.append((channel.topic, msg))
             complete = True
         except (
             McapError,
@@ -422,7 +468,20 @@ def read_log(path: str | Path, *, validate_crcs: bool = True) -> LogReadResult:
         complete,
         stopped,
         error,
+        _depth_frames(frames),
     )
+
+
+def _depth_frames(frames: list[tuple[str, dict[str, Any]]]) -> tuple:
+    """Pair each ``/depth`` image with the ``/depth_info`` written right after it."""
+    out = []
+    for (ta, img), (tb, info) in zip(frames, frames[1:], strict=False):
+        if ta != "/depth" or tb != "/depth_info" or img.get("encoding") != "32FC1":
+            continue
+        depth = np.frombuffer(bytes(img["data"]), dtype="<f4").reshape(img["height"], img["width"])
+        chain = None if info.get("chain") is None else np.array(info["chain"], dtype=float)
+        out.append((int(info["step"]), depth, np.array(info["K"]), np.array(info["pose"]), chain))
+    return tuple(out)
 
 
 class _Decoder:
@@ -430,7 +489,11 @@ class _Decoder:
     the reader needs (``/camera``, ``/log``) through ``mcap-protobuf-support`` with the
     schema in the file; any other message as an empty dict (counted, not decoded)."""
 
-    NEEDED = {"/camera": ("data",), "/log": ("message",)}
+    NEEDED = {
+        "/camera": ("data",),
+        "/log": ("message",),
+        "/depth": ("width", "height", "encoding", "data"),
+    }
 
     def __init__(self) -> None:
         self._factory = DecoderFactory()

@@ -1,8 +1,10 @@
 """Replay of a run's MCAP log: the timeline, with the rope recognised again at every step.
 
 :func:`replay_log` reads a log with the damage-tolerant reader
-(:func:`knotplan.io.mcaplog.read_log`), recognises the logged link centres again with the
-point-chain recogniser and says, step by step, whether that agrees with what the run logged.
+(:func:`knotplan.io.mcaplog.read_log`), recognises every step again — from the logged depth
+frame where the run used camera perception (``/depth``, ``/depth_info``), else from the
+logged link centres with the point-chain recogniser — and says, step by step, whether that
+agrees with what the run logged (``links`` is always the link-centre reading, the truth).
 The run's outcome is read from the ``knotplan.outcome`` metadata record.
 """
 
@@ -63,10 +65,32 @@ def _again(fn: Callable[[np.ndarray], str], points: np.ndarray) -> str:
         return f"<{exc}>"
 
 
+def _depth_codes(log: LogReadResult) -> dict[int, str]:
+    """Step -> code re-recognised from the logged depth frame, I/T oriented by the chain the
+    run recovered from it (or, where that frame was refused, the last one before)."""
+    from knotplan.core.canonical import canonical_code
+    from knotplan.geometry.depth import orient, recognize_depth
+
+    codes: dict[int, str] = {}
+    ends = None
+    for step, depth, K, pose, chain in log.depth_frames:
+        if chain is not None and len(chain):
+            ends = (chain[0], chain[-1])
+        try:
+            res = recognize_depth(depth, K, pose)
+        except KnotplanError:
+            codes[step] = ""  # refused, as the run's "" (unrecognised)
+            continue
+        codes[step] = canonical_code(orient(res, ends)[1])
+    return codes
+
+
 def _step_rows(log: LogReadResult, fn: Callable[[np.ndarray], str]) -> tuple[dict, ...]:
     rows = []
+    depth = _depth_codes(log)
     for st in log.steps:
-        re_code = _again(fn, st.points) if len(st.points) else ""
+        links = _again(fn, st.points) if len(st.points) else ""
+        re_code = depth.get(st.step, links)
         rows.append(
             {
                 "step": st.step,
@@ -75,6 +99,8 @@ def _step_rows(log: LogReadResult, fn: Callable[[np.ndarray], str]) -> tuple[dic
                 "expected": st.expected,
                 "recognized": st.recognized,
                 "rerecognized": re_code,
+                "from": "depth" if st.step in depth else "links",
+                "links": links,
                 "consistent": re_code == st.recognized,
                 "ok": st.ok,
                 "time": round(st.time, 3),

@@ -44,6 +44,8 @@ __all__ = [
 ]
 
 RecognizeFn = Callable[[np.ndarray], str]
+#: Perception other than the link centres: sim -> (chain read, code or "", capture or None).
+ObserveFn = Callable[[Sim], tuple[np.ndarray, str, object]]
 #: (recognised code, moves refused on the rope as it lies) -> new moves, or (moves, codes).
 ReplanFn = Callable[[str, frozenset[str]], "Sequence[str] | tuple[Sequence[str], Sequence[str]]"]
 
@@ -197,6 +199,8 @@ class RunSettings:
         stop_after: end the run after this many executed moves, right or wrong (None: no
             limit). The moves after it are still passed on to each primitive, so the motions
             are those of the full run: the first steps of a plan can be validated alone.
+        observe: perception after each move instead of ``recognize_fn`` on the link centres,
+            e.g. :class:`knotplan.sim.perception.CameraObserver` (None: the link centres).
     """
 
     seed: int = 0
@@ -204,6 +208,7 @@ class RunSettings:
     max_retries: int = 2
     images: bool = True
     stop_after: int | None = None
+    observe: ObserveFn | None = None
 
 
 @dataclass
@@ -243,16 +248,22 @@ def _open_log(log_path, planned: PlannedRun, settings: RunSettings, metadata) ->
     return logger
 
 
-def _observe(sim: Sim, recognize_fn: RecognizeFn) -> tuple[np.ndarray, str]:
+def _observe(sim: Sim, recognize_fn: RecognizeFn, observe: ObserveFn | None = None):
     """The rope's chain and its recognised code; a degenerate projection (touching strands)
-    is let settle and looked at once more."""
+    is let settle and looked at once more. With ``observe``: its chain, code and capture."""
+    if observe is not None:
+        chain, code, cap = observe(sim)
+        if not code:
+            sim.settle(2.0, min_time=1.0)
+            chain, code, cap = observe(sim)
+        return chain, code, cap
     pts = rope_chain(sim.rope)
     code = _recognize(recognize_fn, pts)
     if not code:
         sim.settle(2.0, min_time=1.0)
         pts = rope_chain(sim.rope)
         code = _recognize(recognize_fn, pts)
-    return pts, code
+    return pts, code, None
 
 
 def _attempt(sim: Sim, move: str, rest: Sequence[str]) -> tuple[str, bool]:
@@ -326,7 +337,8 @@ def _run_loop(sim, loop: _Loop, recognize_fn, replan_fn, settings, logger, wall0
     while loop.i < len(loop.plan):
         move, exp = loop.plan[loop.i], loop.expected[loop.i]
         error, refusal = _attempt(sim, move, loop.plan[loop.i + 1 :])
-        pts, loop.final = _observe(sim, recognize_fn)
+        seen, loop.final, cap = _observe(sim, recognize_fn, settings.observe)
+        pts = rope_chain(sim.rope)  # the truth is logged beside what the camera saw
         ok = not error and loop.final == exp
         step = StepResult(
             len(steps), loop.attempt, move, exp, loop.final, ok, sim.time,
@@ -335,6 +347,8 @@ def _run_loop(sim, loop: _Loop, recognize_fn, replan_fn, settings, logger, wall0
         steps.append(step)
         if logger is not None:
             _log_step(logger, sim, step, pts, settings.images)
+            if cap is not None:
+                logger.depth(sim.time, step.index, cap, seen)
         if settings.stop_after is not None and len(steps) >= settings.stop_after:
             loop.i += ok
             if logger is not None:

@@ -15,7 +15,7 @@ import numpy as np
 
 from knotplan.core.canonical import canonical_code
 from knotplan.geometry.capture import Capture
-from knotplan.geometry.depth import DepthResult, recognize_depth
+from knotplan.geometry.depth import orient, recognize_depth
 from knotplan.sim.camera import REALSENSE_D415, DepthCamera, look_down_pose, render_depth
 from knotplan.sim.motion import HandPose, MotionError, park
 from knotplan.sim.rv6sl import IKError
@@ -48,17 +48,6 @@ class Observation:
     chain: np.ndarray | None
     code: str
     error: str = ""
-
-
-def orient(res: DepthResult, ends: tuple[np.ndarray, np.ndarray] | None):
-    """(chain, state) with I chosen by the previous I and T positions ``ends`` (else as is)."""
-    if ends is None:
-        return res.chain, res.state
-    a, b = res.chain[0, :2], res.chain[-1, :2]
-    pi, pt = (np.asarray(e, dtype=float)[:2] for e in ends)
-    d = [np.hypot(*(a - pi)), np.hypot(*(a - pt)), np.hypot(*(b - pi)), np.hypot(*(b - pt))]
-    swap = int(np.argmin(d)) in (1, 2)  # the closest match labels both ends
-    return (res.chain[::-1].copy(), res.state.reversed()) if swap else (res.chain, res.state)
 
 
 def observe(
@@ -94,9 +83,8 @@ class CameraObserver:
     """The loop's observation by camera: ``(sim) -> (chain, code)`` with the I/T labelling
     carried from one observation to the next (starting from the known start chain).
 
-    A refused frame gives code ``""`` (unrecognised, as the link-centre path's failures) and the
-    true link centres as the chain the loop goes on planning motions from; ``frames`` keeps
-    every observation (for the log).
+    A refused frame gives code ``""`` and no chain (unrecognised, as the link-centre path's
+    failures); ``frames`` keeps every observation.
     """
 
     def __init__(
@@ -113,12 +101,9 @@ class CameraObserver:
         self.back = back
         self.frames: list[Observation] = []
 
-    def __call__(self, sim: Sim) -> tuple[np.ndarray, str]:
-        from knotplan.sim.rope import rope_chain
-
+    def __call__(self, sim: Sim) -> tuple[np.ndarray | None, str, Capture]:
         ob = observe(sim, self.perception, self.rng, self.ends, self.back)
         self.frames.append(ob)
-        if ob.chain is None:
-            return rope_chain(sim.rope), ""
-        self.ends = (ob.chain[0].copy(), ob.chain[-1].copy())
-        return ob.chain, ob.code
+        if ob.chain is not None:
+            self.ends = (ob.chain[0].copy(), ob.chain[-1].copy())
+        return ob.chain, ob.code, ob.capture

@@ -30,6 +30,7 @@ from knotplan.planning.plan import Plan
 from knotplan.planning.search import KnotGoal, knot_goal, plan, successors
 from knotplan.planning.targets import load_target, resolve_state, target_names
 from knotplan.sim.execute import (
+    PARK,
     ExecutionResult,
     PlannedRun,
     RunSettings,
@@ -374,6 +375,17 @@ def planning_goal(start: Diagram, goal, cost: CostModel) -> tuple[object, Planne
     return state, _as_run(p)
 
 
+def _observer(perception: str, start: np.ndarray, seed: int):
+    """The loop's perception: a camera observer (sensor noise seeded from ``seed``) or None."""
+    if perception == "truth":
+        return None
+    if perception != "camera":
+        raise RunError(f"perception must be 'camera' or 'truth', not {perception!r}")
+    from knotplan.sim.perception import CameraObserver
+
+    return CameraObserver(start, rng=np.random.default_rng([seed, 27]), back=PARK)
+
+
 def run(
     start: str | Diagram | None = None,
     goal: str | Diagram | KnotGoal | None = None,
@@ -388,6 +400,7 @@ def run(
     images: bool = True,
     replan_seconds: float = REPLAN_SECONDS,
     stop_after: int | None = None,
+    perception: str = "camera",
 ) -> ExecutionResult:
     """Tie the rope from ``start`` (default straight) to ``goal`` (state) or ``knot`` (type).
 
@@ -403,6 +416,9 @@ def run(
         replan_seconds: time limit of one replanning search.
         stop_after: end after this many executed moves (see
             :class:`knotplan.sim.execute.RunSettings`).
+        perception: ``"camera"`` (default): each state is read from the simulated overhead
+            depth camera with the arm parked out of view (``docs/perception.md``);
+            ``"truth"``: from the rope's link centres.
 
     Returns the :class:`~knotplan.sim.execute.ExecutionResult` (``success`` when the
     recognised final state is the goal).
@@ -413,11 +429,12 @@ def run(
         new = replan_within(code, to, cost, replan_seconds, refused)
         return (new.moves, new.expected) if new is not None else ((), ())
 
+    observe = _observer(perception, start_points(s), seed)
     return execute_moves(
         start_points(s),
         todo,
         recognize_code,
-        settings=RunSettings(seed, gui, max_retries, images, stop_after),
+        settings=RunSettings(seed, gui, max_retries, images, stop_after, observe),
         replan_fn=replan_fn,
         is_goal=_is_goal(g),
         start_code=canonical_code(s),

@@ -9,11 +9,11 @@ import pytest
 from geom_states import OVERHAND, state
 
 from knotplan.core.canonical import canonical_code
-from knotplan.geometry.depth import DepthResult
+from knotplan.geometry.depth import DepthResult, orient
 from knotplan.geometry.embed import embed
 from knotplan.geometry.recognize import recognize, recognize_code
 from knotplan.sim.execute import place_chain
-from knotplan.sim.perception import Perception, observe, orient
+from knotplan.sim.perception import Perception, observe
 from knotplan.sim.rope import rope_chain
 from knotplan.sim.world import connect, create_world
 
