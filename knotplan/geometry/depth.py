@@ -46,6 +46,7 @@ class DepthParams:
     merge: float = 2.5  # junctions joined by a path shorter than merge x diameter: one cluster
     spur: float = 1.0  # end paths shorter than spur x diameter at a junction are pruned
     max_halfwidth: float = 1.3  # a strand wider than 2 x max_halfwidth x radius: two strands
+    stacked: float = 1.5  # surface higher than this x diameter away from crossings: stacked
     min_cell: float = 0.001  # grid cell bounds
     max_cell: float = 0.003
     hint_radius: float = 0.05  # an initial-end hint must be within this of a rope end
@@ -135,9 +136,12 @@ def height_map(depth, K, pose, params: DepthParams = DepthParams()) -> HeightMap
     table_z = height[valid & (np.abs(height) < 0.01)][::7]  # every 7th: as good a median
     offset = float(np.median(table_z)) if len(table_z) > 100 else 0.0
     thr = params.level * 2 * params.radius
-    rows, cols = np.nonzero(valid & (height - offset > 0.5 * thr))
+    above = height - offset
+    rows, cols = np.nonzero(valid & (above > 0.5 * thr))
     if len(rows) == 0:
         raise RecognitionError(f"no rope in view: no return higher than {0.5 * thr * 1e3:.1f} mm")
+    tall = ndimage.binary_dilation(valid & (above >= params.max_height), iterations=8)
+    _check_border(valid & (above > thr) & ~tall)
     dist = max(float(pose[2, 3]) - offset, 0.05)
     cell = float(np.clip(dist / K[0, 0], params.min_cell, params.max_cell))
     pad = int(math.ceil(0.04 * K[0, 0] / dist)) + 16  # the 3 cm margin below, with parallax
@@ -159,6 +163,17 @@ def height_map(depth, K, pose, params: DepthParams = DepthParams()) -> HeightMap
     grid = _fill_holes(grid.reshape(shape))
     grid = ndimage.median_filter(grid.astype(np.float32), size=3, mode="nearest")
     return HeightMap(grid, float(lo[0]), float(lo[1]), cell, K, pose)
+
+
+def _check_border(rope: np.ndarray, margin: int = 2) -> None:
+    """Refuse a rope that leaves the image: the part outside would be read as an end (returns
+    within 8 pixels of something taller than the rope, the arm, do not count)."""
+    edge = np.zeros(rope.shape, dtype=bool)
+    edge[:margin], edge[-margin:], edge[:, :margin], edge[:, -margin:] = True, True, True, True
+    hit = np.argwhere(rope & edge)
+    if len(hit):
+        v, u = hit[0]
+        raise RecognitionError(f"the rope leaves the image at pixel ({u}, {v})")
 
 
 def _fill_holes(z: np.ndarray, passes: int = 2) -> np.ndarray:
@@ -466,6 +481,17 @@ def _check_widths(g: _Graph, crossings: dict[int, _Crossing], params: DepthParam
         keep = np.ones(len(path), dtype=bool)
         for c in centres:
             keep &= np.hypot(*(path - c).T) > 3 * r
+        far = keep.copy()
+        for c in centres:
+            far &= np.hypot(*(path - c).T) > 6 * r  # beyond an over strand's slope
+        keep_stacked = far
+        stacked = keep_stacked & (_z_path(g.hm, path) > params.stacked * 2 * params.radius)
+        if stacked.sum() >= 3:
+            q = path[np.flatnonzero(stacked)[0]]
+            raise RecognitionError(
+                f"a strand lies on another along its length at {g.hm.where(q)}: stacked strands "
+                "cannot be told apart from above"
+            )
         bad = keep & (w > limit)
         if bad.any():
             q = path[np.flatnonzero(bad)[len(np.flatnonzero(bad)) // 2]]
@@ -473,6 +499,10 @@ def _check_widths(g: _Graph, crossings: dict[int, _Crossing], params: DepthParam
                 f"strand {2 * w.max() * cell * 1e3:.0f} mm wide at {g.hm.where(q)}: two strands "
                 "side by side (touching), or a loop too tight to resolve"
             )
+
+
+def _z_path(hm: HeightMap, path: np.ndarray) -> np.ndarray:
+    return hm.z[path[:, 0], path[:, 1]]
 
 
 # -- 5. the chain ---------------------------------------------------------------------------------

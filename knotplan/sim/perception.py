@@ -32,8 +32,8 @@ class Perception:
     """The fixed overhead depth camera of the loop: ``height`` above ``centre``."""
 
     camera: DepthCamera = REALSENSE_D415
-    centre: tuple[float, float] = (0.55, 0.0)
-    height: float = 0.75
+    centre: tuple[float, float] = (0.62, 0.0)  # the view ends at x = 0.165, before the base
+    height: float = 0.95  # the whole 0.94 m rope in view wherever the loop lays it
 
     @property
     def pose(self) -> np.ndarray:

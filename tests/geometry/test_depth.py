@@ -15,7 +15,7 @@ from geom_states import OVERHAND, kink_chain, state
 from knotplan.cli import main
 from knotplan.geometry.capture import CaptureError, load_capture, save_capture
 from knotplan.geometry.depth import recognize_depth
-from knotplan.geometry.recognize import RecognitionError, recognize
+from knotplan.geometry.recognize import RecognitionError, find_passages, recognize
 
 CAM = camera_for_noise(1.0)
 
@@ -67,6 +67,12 @@ def test_straight_rope_and_missing_pixels(scene) -> None:
     )  # tip to tip
 
 
+def test_rope_leaving_the_image_is_refused(scene) -> None:
+    frame = capture(scene, _line((0.55, -0.8), (0.55, 0.2)), CAM, np.random.default_rng(4))
+    with pytest.raises(RecognitionError, match="leaves the image"):
+        _read(frame)
+
+
 def test_strands_squeezed_together_are_refused(scene) -> None:
     # a hairpin whose two arms overlap (centres 7 mm apart): one wide strand in the image
     arm = _line((0.45, 0.0), (0.65, 0.0), 100)
@@ -82,9 +88,13 @@ def test_strands_squeezed_together_are_refused(scene) -> None:
 
 def test_barely_clearing_crossing_is_refused(scene) -> None:
     # one kink; the upper strand 12 mm up reads, 1 mm up (interpenetrating) is refused
-    base = kink_chain(400)
+    xy = kink_chain(400)[:, :2] * 1.2 + [0.55, 0.0]
+    pas = find_passages(xy)
+    arc = pas.arc
+    hump = np.clip(np.cos((arc - pas.s[0]) / 0.025 * np.pi / 2), 0, None)  # +-25 mm, first pass
+    hump[np.abs(arc - pas.s[0]) > 0.025] = 0.0
     for bump, ok in ((0.012, True), (0.001, False)):
-        chain = np.c_[base[:, :2] * 1.2 + [0.55, 0.0], 0.006 + bump * (base[:, 2] > 0)]
+        chain = np.c_[xy, 0.006 + bump * hump]
         frame = capture(scene, chain, CAM, np.random.default_rng(3))
         if ok:
             assert _read(frame, initial_end=tuple(chain[0, :2])).state == recognize(chain)
