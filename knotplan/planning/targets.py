@@ -91,10 +91,8 @@ def resolve_state(
 
 
 def closure_name(d: Diagram) -> str | None:
-    """Knot type name of the closure when both endpoints are outer, else None."""
-    if d.outer is None or not (d.endpoint_in_outer("I") and d.endpoint_in_outer("T")):
-        return None
-    from knotplan.knots.invariants import knot_type
+    """Knot type name of the closure when the state is closable (see
+    :mod:`knotplan.knots.closure`), else None."""
+    from knotplan.knots.closure import closure_name as name
 
-    kt = knot_type(list(d.word), list(d.over), list(d.signs))
-    return kt.name if kt is not None else "unknown"
+    return name(d)

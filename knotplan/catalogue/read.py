@@ -1,0 +1,328 @@
+"""Answers from an open catalogue: state records, plans from straight, stats, queries, exports.
+
+Everything a state has beyond its stored columns (code, P-data, Face List, Gauss word, endpoint
+faces, the predecessor's code, the move text and class) is derived here from its shadow row and
+mask. Stored predecessor links are followed with a step bound and a visited set, so a damaged or
+hostile file cannot loop.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+from knotplan.catalogue.store import (
+    Catalogue,
+    eps_from_bytes,
+    guard,
+    mask_of,
+    over_of_mask,
+    word_bytes,
+    eps_bytes,
+)
+from knotplan.core.canonical import canonical
+from knotplan.core.diagram import Diagram
+from knotplan.core.notation import format_code, parse_code, pdata_text
+from knotplan.errors import CatalogueError
+
+STATE_COLS = (
+    "code",
+    "crossings",
+    "pdata",
+    "face_list",
+    "gauss",
+    "i_face",
+    "i_outer",
+    "t_face",
+    "t_outer",
+    "cost",
+    "pred_code",
+    "pred_move",
+    "pred_class",
+    "knot",
+)
+
+
+@dataclass(frozen=True)
+class Edge:
+    """One move between catalogue states."""
+
+    src: str
+    dst: str
+    move: str
+    cost_class: str
+    cost: float
+
+
+def shadow_diagram(sh: dict, mask: int) -> Diagram:
+    """The state ``mask`` of a stored shadow row."""
+    word = tuple(bytes(sh["word"]))
+    outer = int(sh["outer"])
+    return Diagram(word, over_of_mask(word, mask), eps_from_bytes(bytes(sh["eps"])), outer if outer >= 0 else None)
+
+
+def state_diagram(cat: Catalogue, state_id: int) -> tuple[Diagram, dict]:
+    st = cat.row(cat.state_file_of(state_id), state_id)
+    sh = cat.row("shadows.parquet", int(st["shadow"]))
+    return shadow_diagram(sh, int(st["mask"])), st
+
+
+def state_code(cat: Catalogue, state_id: int) -> str:
+    d, _st = state_diagram(cat, state_id)
+    return format_code(d, cat.settings.ends)
+
+
+def _move(cat: Catalogue, index: int) -> tuple[str | None, str | None]:
+    if index < 0:
+        return None, None
+    if index >= len(cat.moves):
+        raise CatalogueError(f"catalogue {cat.path} is damaged (move {index} not in the manifest)")
+    return cat.moves[index]
+
+
+def _knot(cat: Catalogue, index: int) -> str | None:
+    if index < 0:
+        return None
+    if index >= len(cat.knots):
+        raise CatalogueError(f"catalogue {cat.path} is damaged (knot {index} not in the manifest)")
+    return cat.knots[index]
+
+
+def state_record(cat: Catalogue, state_id: int) -> dict:
+    """Everything about one state, derived from its row and its shadow's."""
+    d, st = state_diagram(cat, state_id)
+    pred = int(st["pred"])
+    move, cls = _move(cat, int(st["move"]))
+    cost = float(st["cost"])
+    return {
+        "code": format_code(d, cat.settings.ends),
+        "crossings": d.n,
+        "pdata": pdata_text(d),
+        "face_list": d.face_list_text(),
+        "gauss": d.gauss_word(),
+        "i_face": d.endpoint_face("I") + 1,
+        "i_outer": d.endpoint_in_outer("I"),
+        "t_face": d.endpoint_face("T") + 1,
+        "t_outer": d.endpoint_in_outer("T"),
+        "cost": None if math.isinf(cost) or math.isnan(cost) else cost,
+        "pred_code": state_code(cat, pred) if pred >= 0 else None,
+        "pred_move": move,
+        "pred_class": cls,
+        "knot": _knot(cat, int(st["knot"])),
+    }
+
+
+def find_state(cat: Catalogue, code: str) -> int:
+    """The id of a state given by its code (any code of it under the catalogue's settings)."""
+    s = cat.settings
+    d, _ = parse_code(code)
+    if s.surface == "sphere" and d.outer is not None:
+        d = d.on_sphere()
+    if (d.outer is None) != (s.surface == "sphere"):
+        raise CatalogueError(f"state {code} is not on the catalogue's surface ({s.surface})")
+    rep = canonical(d, s.surface, s.ends)
+    missing = CatalogueError(
+        f"state {format_code(rep, s.ends)} is not in the catalogue (built to {s.max_crossings} "
+        "crossings)"
+    )
+    if rep.n > s.max_crossings:
+        raise missing
+    with guard(cat.path):
+        hit = (
+            cat.db()
+            .execute(
+                "SELECT first_state, states FROM shadows WHERE crossings = ? AND word = ? "
+                "AND eps = ? AND \"outer\" = ?",
+                [rep.n, word_bytes(rep.word), eps_bytes(rep.eps), -1 if rep.outer is None else rep.outer],
+            )
+            .fetchall()
+        )
+    if not hit:
+        raise missing
+    first, count = int(hit[0][0]), int(hit[0][1])
+    mask = mask_of(rep.word, rep.over)
+    if count == 1 << rep.n:
+        return first + mask
+    for i in range(first, first + count):
+        if int(cat.row(cat.state_file_of(i), i)["mask"]) == mask:
+            return i
+    raise missing
+
+
+def get_state(cat: Catalogue, code: str) -> dict:
+    """One state's record; :class:`CatalogueError` if the catalogue does not hold it."""
+    return state_record(cat, find_state(cat, code))
+
+
+def plan_from_straight(cat: Catalogue, code: str) -> list[tuple[str, str, float, str]]:
+    """Cheapest plan from straight to ``code``: (move, class, cost, resulting code) per step."""
+    sid = find_state(cat, code)
+    costs = cat.settings.costs
+    plan, seen = [], set()
+    while True:
+        if sid in seen or len(seen) > cat.total:
+            raise CatalogueError(f"catalogue {cat.path} is damaged (a predecessor chain loops)")
+        seen.add(sid)
+        d, st = state_diagram(cat, sid)
+        pred = int(st["pred"])
+        if pred < 0:
+            break
+        move, cls = _move(cat, int(st["move"]))
+        if move is None:
+            raise CatalogueError(f"catalogue {cat.path} is damaged (a link without its move)")
+        plan.append((move, cls, costs(cls), format_code(d, cat.settings.ends)))
+        sid = pred
+    if d.n and not plan:
+        raise CatalogueError(f"state {code} is not reachable from straight with these moves")
+    return plan[::-1]
+
+
+def stats(cat: Catalogue) -> dict:
+    """Counts by crossings, knot type and endpoint faces, plus the build settings (from the
+    manifest, so it costs nothing on a big catalogue)."""
+    m = cat.manifest
+    st = m["stats"]
+    try:
+        by_n = {str(k): int(v) for k, v in st["by_crossings"].items()}
+        rec = {
+            "by_crossings": by_n,
+            "total": sum(by_n.values()),
+            "by_knot": {str(k): int(v) for k, v in st["by_knot"].items()},
+            "by_endpoints": {str(k): int(v) for k, v in st["by_endpoints"].items()},
+            "shadows_by_crossings": {str(k): int(v) for k, v in st["shadows_by_crossings"].items()},
+            "edges": int(cat.files.get("edges.parquet", (0, 0))[0]),
+        }
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise CatalogueError(f"catalogue {cat.path} is damaged (stats: {exc!r})") from None
+    if rec["total"] != cat.total:
+        raise CatalogueError(f"catalogue {cat.path} is damaged (counts disagree with its files)")
+    return {
+        **rec,
+        "settings": m["settings"],
+        "builder": m.get("builder"),
+        "built_at": m.get("built_at"),
+        "build_seconds": m.get("build_seconds"),
+        "summary": m["summary"],
+    }
+
+
+def query(
+    cat: Catalogue,
+    crossings: int | None = None,
+    knot: str | None = None,
+    i_face: str | None = None,
+    t_face: str | None = None,
+    limit: int | None = 20,
+) -> list[dict]:
+    """States matching every given filter (``i_face``/``t_face``: ``inner`` or ``outer``), in
+    id order (by crossings, then shadow, then mask)."""
+    return [state_record(cat, i) for i in query_ids(cat, crossings, knot, i_face, t_face, limit)]
+
+
+def _shadow_filter(crossings, i_face, t_face) -> tuple[list[str], list]:
+    where, args = [], []
+    if crossings is not None:
+        where.append("crossings = ?")
+        args.append(crossings)
+    for col, val in (("i_outer", i_face), ("t_outer", t_face)):
+        if val is not None:
+            if val not in ("inner", "outer"):
+                raise CatalogueError(f"endpoint face must be inner or outer, got {val!r}")
+            where.append(f"{col} = ?")
+            args.append(val == "outer")
+    return where, args
+
+
+def query_ids(cat, crossings=None, knot=None, i_face=None, t_face=None, limit=20) -> list[int]:
+    """Ids of the states matching the filters, in id order.
+
+    Without a knot filter the matching shadows are read (a small table) and their consecutive
+    state ids listed; with one, the states' knot column is scanned and joined to the shadows.
+    """
+    where, args = _shadow_filter(crossings, i_face, t_face)
+    cond = (" WHERE " + " AND ".join(where)) if where else ""
+    if knot is None:
+        sql = f"SELECT first_state, states FROM shadows{cond} ORDER BY id"
+        out: list[int] = []
+        with guard(cat.path):
+            cur = cat.db().execute(sql, args)
+            while limit is None or len(out) < limit:
+                batch = cur.fetchmany(4096)
+                if not batch:
+                    break
+                for first, count in batch:
+                    out.extend(range(int(first), int(first) + int(count)))
+        return out if limit is None else out[:limit]
+    if knot not in cat.knots:
+        return []
+    sql = "SELECT id FROM states WHERE knot = ?"
+    if where:
+        sql += f" AND shadow IN (SELECT id FROM shadows{cond})"
+    sql += " ORDER BY id" + (f" LIMIT {int(limit)}" if limit is not None else "")
+    with guard(cat.path):
+        return [int(r[0]) for r in cat.db().execute(sql, [cat.knots.index(knot), *args]).fetchall()]
+
+
+def iter_states(cat: Catalogue) -> Iterator[dict]:
+    """Every state record in id order."""
+    for first, end, _name in cat.state_files:
+        for i in range(first, end):
+            yield state_record(cat, i)
+
+
+def edges_of(cat: Catalogue, code: str) -> list[Edge]:
+    """Outgoing edges of a state, generated on demand from the catalogue's settings."""
+    from knotplan.catalogue.generic import steps_within
+    from knotplan.core.canonical import canonical_code
+
+    s = cat.settings
+    src = state_code(cat, find_state(cat, code))
+    d, _ = parse_code(src)
+    out = []
+    for st in steps_within(d, s.moves, s.max_crossings):
+        dst = canonical_code(st.state, s.surface, s.ends)
+        out.append(Edge(src, dst, str(st.move), st.cost_class, s.costs(st.cost_class)))
+    return out
+
+
+def stored_edges(cat: Catalogue, code: str | None = None) -> list[Edge]:
+    """Edges stored by ``build --edges`` (all, or those leaving ``code``)."""
+    if "edges.parquet" not in cat.files:
+        return []
+    where, args = "", []
+    if code is not None:
+        where, args = " WHERE src = ?", [find_state(cat, code)]
+    with guard(cat.path):
+        rows = (
+            cat.db()
+            .execute(f"SELECT src, dst, move FROM read_parquet(?){where} ORDER BY src, dst, move",
+                     [str(cat.file("edges.parquet")), *args])
+            .fetchall()
+        )
+    costs = cat.settings.costs
+    out = []
+    for src, dst, mv in rows:
+        move, cls = _move(cat, int(mv))
+        out.append(Edge(state_code(cat, src), state_code(cat, dst), move, cls, costs(cls)))
+    return out
+
+
+def has_stored_edges(cat: Catalogue) -> bool:
+    return "edges.parquet" in cat.files
+
+
+def iter_edges(cat: Catalogue) -> Iterator[Edge]:
+    """All edges: stored ones if the build kept them, else generated on demand (slow)."""
+    if has_stored_edges(cat):
+        yield from stored_edges(cat)
+        return
+    for rec in iter_states(cat):
+        yield from edges_of(cat, rec["code"])
+
+
+def _edge_json(e: Edge) -> str:
+    return json.dumps(
+        {"type": "edge", "src": e.src, "dst": e.dst, "move": e.move, "class": e.cost_class, "cost": e.cost}
+    )
