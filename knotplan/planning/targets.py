@@ -96,3 +96,22 @@ def closure_name(d: Diagram) -> str | None:
     from knotplan.knots.closure import closure_name as name
 
     return name(d)
+
+
+def target_table() -> list[dict]:
+    """Every shipped target: name, crossings, closure knot type, canonical code and source."""
+    from knotplan.core.describe import describe
+
+    rows = []
+    for name in target_names():
+        t = get_target(name)
+        rows.append(
+            {
+                "name": name,
+                "crossings": t.state.n,
+                "knot": closure_name(t.state),
+                "code": describe(t.state)["code"],
+                "source": t.source,
+            }
+        )
+    return rows
