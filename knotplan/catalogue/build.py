@@ -50,7 +50,7 @@ def kernel_moves(max_crossings: int) -> list[tuple[str, str]]:
     return out
 
 
-def _cost_tables(settings: BuildSettings) -> tuple[np.ndarray, np.ndarray]:
+def cost_tables(settings: BuildSettings) -> tuple[np.ndarray, np.ndarray]:
     c = settings.costs
     cross = np.array([[c(f"CR+({v},{io})") for io in IOS] for v in "UL"], np.float64)
     kink = np.array([c(f"RM_I+({io})") for io in IOS], np.float64)
@@ -103,6 +103,7 @@ def _chunk(n, sl, word, eps, outer, prev: _Level, tables, tally, namer, first_st
         "outer": o,
         "i_outer": i_out,
         "t_outer": t_out,
+        "kinks": (w[:, 1:] == w[:, :-1]).sum(axis=1).astype(np.int8),
         "first_state": first_state + np.arange(s_count, dtype=np.int64) * size,
         "states": np.full(s_count, size, np.int32),
     }
@@ -137,22 +138,46 @@ def _knots(word, eps, outer, closable, tally: Tally, namer) -> np.ndarray:
     return out.ravel()
 
 
-def build_fast(settings: BuildSettings, writer: CatalogueWriter, progress: Progress | None = None) -> dict:
+def build_fast(
+    settings: BuildSettings, writer: CatalogueWriter, progress: Progress | None = None
+) -> dict:
     """Build a plane oriented catalogue over the paper's moves with the kernel."""
     if settings.max_crossings > K.KEY_MAX_CROSSINGS:
         raise CatalogueError(f"the kernel builder goes to {K.KEY_MAX_CROSSINGS} crossings")
     from knotplan.knots.fastknot import KnotNamer
 
-    tables = _cost_tables(settings)
+    tables = cost_tables(settings)
     tally = Tally()
     namer = KnotNamer()
     word, eps = np.zeros((1, 0), np.int8), np.zeros((1, 0), np.int8)
     outer = np.zeros(1, np.int16)
     unknot = tally.knot_index("0_1")
-    writer.add_shadows({"id": [0], "crossings": [0], "word": [b""], "eps": [b""], "outer": [0],
-                        "i_outer": [True], "t_outer": [True], "first_state": [0], "states": [1]})  # fmt: skip
-    writer.add_states(0, {"id": [0], "shadow": [0], "mask": [0], "cost": [0.0], "pred": [-1],
-                          "move": [-1], "knot": [unknot]})  # fmt: skip
+    writer.add_shadows(
+        {
+            "id": [0],
+            "crossings": [0],
+            "word": [b""],
+            "eps": [b""],
+            "outer": [0],
+            "i_outer": [True],
+            "t_outer": [True],
+            "kinks": [0],
+            "first_state": [0],
+            "states": [1],
+        }
+    )
+    writer.add_states(
+        0,
+        {
+            "id": [0],
+            "shadow": [0],
+            "mask": [0],
+            "cost": [0.0],
+            "pred": [-1],
+            "move": [-1],
+            "knot": [unknot],
+        },
+    )
     tally.shadow(0)
     tally.states(0, 1, True, True)
     tally.knots_seen(np.array([unknot]))
@@ -168,8 +193,9 @@ def build_fast(settings: BuildSettings, writer: CatalogueWriter, progress: Progr
         costs = np.empty(s_count * size if keep else 0)
         for a in range(0, s_count, step):
             sl = slice(a, min(a + step, s_count))
-            sh_cols, st_cols = _chunk(n, sl, word, eps, outer, prev, tables, tally, namer,
-                                      states + a * size, shadows + a)  # fmt: skip
+            sh_cols, st_cols = _chunk(
+                n, sl, word, eps, outer, prev, tables, tally, namer, states + a * size, shadows + a
+            )
             writer.add_shadows(sh_cols)
             writer.add_states(n, st_cols)
             if keep:
@@ -179,10 +205,18 @@ def build_fast(settings: BuildSettings, writer: CatalogueWriter, progress: Progr
         prev = _Level(word, eps, outer, costs, states)
         states += s_count * size
         shadows += s_count
-        levels[n] = {"shadows": s_count, "states": s_count * size,
-                     "seconds": round(time.perf_counter() - t0, 3)}  # fmt: skip
-    return {"states": states, "shadows": shadows, "levels": levels,
-            "moves": kernel_moves(settings.max_crossings), **tally.as_json()}  # fmt: skip
+        levels[n] = {
+            "shadows": s_count,
+            "states": s_count * size,
+            "seconds": round(time.perf_counter() - t0, 3),
+        }
+    return {
+        "states": states,
+        "shadows": shadows,
+        "levels": levels,
+        "moves": kernel_moves(settings.max_crossings),
+        **tally.as_json(),
+    }
 
 
 def build_catalogue(
@@ -218,8 +252,15 @@ def build_catalogue(
         name = "fast" if use_fast else "generic"
         summary = {k: v for k, v in out.items() if k not in ("moves", "knots", "stats")}
         summary["builder"] = name
-        writer.commit({"builder": name, "moves": out["moves"], "knots": out["knots"],
-                       "stats": out["stats"], "summary": summary})  # fmt: skip
+        writer.commit(
+            {
+                "builder": name,
+                "moves": out["moves"],
+                "knots": out["knots"],
+                "stats": out["stats"],
+                "summary": summary,
+            }
+        )
     except BaseException:
         writer.abort()
         raise

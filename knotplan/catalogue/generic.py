@@ -20,6 +20,7 @@ from knotplan.core.notation import format_code
 from knotplan.errors import MoveError
 from knotplan.knots.closure import closable, knot_name
 from knotplan.planning.costs import CostModel
+from knotplan.planning.search import kinks
 
 #: How many crossings each move kind adds.
 DELTA = {
@@ -96,6 +97,56 @@ def _shadow_key(d: Diagram) -> tuple:
     return (d.n, d.word, d.eps, -1 if d.outer is None else d.outer)
 
 
+def _shadow_row(sid: int, d: Diagram, first_state: int) -> dict:
+    return {
+        "id": sid,
+        "crossings": d.n,
+        "word": word_bytes(d.word),
+        "eps": eps_bytes(d.eps),
+        "outer": -1 if d.outer is None else d.outer,
+        "i_outer": d.endpoint_in_outer("I"),
+        "t_outer": d.endpoint_in_outer("T"),
+        "kinks": kinks(d),
+        "first_state": first_state,
+        "states": 0,
+    }
+
+
+def _columns(rows: list[dict]) -> dict[str, list]:
+    return {k: [r[k] for r in rows] for k in rows[0]} if rows else {}
+
+
+def _tables(reps, order, dist, pred, edges, move_id, tally: Tally):
+    """Shadow rows and per-crossing state rows, in id order."""
+    new_id = {old: k for k, old in enumerate(order)}
+    shadows: dict[tuple, dict] = {}
+    states: dict[int, list[dict]] = {}
+    for k, i in enumerate(order):
+        d = reps[i]
+        key = _shadow_key(d)
+        if key not in shadows:
+            shadows[key] = _shadow_row(len(shadows), d, k)
+            tally.shadow(d.n)
+        sh = shadows[key]
+        sh["states"] += 1
+        e = pred[i]
+        knot = tally.knot_index(knot_name(d)) if closable(d) else -1
+        states.setdefault(d.n, []).append(
+            {
+                "id": k,
+                "shadow": sh["id"],
+                "mask": mask_of(d.word, d.over),
+                "cost": dist[i],
+                "pred": new_id[edges[e][0]] if e >= 0 else -1,
+                "move": move_id[edges[e][2], edges[e][3]] if e >= 0 else -1,
+                "knot": knot,
+            }
+        )
+        tally.states(d.n, 1, sh["i_outer"], sh["t_outer"])
+        tally.knots_seen(np.array([knot]))
+    return list(shadows.values()), states, new_id
+
+
 def build_generic(
     settings: BuildSettings, writer: CatalogueWriter, progress: Progress | None = None
 ) -> dict:
@@ -103,38 +154,16 @@ def build_generic(
     crossings, shadow, mask)."""
     reps, edges = explore(settings, progress)
     dist, pred = dijkstra(len(reps), edges, settings.costs)
-    order = sorted(range(len(reps)), key=lambda i: (_shadow_key(reps[i]), mask_of(reps[i].word, reps[i].over)))
-    new_id = {old: k for k, old in enumerate(order)}
+    order = sorted(
+        range(len(reps)), key=lambda i: (_shadow_key(reps[i]), mask_of(reps[i].word, reps[i].over))
+    )
     moves = sorted({(m, c) for _s, _d, m, c in edges})
     move_id = {m: i for i, m in enumerate(moves)}
     tally = Tally()
-    shadows: dict[tuple, int] = {}
-    sh_cols: dict[str, list] = {k: [] for k in ("id", "crossings", "word", "eps", "outer", "i_outer", "t_outer", "first_state", "states")}
-    st_cols: dict[str, list] = {k: [] for k in ("id", "shadow", "mask", "cost", "pred", "move", "knot")}
-    for k, i in enumerate(order):
-        d = reps[i]
-        key = _shadow_key(d)
-        if key not in shadows:
-            shadows[key] = len(shadows)
-            io, to = d.endpoint_in_outer("I"), d.endpoint_in_outer("T")
-            for col, v in zip(sh_cols, (shadows[key], d.n, word_bytes(d.word), eps_bytes(d.eps), key[3], io, to, k, 0), strict=True):
-                sh_cols[col].append(v)
-            tally.shadow(d.n)
-        sh_cols["states"][-1] += 1
-        e = pred[i]
-        knot = tally.knot_index(knot_name(d)) if closable(d) else -1
-        row = (k, shadows[key], mask_of(d.word, d.over), dist[i],
-               new_id[edges[e][0]] if e >= 0 else -1,
-               move_id[edges[e][2], edges[e][3]] if e >= 0 else -1, knot)  # fmt: skip
-        for col, v in zip(st_cols, row, strict=True):
-            st_cols[col].append(v)
-        tally.states(d.n, 1, sh_cols["i_outer"][-1], sh_cols["t_outer"][-1])
-        if knot >= 0:
-            tally.knots_seen(np.array([knot]))
-    writer.add_shadows(sh_cols)
-    for n in sorted({key[0] for key in shadows}):
-        sel = [j for j, x in enumerate(st_cols["id"]) if reps[order[x]].n == n]
-        writer.add_states(n, {c: [v[j] for j in sel] for c, v in st_cols.items()})
+    shadows, states, new_id = _tables(reps, order, dist, pred, edges, move_id, tally)
+    writer.add_shadows(_columns(shadows))
+    for n, rows in sorted(states.items()):
+        writer.add_states(n, _columns(rows))
     if settings.edges:
         writer.add_edges(
             {
@@ -143,5 +172,10 @@ def build_generic(
                 "move": [move_id[m, c] for _s, _t, m, c in edges],
             }
         )
-    return {"states": len(reps), "shadows": len(shadows), "edges": len(edges),
-            "moves": [list(m) for m in moves], **tally.as_json()}  # fmt: skip
+    return {
+        "states": len(reps),
+        "shadows": len(shadows),
+        "edges": len(edges),
+        "moves": [list(m) for m in moves],
+        **tally.as_json(),
+    }

@@ -275,7 +275,9 @@ def _edges(word, eps, outer, n, e_key, e_c, e_kind, e_k, e_side, e_t, e_io, e_co
         while w[b] != 0:
             b += 1
         t = _t_of(fid, of, 2, 2)
-        e_key[s, 0] = _removed_key(w, ep, n, nxt, fid, outer[s], 0, b, 1, 2 if b == 1 else -1, pw, pe)
+        e_key[s, 0] = _removed_key(
+            w, ep, n, nxt, fid, outer[s], 0, b, 1, 2 if b == 1 else -1, pw, pe
+        )
         e_c[s, 0], e_kind[s, 0], e_k[s, 0] = 0, C_I, b
         e_side[s, 0] = 1 if ep[0] > 0 else 0
         e_t[s, 0], e_io[s, 0] = t, 1 if t != T_NONE else 0
@@ -286,7 +288,9 @@ def _edges(word, eps, outer, n, e_key, e_c, e_kind, e_k, e_side, e_t, e_io, e_co
             a += 1
         t = _t_of(fid, of, last, 2 * (last - 1) + 1)
         lost2 = last if a == last - 2 else -1
-        e_key[s, 1] = _removed_key(w, ep, n, nxt, fid, outer[s], a, last - 1, last + 1, lost2, pw, pe)
+        e_key[s, 1] = _removed_key(
+            w, ep, n, nxt, fid, outer[s], a, last - 1, last + 1, lost2, pw, pe
+        )
         e_c[s, 1], e_kind[s, 1], e_k[s, 1] = c, C_T, a + 1
         e_side[s, 1] = 1 if ep[c] > 0 else 0
         e_t[s, 1], e_io[s, 1] = t, 1 if t != T_NONE else 0
@@ -321,7 +325,14 @@ def pred_edges(word: np.ndarray, eps: np.ndarray, outer: np.ndarray) -> dict[str
         "io": np.zeros(shape, np.int8),
         "count": np.zeros(s_count, np.int8),
     }
-    _edges(word, eps, outer, n, *(e[x] for x in ("key", "c", "kind", "k", "side", "t", "io")), e["count"])
+    _edges(
+        word,
+        eps,
+        outer,
+        n,
+        *(e[x] for x in ("key", "c", "kind", "k", "side", "t", "io")),
+        e["count"],
+    )
     return e
 
 
@@ -339,8 +350,22 @@ def _mark(kind, eps_c, bit):
 
 
 @njit(cache=True)
-def _cheapest(eps, e_pred, e_c, e_kind, e_io, e_count, cross_cost, kink_cost, prev_cost,
-              prev_base, out_cost, out_pred, out_rank, out_mark):
+def _cheapest(
+    eps,
+    e_pred,
+    e_c,
+    e_kind,
+    e_io,
+    e_count,
+    cross_cost,
+    kink_cost,
+    prev_cost,
+    prev_base,
+    out_cost,
+    out_pred,
+    out_rank,
+    out_mark,
+):
     s_count, n = eps.shape
     size = 1 << n
     half = size >> 1
@@ -393,10 +418,21 @@ def cheapest(
         "mark": np.empty(total, np.int8),
     }
     _cheapest(
-        eps, pred_index, edges["c"], edges["kind"], edges["io"], edges["count"],
-        cross_cost, kink_cost, prev_cost, prev_base,
-        out["cost"], out["pred"], out["rank"], out["mark"],
-    )  # fmt: skip
+        eps,
+        pred_index,
+        edges["c"],
+        edges["kind"],
+        edges["io"],
+        edges["count"],
+        cross_cost,
+        kink_cost,
+        prev_cost,
+        prev_base,
+        out["cost"],
+        out["pred"],
+        out["rank"],
+        out["mark"],
+    )
     return out
 
 

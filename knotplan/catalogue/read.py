@@ -15,12 +15,12 @@ from dataclasses import dataclass
 
 from knotplan.catalogue.store import (
     Catalogue,
+    eps_bytes,
     eps_from_bytes,
     guard,
     mask_of,
     over_of_mask,
     word_bytes,
-    eps_bytes,
 )
 from knotplan.core.canonical import canonical
 from knotplan.core.diagram import Diagram
@@ -60,7 +60,12 @@ def shadow_diagram(sh: dict, mask: int) -> Diagram:
     """The state ``mask`` of a stored shadow row."""
     word = tuple(bytes(sh["word"]))
     outer = int(sh["outer"])
-    return Diagram(word, over_of_mask(word, mask), eps_from_bytes(bytes(sh["eps"])), outer if outer >= 0 else None)
+    return Diagram(
+        word,
+        over_of_mask(word, mask),
+        eps_from_bytes(bytes(sh["eps"])),
+        outer if outer >= 0 else None,
+    )
 
 
 def state_diagram(cat: Catalogue, state_id: int) -> tuple[Diagram, dict]:
@@ -70,8 +75,15 @@ def state_diagram(cat: Catalogue, state_id: int) -> tuple[Diagram, dict]:
 
 
 def state_code(cat: Catalogue, state_id: int) -> str:
-    d, _st = state_diagram(cat, state_id)
-    return format_code(d, cat.settings.ends)
+    """The code of state ``state_id`` (remembered: plans, edges and exports ask repeatedly)."""
+    code = cat.code_cache.get(state_id)
+    if code is None:
+        d, _st = state_diagram(cat, state_id)
+        code = format_code(d, cat.settings.ends)
+        if len(cat.code_cache) > 200_000:
+            cat.code_cache.clear()
+        cat.code_cache[state_id] = code
+    return code
 
 
 def _move(cat: Catalogue, index: int) -> tuple[str | None, str | None]:
@@ -134,8 +146,13 @@ def find_state(cat: Catalogue, code: str) -> int:
             cat.db()
             .execute(
                 "SELECT first_state, states FROM shadows WHERE crossings = ? AND word = ? "
-                "AND eps = ? AND \"outer\" = ?",
-                [rep.n, word_bytes(rep.word), eps_bytes(rep.eps), -1 if rep.outer is None else rep.outer],
+                'AND eps = ? AND "outer" = ?',
+                [
+                    rep.n,
+                    word_bytes(rep.word),
+                    eps_bytes(rep.eps),
+                    -1 if rep.outer is None else rep.outer,
+                ],
             )
             .fetchall()
         )
@@ -158,7 +175,12 @@ def get_state(cat: Catalogue, code: str) -> dict:
 
 def plan_from_straight(cat: Catalogue, code: str) -> list[tuple[str, str, float, str]]:
     """Cheapest plan from straight to ``code``: (move, class, cost, resulting code) per step."""
-    sid = find_state(cat, code)
+    return plan_to(cat, find_state(cat, code))
+
+
+def plan_to(cat: Catalogue, sid: int) -> list[tuple[str, str, float, str]]:
+    """Cheapest plan from straight to state ``sid`` along the stored predecessors."""
+    code = f"#{sid}"
     costs = cat.settings.costs
     plan, seen = [], set()
     while True:
@@ -265,6 +287,23 @@ def query_ids(cat, crossings=None, knot=None, i_face=None, t_face=None, limit=20
         return [int(r[0]) for r in cat.db().execute(sql, [cat.knots.index(knot), *args]).fetchall()]
 
 
+def cheapest_with_knot(cat: Catalogue, knot: str, max_crossings: int) -> int | None:
+    """Id of the cheapest kink-free state with at most ``max_crossings`` crossings whose closure
+    is ``knot`` (ties: the smallest id), or None."""
+    if knot not in cat.knots:
+        return None
+    ends = [e for f, e, name in cat.state_files if int(name[7:9]) <= max_crossings]
+    if not ends:
+        return None
+    sql = (
+        "SELECT s.id FROM states s JOIN shadows sh ON sh.id = s.shadow WHERE s.knot = ? "
+        "AND sh.kinks = 0 AND s.id < ? AND isfinite(s.cost) ORDER BY s.cost, s.id LIMIT 1"
+    )
+    with guard(cat.path):
+        hit = cat.db().execute(sql, [cat.knots.index(knot), max(ends)]).fetchall()
+    return int(hit[0][0]) if hit else None
+
+
 def iter_states(cat: Catalogue) -> Iterator[dict]:
     """Every state record in id order."""
     for first, end, _name in cat.state_files:
@@ -297,8 +336,10 @@ def stored_edges(cat: Catalogue, code: str | None = None) -> list[Edge]:
     with guard(cat.path):
         rows = (
             cat.db()
-            .execute(f"SELECT src, dst, move FROM read_parquet(?){where} ORDER BY src, dst, move",
-                     [str(cat.file("edges.parquet")), *args])
+            .execute(
+                f"SELECT src, dst, move FROM read_parquet(?){where} ORDER BY src, dst, move",
+                [str(cat.file("edges.parquet")), *args],
+            )
             .fetchall()
         )
     costs = cat.settings.costs
@@ -324,5 +365,12 @@ def iter_edges(cat: Catalogue) -> Iterator[Edge]:
 
 def _edge_json(e: Edge) -> str:
     return json.dumps(
-        {"type": "edge", "src": e.src, "dst": e.dst, "move": e.move, "class": e.cost_class, "cost": e.cost}
+        {
+            "type": "edge",
+            "src": e.src,
+            "dst": e.dst,
+            "move": e.move,
+            "class": e.cost_class,
+            "cost": e.cost,
+        }
     )

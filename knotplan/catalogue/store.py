@@ -47,6 +47,7 @@ SHADOW_SCHEMA = pa.schema(
         ("outer", pa.int16()),  # smallest dart of the outer face, -1 on the sphere
         ("i_outer", pa.bool_()),
         ("t_outer", pa.bool_()),
+        ("kinks", pa.int8()),  # crossings whose two passages are consecutive
         ("first_state", pa.int64()),
         ("states", pa.int32()),
     ]
@@ -311,7 +312,9 @@ def _load_manifest(p: Path) -> dict:
     except FileNotFoundError:
         raise CatalogueError(f"{p} is not a knotplan catalogue (no {MANIFEST})") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CatalogueError(f"{p} is not a knotplan catalogue: {MANIFEST} unreadable ({exc})")
+        raise CatalogueError(
+            f"{p} is not a knotplan catalogue: {MANIFEST} unreadable ({exc})"
+        ) from None
     if not isinstance(manifest, dict) or manifest.get("application") != APPLICATION:
         raise CatalogueError(f"{p} is not a knotplan catalogue (wrong {MANIFEST})")
     if manifest.get("schema_version") != SCHEMA_VERSION:
@@ -345,6 +348,7 @@ class Catalogue:
         self._groups: dict[tuple[str, int], dict] = {}
         self._rg_starts: dict[str, np.ndarray] = {}
         self._db = None
+        self.code_cache: dict[int, str] = {}
         self.state_files = sorted(
             (first, first + rows, name)
             for name, (rows, first) in self.files.items()
@@ -411,9 +415,8 @@ class Catalogue:
             self._db = duckdb.connect()
             names = [self.file(n).as_posix() for _f, _e, n in self.state_files]
             with guard(self.path):
-                self._db.execute(
-                    f"CREATE VIEW shadows AS SELECT * FROM read_parquet('{_q(self.file('shadows.parquet'))}')"
-                )
+                shadows = _q(self.file("shadows.parquet"))
+                self._db.execute(f"CREATE VIEW shadows AS SELECT * FROM read_parquet('{shadows}')")
                 self._db.execute(
                     "CREATE VIEW states AS SELECT * FROM read_parquet(["
                     + ", ".join(f"'{_q(Path(n))}'" for n in names)
@@ -442,7 +445,9 @@ class guard:
 
         if isinstance(exc, pa.ArrowException | OSError | duckdb.Error | ValueError):
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise CatalogueError(f"catalogue {self.path} is damaged or unreadable ({msg})") from None
+            raise CatalogueError(
+                f"catalogue {self.path} is damaged or unreadable ({msg})"
+            ) from None
         return False
 
 

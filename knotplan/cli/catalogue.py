@@ -80,9 +80,10 @@ def build(
 
     \b
     Example:
-        knotplan build --max-crossings 4 --catalog states.sqlite
+        knotplan build --max-crossings 4 --catalog states.catalogue
     """
-    from knotplan.catalogue.store import BuildSettings, build_catalogue, default_catalogue_path
+    from knotplan.catalogue.build import build_catalogue
+    from knotplan.catalogue.store import BuildSettings, default_catalogue_path
 
     kinds = parse_kinds(moves_list, default=PAPER_MOVES)
     settings = BuildSettings(max_crossings, surface, ends, kinds, edges, load_costs(costs_path))
@@ -108,10 +109,10 @@ def stats(catalog, as_json) -> None:
 
     \b
     Example:
-        knotplan stats --catalog states.sqlite --json
+        knotplan stats --catalog states.catalogue --json
     """
+    from knotplan.catalogue.read import stats as catalogue_stats
     from knotplan.catalogue.store import open_catalogue
-    from knotplan.catalogue.store import stats as catalogue_stats
 
     rec = catalogue_stats(open_catalogue(catalog))
     emit_json(rec) if as_json else render_stats(rec)
@@ -135,8 +136,9 @@ def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit
     Example (left-handed trefoils with both ends outer, and how to tie them):
         knotplan query --knot m3_1 --ends-outer --plan --limit 5
     """
-    from knotplan.catalogue.store import open_catalogue, plan_from_straight
-    from knotplan.catalogue.store import query as catalogue_query
+    from knotplan.catalogue.read import plan_from_straight
+    from knotplan.catalogue.read import query as catalogue_query
+    from knotplan.catalogue.store import open_catalogue
 
     if ends_outer:
         i_face, t_face = i_face or "outer", t_face or "outer"
@@ -156,28 +158,38 @@ def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit
 
 @click.command()
 @catalog_option
-@click.option("--format", "fmt", type=click.Choice(["graphml", "json", "csv"]), required=True)
+@click.option(
+    "--format", "fmt", type=click.Choice(["graphml", "json", "csv", "sqlite"]), required=True
+)
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="File (default: stdout).")
 @click.option("--no-edges", is_flag=True, help="States only.")
 @domain_errors
 def export(catalog, fmt, output, no_edges) -> None:
-    """Export the catalogue as GraphML (networkx), JSON lines or CSV.
+    """Export the catalogue as GraphML (networkx), JSON lines, CSV or SQLite (sqlite-utils,
+    datasette; needs -o).
 
     Edges are the stored ones (build --edges) or, without them, generated on demand (slow).
 
     \b
     Example:
         knotplan export --format graphml -o states.graphml
+        knotplan export --format sqlite --no-edges -o states.sqlite
     """
-    from knotplan.catalogue.store import export as catalogue_export
+    from knotplan.catalogue.export import export as catalogue_export
     from knotplan.catalogue.store import open_catalogue
+    from knotplan.errors import KnotplanError
 
-    conn = open_catalogue(catalog)
-    if output is None:
+    cat = open_catalogue(catalog)
+    if fmt == "sqlite":
+        if output is None:
+            raise KnotplanError("--format sqlite needs -o FILE")
+        counts = catalogue_export(cat, fmt, output, not no_edges)
+    elif output is None:
         out = sys.stdout.buffer if fmt == "graphml" else sys.stdout
-        catalogue_export(conn, fmt, out, not no_edges)
+        catalogue_export(cat, fmt, out, not no_edges)
         return
-    mode = "wb" if fmt == "graphml" else "w"
-    with open(output, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as out:
-        counts = catalogue_export(conn, fmt, out, not no_edges)
+    else:
+        mode = "wb" if fmt == "graphml" else "w"
+        with open(output, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as out:
+            counts = catalogue_export(cat, fmt, out, not no_edges)
     click.echo(f"wrote {counts['states']} states, {counts['edges']} edges to {output}", err=True)

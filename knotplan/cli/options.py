@@ -61,8 +61,8 @@ costs_option = click.option(
 catalog_option = click.option(
     "--catalog",
     "catalog",
-    type=click.Path(dir_okay=False),
-    help="Catalogue file (default: $KNOTPLAN_CATALOG or ./knotplan.sqlite).",
+    type=click.Path(),
+    help="Catalogue directory (default: $KNOTPLAN_CATALOG or ./knotplan.catalogue).",
 )
 
 

@@ -49,7 +49,7 @@ def _draw(best, path: str) -> None:
 @click.option(
     "--catalog",
     "catalog_path",
-    type=click.Path(dir_okay=False),
+    type=click.Path(),
     help="Catalogue to speed up the search (never changes the answer).",
 )
 @click.option("--tree", is_flag=True, help="Draw the search tree around the optimum.")
@@ -69,6 +69,7 @@ def plan_cmd(
     Example (the paper's overhand knot, cost 17, with the tree of Fig. 11):
         knotplan plan --to overhand --tree
         knotplan plan --knot 4_1 --max-crossings 6 --json
+        knotplan plan --knot 6_1 --catalog knotplan.catalogue
     """
     if (target is None) == (knot is None):
         raise KnotplanError("give exactly one of --to STATE or --knot TYPE")

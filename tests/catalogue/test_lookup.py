@@ -1,19 +1,19 @@
 """Tests for knotplan.catalogue.lookup: a catalogue never changes a plan's answer."""
 
+from knotplan.catalogue.build import build_catalogue
+from knotplan.catalogue.lookup import plan_with_catalogue
+from knotplan.catalogue.read import query
+from knotplan.catalogue.store import BuildSettings, open_catalogue
+from knotplan.core.diagram import Diagram
+from knotplan.core.notation import parse_code
+from knotplan.planning.costs import load_costs
+from knotplan.planning.search import knot_goal, plan
+
 
 def test_catalogue_never_changes_the_answer(tmp_path):
-    from knotplan.catalogue.lookup import plan_with_catalogue
-    from knotplan.catalogue.store import BuildSettings, build_catalogue, open_catalogue
-    from knotplan.core.diagram import Diagram
-    from knotplan.core.notation import parse_code
-    from knotplan.planning.costs import load_costs
-    from knotplan.planning.search import plan
-
-    path = tmp_path / "c.sqlite"
+    path = tmp_path / "c.catalogue"
     build_catalogue(BuildSettings(3), path)
-    conn = open_catalogue(path)
-    codes = [r[0] for r in conn.execute("SELECT code FROM states ORDER BY code LIMIT 40")]
-    conn.close()
+    codes = sorted(r["code"] for r in query(open_catalogue(path), limit=None))[:40]
     codes.append("po:1U2L3U1L2U3L:---:1")
     for code in codes:
         target, _ = parse_code(code)
@@ -21,3 +21,17 @@ def test_catalogue_never_changes_the_answer(tmp_path):
         slow = plan(Diagram.straight(), target)[0]
         assert fast.total == slow.total
         assert fast.end == target
+
+
+def test_knot_plans_from_the_catalogue(tmp_path):
+    """plan --knot K --catalog: the cheapest stored kink-free state with closure K, at the
+    search's cost, for every knot type the catalogue holds within the bound."""
+    path = tmp_path / "c5.catalogue"
+    build_catalogue(BuildSettings(5), path)
+    for name, bound in (("3_1", 5), ("m3_1", 4), ("4_1", 5), ("0_1", 2)):
+        goal = knot_goal(name)
+        fast = plan_with_catalogue(
+            path, Diagram.straight(), goal, cost=load_costs(), max_crossings=bound
+        )[0]
+        slow = plan(Diagram.straight(), goal, max_crossings=bound)[0]
+        assert fast.total == slow.total and goal(fast.end)

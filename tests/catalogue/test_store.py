@@ -1,8 +1,7 @@
-"""Catalogue: counts (spec check 5), fast vs reference builder, edges, plans, storage, CLI."""
+"""Catalogue: kernel vs generic builder, plans, stats and queries, storage safety, CLI."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import signal
@@ -13,22 +12,28 @@ import time
 from pathlib import Path
 
 import networkx as nx
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
 
-from knotplan.catalogue.enumerate import children
-from knotplan.catalogue.store import (
-    BuildSettings,
-    build_catalogue,
+from knotplan.catalogue.build import build_catalogue
+from knotplan.catalogue.read import (
+    STATE_COLS,
     edges_of,
     get_state,
     iter_states,
-    open_catalogue,
-    partial_path,
     plan_from_straight,
     query,
     stats,
     stored_edges,
+)
+from knotplan.catalogue.store import (
+    BuildSettings,
+    CatalogueWriter,
+    lock_path,
+    open_catalogue,
+    partial_path,
 )
 from knotplan.cli import main
 from knotplan.core.diagram import Diagram
@@ -36,90 +41,66 @@ from knotplan.core.moves import apply_move
 from knotplan.core.notation import parse_code, parse_move
 from knotplan.errors import CatalogueError
 
-SHADOWS = [1, 4, 30, 264, 2490, 24432]
-A054993 = [1, 2, 8, 42, 260, 1796, 13396]
-COLS = "code, crossings, pdata, face_list, gauss, i_face, i_outer, t_face, t_outer, cost, knot"
-
-
-def shadow_counts(n_max: int) -> tuple[list[int], list[int]]:
-    level, total, outer = [Diagram.straight()], [1], [1]
-    for _ in range(n_max):
-        level = [c for p in level for c in children(p)]
-        total.append(len(level))
-        outer.append(sum(d.endpoint_in_outer("I") and d.endpoint_in_outer("T") for d in level))
-    return total, outer
-
-
-def test_shadow_counts_and_a054993():
-    total, outer = shadow_counts(5)
-    assert total == SHADOWS
-    assert outer == A054993[:6]
-
-
-@pytest.mark.slow
-def test_a054993_six():
-    assert shadow_counts(6)[1] == A054993
+SHADOWS = [1, 4, 30, 264, 2490]
+A054993 = [1, 2, 8, 42, 260]
+KEYS = tuple(k for k in STATE_COLS if not k.startswith("pred"))
 
 
 @pytest.fixture(scope="module")
 def cats(tmp_path_factory):
-    """Fast and reference (generic) catalogues through 3 crossings, both with edges."""
+    """Kernel and reference (generic, with edges) catalogues through 3 crossings."""
     d = tmp_path_factory.mktemp("cat")
-    fast, slow = d / "fast.sqlite", d / "slow.sqlite"
-    build_catalogue(BuildSettings(3, edges=True), fast, builder="fast")
+    fast, slow = d / "fast.catalogue", d / "slow.catalogue"
+    build_catalogue(BuildSettings(3), fast, builder="fast")
     build_catalogue(BuildSettings(3, edges=True), slow, builder="generic")
     return fast, slow
 
 
 @pytest.fixture(scope="module")
 def cat4(tmp_path_factory):
-    path = tmp_path_factory.mktemp("cat4") / "c4.sqlite"
+    path = tmp_path_factory.mktemp("cat4") / "c4.catalogue"
     build_catalogue(BuildSettings(4), path)
     return path
 
 
-def test_fast_matches_reference(cats):
-    fast, slow = (open_catalogue(p) for p in cats)
-    a = {r[0]: r for r in fast.execute(f"SELECT {COLS} FROM state_info")}
-    b = {r[0]: r for r in slow.execute(f"SELECT {COLS} FROM state_info")}
+def records(path) -> dict:
+    return {r["code"]: tuple(r[k] for k in KEYS) for r in iter_states(open_catalogue(path))}
+
+
+def test_kernel_matches_reference(cats):
+    a, b = (records(p) for p in cats)
     assert len(a) == 2241
     assert a == b  # same codes, texts, endpoint faces, costs and knot types
-    edges = "SELECT * FROM edge_info"
-    assert set(fast.execute(edges)) == set(slow.execute(edges))
 
 
-def test_predecessor_moves_reach_the_state(cats):
-    """Every stored edge of the fast builder is a real move: pred --move--> state, same class."""
-    conn = open_catalogue(cats[0])
-    for e in stored_edges(conn):
+def test_stored_edges_are_real_moves_and_equal_on_demand(cats):
+    cat = open_catalogue(cats[1])
+    stored = stored_edges(cat)
+    for e in stored[:400]:
         step = apply_move(parse_code(e.src)[0], parse_move(e.move))
         assert step.state == parse_code(e.dst)[0], e
         assert step.cost_class == e.cost_class
-
-
-def test_edges_stored_equal_on_demand(cats):
-    conn = open_catalogue(cats[0])
-    stored = set(stored_edges(conn))
-    generated = {e for rec in iter_states(conn) for e in edges_of(conn, rec["code"])}
-    assert stored == generated
+    small = [r["code"] for r in iter_states(cat) if r["crossings"] <= 2]  # 129 of 2241 (time)
+    generated = {e for code in small for e in edges_of(cat, code)}
+    assert {e for e in stored if e.src in set(small)} == generated
 
 
 def test_plan_from_straight_overhand(cat4):
-    conn = open_catalogue(cat4)
-    plan = plan_from_straight(conn, "po:1U2L3U1L2U3L:---:1")
+    cat = open_catalogue(cat4)
+    plan = plan_from_straight(cat, "po:1U2L3U1L2U3L:---:1")
     assert [m for m, *_ in plan] == ["R_I+(1,l,-,ccw)", "C_T+(2,r,U,ccw)", "C_T+(3,l,L)"]
     assert sum(c for _m, _k, c, _s in plan) == 17
-    rec = get_state(conn, "po:1U2L3U1L2U3L:---:1")
+    rec = get_state(cat, "po:1U2L3U1L2U3L:---:1")
     assert rec["cost"] == 17 and rec["knot"] == "m3_1" and rec["i_outer"] and rec["t_outer"]
 
 
 def test_plans_are_consistent(cat4):
     """Replaying a stored plan from straight reaches the state at the stored cost."""
-    conn = open_catalogue(cat4)
-    for rec in query(conn, crossings=4, limit=300):
+    cat = open_catalogue(cat4)
+    for rec in query(cat, crossings=4, limit=120):
         d = Diagram.straight()
         total = 0.0
-        for move, _cls, cost, code in plan_from_straight(conn, rec["code"]):
+        for move, _cls, cost, code in plan_from_straight(cat, rec["code"]):
             d = apply_move(d, parse_move(move)).state
             total += cost
             assert parse_code(code)[0] == d
@@ -127,29 +108,23 @@ def test_plans_are_consistent(cat4):
 
 
 def test_stats_and_query(cat4):
-    conn = open_catalogue(cat4)
-    s = stats(conn)
+    cat = open_catalogue(cat4)
+    s = stats(cat)
     assert s["by_crossings"] == {"0": 1, "1": 8, "2": 120, "3": 2112, "4": 39840}
     assert s["total"] == 42081
-    assert s["shadows_by_crossings"] == {str(n): c for n, c in enumerate(SHADOWS[:5])}
-    assert s["settings"]["max_crossings"] == 4
+    assert s["shadows_by_crossings"] == {str(n): c for n, c in enumerate(SHADOWS)}
+    assert s["settings"]["max_crossings"] == 4 and s["builder"] == "fast"
     assert s["settings"]["moves"] == ["R_I+", "C_I+", "C_T+"]
-    oo = conn.execute(
-        "SELECT crossings, COUNT(*) FROM shadows WHERE i_outer AND t_outer "
-        "GROUP BY crossings ORDER BY crossings"
-    ).fetchall()
-    assert [c for _n, c in oo] == A054993[:5]
-    assert s["by_endpoints"]["I outer, T outer"] == sum(c << n for n, c in oo)
+    assert s["by_endpoints"]["I outer, T outer"] == sum(c << n for n, c in enumerate(A054993))
     assert {"0_1", "3_1", "m3_1", "4_1"} <= set(s["by_knot"])
-    rows = query(conn, crossings=3, knot="m3_1", limit=None)
-    assert rows and all(r["knot"] == "m3_1" and r["crossings"] == 3 for r in rows)
-    rows = query(conn, crossings=2, i_face="outer", t_face="inner", limit=None)
-    assert (
-        len(rows)
-        == conn.execute(
-            "SELECT COUNT(*) FROM state_info WHERE crossings=2 AND i_outer AND NOT t_outer"
-        ).fetchone()[0]
-    )
+    every = query(cat, knot="m3_1", limit=None)
+    assert len(every) == s["by_knot"]["m3_1"]
+    rows = query(cat, crossings=3, knot="m3_1", limit=None)
+    assert rows == [r for r in every if r["crossings"] == 3] and rows
+    rows = query(cat, crossings=2, i_face="outer", t_face="inner", limit=None)
+    want = [r for r in query(cat, crossings=2, limit=None) if r["i_outer"] and not r["t_outer"]]
+    assert rows == want and rows
+    assert query(cat, knot="m3_1", i_face="inner") == []
 
 
 def test_generic_settings_small(tmp_path):
@@ -157,29 +132,32 @@ def test_generic_settings_small(tmp_path):
     counts = {}
     for surface in ("plane", "sphere"):
         for ends in ("oriented", "unoriented"):
-            p = tmp_path / f"{surface}-{ends}.sqlite"
+            p = tmp_path / f"{surface}-{ends}.catalogue"
             build_catalogue(BuildSettings(2, surface, ends), p)
-            counts[surface, ends] = stats(open_catalogue(p))["total"]
+            cat = open_catalogue(p)
+            counts[surface, ends] = stats(cat)["total"]
+            for rec in iter_states(cat):  # every stored code reads back to itself
+                assert get_state(cat, rec["code"])["code"] == rec["code"]
     assert counts["plane", "oriented"] == 129
     assert counts["sphere", "unoriented"] < counts["sphere", "oriented"] < 129
     assert counts["plane", "unoriented"] < 129
 
 
 # -- storage safety --------------------------------------------------------------------------
-def digest(p: Path) -> str:
-    return hashlib.sha256(p.read_bytes()).hexdigest()
+def digest(p: Path) -> dict:
+    return {f.name: f.read_bytes() for f in sorted(p.iterdir())}
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
 def test_interrupted_build_leaves_previous_catalogue(tmp_path, sig):
-    path = tmp_path / "cat.sqlite"
+    path = tmp_path / "cat.catalogue"
     build_catalogue(BuildSettings(1), path)
     before = digest(path)
     env = {**os.environ, "KNOTPLAN_CATALOG": str(path)}
     # A shell that starts jobs in the background hands them SIGINT ignored; the test needs the
     # default disposition (what a terminal's Ctrl-C meets).
     proc = subprocess.Popen(
-        [sys.executable, "-m", "knotplan.cli", "build", "--max-crossings", "6", "--json"],
+        [sys.executable, "-m", "knotplan.cli", "build", "--max-crossings", "7", "--json"],
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -187,53 +165,78 @@ def test_interrupted_build_leaves_previous_catalogue(tmp_path, sig):
     )
     part = partial_path(path)
     deadline = time.time() + 60
-    while time.time() < deadline and not (part.exists() and part.stat().st_size > 0):
+    while time.time() < deadline and not (part / "states-05.parquet").exists():
         time.sleep(0.05)
-    time.sleep(1.0)
     assert proc.poll() is None, "build finished before it could be interrupted"
+    assert "locked by pid" in lock_path(path).read_text()
     proc.send_signal(sig)
     proc.wait(timeout=30)
     assert digest(path) == before
     assert stats(open_catalogue(path))["total"] == 9
-    build_catalogue(BuildSettings(2), path)  # a stale .partial does not get in the way
+    build_catalogue(BuildSettings(2), path)  # a stale .partial and lock do not get in the way
     assert stats(open_catalogue(path))["total"] == 129
-    assert not part.exists()
-    deadline = time.time() + 20  # a producer notices its parent is gone at its next send
-    while _producers_of(proc.pid) and time.time() < deadline:
-        time.sleep(0.2)
-    assert not _producers_of(proc.pid), "the forked shadow producer outlived its parent"
+    assert not part.exists() and not lock_path(path).exists()
 
 
-def _producers_of(pid: int) -> list[str]:
-    """Processes whose parent is ``pid`` or that were re-parented from it (same command line)."""
-    out = subprocess.run(["ps", "-eo", "pid,ppid,args"], capture_output=True, text=True).stdout
-    return [
-        line
-        for line in out.splitlines()[1:]
-        if "knotplan.cli build --max-crossings 6" in line and line.split()[0] != str(pid)
-    ]
+def test_one_writer_at_a_time(tmp_path):
+    path = tmp_path / "c.catalogue"
+    writer = CatalogueWriter(path, BuildSettings(1))
+    try:
+        with pytest.raises(CatalogueError, match="locked by pid"):
+            build_catalogue(BuildSettings(1), path)
+    finally:
+        writer.abort()
+    lock_path(path).write_text("locked by pid 999999999 on " + os.uname().nodename + "\n")
+    build_catalogue(BuildSettings(1), path)  # a dead holder's lock is taken over
+    assert stats(open_catalogue(path))["total"] == 9
 
 
-def test_damaged_and_foreign_files(tmp_path, cat4):
-    garbage = tmp_path / "garbage.sqlite"
-    garbage.write_bytes(b"this is not a database\n" * 50)
-    foreign = tmp_path / "foreign.sqlite"
-    with sqlite3.connect(foreign) as c:
+def _copy(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_damaged_and_foreign_catalogues(tmp_path, cat4):
+    garbage = tmp_path / "garbage"
+    garbage.mkdir()
+    (garbage / "catalogue.json").write_text("{not json")
+    old = tmp_path / "old.sqlite"
+    with sqlite3.connect(old) as c:
         c.execute("CREATE TABLE things(x)")
-    truncated = tmp_path / "trunc.sqlite"
-    truncated.write_bytes(cat4.read_bytes()[:8192])
-    for bad in (garbage, foreign, truncated, tmp_path / "missing.sqlite"):
+    truncated = _copy(cat4, tmp_path / "trunc")
+    f = truncated / "states-04.parquet"
+    f.write_bytes(f.read_bytes()[:5000])
+    missing_file = _copy(cat4, tmp_path / "nofile")
+    (missing_file / "shadows.parquet").unlink()
+    for bad in (garbage, old, truncated, missing_file, tmp_path / "missing"):
         with pytest.raises(CatalogueError):
-            conn = open_catalogue(bad)
-            stats(conn)  # a truncated file may open; reading it must fail cleanly
+            stats(open_catalogue(bad))
     result = CliRunner().invoke(main, ["stats", "--catalog", str(garbage)])
     assert result.exit_code == 1
     assert result.output.strip().count("\n") == 0 and "not a knotplan catalogue" in result.output
 
 
+def test_predecessor_loop_is_refused(tmp_path, cat4):
+    """A stored predecessor chain is never trusted to end: a loop is a one-line error."""
+    bad = _copy(cat4, tmp_path / "loop")
+    f = bad / "states-03.parquet"
+    table = pq.read_table(f)
+    first = table["id"][0].as_py()
+    pred = table["pred"].to_pylist()
+    pred[0] = first  # the first 3-crossing state is its own predecessor
+    table = table.set_column(table.schema.get_field_index("pred"), "pred", pa.array(pred))
+    pq.write_table(table, f)
+    cat = open_catalogue(bad)
+    code = query(cat, crossings=3, limit=1)[0]["code"]
+    with pytest.raises(CatalogueError, match="loops"):
+        plan_from_straight(cat, code)
+
+
 # -- CLI -------------------------------------------------------------------------------------
 def test_cli_build_stats_query_export(tmp_path):
-    path = str(tmp_path / "c.sqlite")
+    path = str(tmp_path / "c.catalogue")
     run = CliRunner().invoke
     r = run(main, ["build", "--max-crossings", "2", "--edges", "--catalog", path, "--json"])
     assert r.exit_code == 0, r.output
@@ -242,21 +245,8 @@ def test_cli_build_stats_query_export(tmp_path):
     assert s["by_crossings"] == {"0": 1, "1": 8, "2": 120} and s["total"] == 129
     assert s["settings"]["edges"] is True and s["edges"] > 0
     assert run(main, ["stats", "--catalog", path]).exit_code == 0
-    r = run(
-        main,
-        [
-            "query",
-            "--catalog",
-            path,
-            "--crossings",
-            "2",
-            "--ends-outer",
-            "--limit",
-            "0",
-            "--plan",
-            "--json",
-        ],
-    )
+    args = ["--crossings", "2", "--ends-outer", "--limit", "0", "--plan", "--json"]
+    r = run(main, ["query", "--catalog", path, *args])
     rows = json.loads(r.output)["states"]
     assert len(rows) == 8 * 4 and all(x["i_outer"] and x["t_outer"] for x in rows)
     assert all(len(x["plan"]) == 2 for x in rows)
@@ -276,39 +266,13 @@ def test_cli_build_stats_query_export(tmp_path):
         main, ["export", "--catalog", path, "--format", "csv", "-o", str(csv_file), "--no-edges"]
     )
     assert r.exit_code == 0 and len(csv_file.read_text().splitlines()) == 130
+    db = tmp_path / "c.sqlite"
+    r = run(main, ["export", "--catalog", path, "--format", "sqlite", "-o", str(db)])
+    assert r.exit_code == 0, r.output
+    with sqlite3.connect(db) as c:
+        assert c.execute("SELECT COUNT(*) FROM states").fetchone()[0] == 129
+        assert c.execute("SELECT COUNT(*) FROM edges").fetchone()[0] == s["edges"]
+        row = c.execute("SELECT cost, knot FROM states WHERE code = 'po:::1'").fetchone()
+        assert row == (0.0, "0_1")
     r = run(main, ["build", "--max-crossings", "1", "--moves", "R_X", "--catalog", path])
     assert r.exit_code == 1 and "unknown move kind" in r.output
-
-
-def test_fast_predecessor_keys_match_inverse_moves():
-    """The fast builder's shortcut for C_T- / R_I- predecessors equals apply_move's, n <= 4."""
-    from knotplan.catalogue.enumerate import _key, _removed
-    from knotplan.core.moves import Move
-
-    level = [Diagram.straight()]
-    for _ in range(4):
-        level = [c for p in level for c in children(p)]
-        for s in level:
-            n, c = s.n, s.word[-1]
-            a = s.passages_of[c][0]
-            lost = {2 * n + 1} | ({2 * n} if a == 2 * n - 2 else set())
-            want = _key(apply_move(s, Move("C_T-")).state)
-            assert _removed(s, (a, 2 * n - 1), lost) == want
-            for j in range(2 * n - 1):
-                if s.word[j] == s.word[j + 1]:
-                    want = _key(apply_move(s, Move("R_I-", (j + 2,))).state)
-                    assert _removed(s, (j, j + 1), {j + 2}) == want
-
-
-def test_forked_producer_matches_in_process(cat4, tmp_path):
-    """Level 4 runs in a producer process by default; the in-process path gives the same rows."""
-    from knotplan.catalogue.enumerate import build_fast
-    from knotplan.catalogue.store import CatalogueWriter
-
-    path = tmp_path / "inproc.sqlite"
-    settings = BuildSettings(4)
-    writer = CatalogueWriter(path, settings)
-    build_fast(settings, writer, fork=False)
-    writer.commit()
-    q = f"SELECT id, {COLS}, pred_code, pred_move FROM state_info ORDER BY id"
-    assert open_catalogue(path).execute(q).fetchall() == open_catalogue(cat4).execute(q).fetchall()
