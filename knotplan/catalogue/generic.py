@@ -11,8 +11,9 @@ from collections.abc import Iterable, Iterator
 
 import numpy as np
 
-from knotplan.catalogue.store import BuildSettings, CatalogueWriter, eps_bytes, mask_of, word_bytes
+from knotplan.catalogue.store import BuildSettings, eps_bytes, mask_of, word_bytes
 from knotplan.catalogue.tally import Progress, Tally
+from knotplan.catalogue.writer import CatalogueWriter, part_name
 from knotplan.core.canonical import canonical
 from knotplan.core.diagram import Diagram
 from knotplan.core.moves import Step, apply_move, candidate_moves
@@ -161,16 +162,19 @@ def build_generic(
     move_id = {m: i for i, m in enumerate(moves)}
     tally = Tally()
     shadows, states, new_id = _tables(reps, order, dist, pred, edges, move_id, tally)
-    writer.add_shadows(_columns(shadows))
+    writer.add(part_name("shadows"), "shadows", _columns(shadows))
     for n, rows in sorted(states.items()):
-        writer.add_states(n, _columns(rows))
+        writer.add(part_name("states", n), "states", _columns(rows))
     if settings.edges:
-        writer.add_edges(
+        writer.add(
+            part_name("edges"),
+            "edges",
             {
+                "id": list(range(len(edges))),
                 "src": [new_id[s] for s, _t, _m, _c in edges],
                 "dst": [new_id[t] for _s, t, _m, _c in edges],
                 "move": [move_id[m, c] for _s, _t, m, c in edges],
-            }
+            },
         )
     return {
         "states": len(reps),

@@ -34,7 +34,7 @@ T_NONE, T_CW, T_CCW = 0, 1, 2
 KEY_MAX_CROSSINGS = 8  # a shadow key packs word, eps and outer dart into 62 bits
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _next_darts(word, eps, n, nxt):
     """Face-walk permutation of one shadow into ``nxt`` (length ``2*(2n+1)``)."""
     nseg = 2 * n + 1
@@ -64,7 +64,7 @@ def _next_darts(word, eps, n, nxt):
     nxt[1] = 0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _faces(nxt, m, fid, fmin):
     """Face id of each dart (faces numbered by smallest dart) and each face's smallest dart."""
     for d in range(m):
@@ -82,7 +82,7 @@ def _faces(nxt, m, fid, fmin):
     return nf
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _face_min_of(word, eps, n, dart):
     """Smallest dart of the face of ``dart`` in the shadow (``word``, ``eps``)."""
     m = 2 * (2 * n + 1)
@@ -96,7 +96,7 @@ def _face_min_of(word, eps, n, dart):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _count_children(word, eps, outer, n):
     counts = np.zeros(word.shape[0], np.int64)
     m = 2 * (2 * n + 1)
@@ -115,7 +115,7 @@ def _count_children(word, eps, outer, n):
     return counts
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fill_children(word, eps, outer, n, starts, cw, ce, co, cp):
     m = 2 * (2 * n + 1)
     nxt = np.empty(m, np.int64)
@@ -167,7 +167,7 @@ def children(word: np.ndarray, eps: np.ndarray, outer: np.ndarray):
     return cw, ce, co, cp
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _key_of(word, eps, n, outer):
     key = np.int64(0)
     for q in range(2 * n):
@@ -178,7 +178,7 @@ def _key_of(word, eps, n, outer):
     return key | (np.int64(outer) << np.int64(56))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _keys(word, eps, outer, n, out):
     for s in range(word.shape[0]):
         out[s] = _key_of(word[s], eps[s], n, outer[s])
@@ -191,7 +191,7 @@ def shadow_keys(word: np.ndarray, eps: np.ndarray, outer: np.ndarray) -> np.ndar
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _removed_key(word, eps, n, nxt, fid, outer, a, b, lost1, lost2, pw, pe):
     """Key of the shadow left when passages ``a < b`` (one crossing) are deleted.
 
@@ -247,7 +247,7 @@ def _removed_key(word, eps, n, nxt, fid, outer, a, b, lost1, lost2, pw, pe):
     return _key_of(pw, pe, n - 1, pout)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _t_of(fid, outer_face, seg, ccw_dart):
     """``t`` of the move that created segment ``seg``: given iff that piece touches the outer
     face; ``ccw`` iff ``ccw_dart`` is on the outer face."""
@@ -256,7 +256,7 @@ def _t_of(fid, outer_face, seg, ccw_dart):
     return T_CCW if fid[ccw_dart] == outer_face else T_CW
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _edges(word, eps, outer, n, e_key, e_c, e_kind, e_k, e_side, e_t, e_io, e_count):
     m = 2 * (2 * n + 1)
     nxt = np.empty(m, np.int64)
@@ -336,7 +336,7 @@ def pred_edges(word: np.ndarray, eps: np.ndarray, outer: np.ndarray) -> dict[str
     return e
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _mark(kind, eps_c, bit):
     """Mark index of the forward move for bit ``bit`` of its crossing: 0 = ``U``/``+``,
     1 = ``L``/``-``."""
@@ -349,7 +349,7 @@ def _mark(kind, eps_c, bit):
     return 0 if sign > 0 else 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cheapest(
     eps,
     e_pred,
@@ -436,7 +436,7 @@ def cheapest(
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _endpoints(word, eps, outer, n, i_out, t_out):
     m = 2 * (2 * n + 1)
     nxt = np.empty(m, np.int64)

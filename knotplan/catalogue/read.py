@@ -69,8 +69,8 @@ def shadow_diagram(sh: dict, mask: int) -> Diagram:
 
 
 def state_diagram(cat: Catalogue, state_id: int) -> tuple[Diagram, dict]:
-    st = cat.row(cat.state_file_of(state_id), state_id)
-    sh = cat.row("shadows.parquet", int(st["shadow"]))
+    st = cat.state(state_id)
+    sh = cat.shadow(int(st["shadow"]))
     return shadow_diagram(sh, int(st["mask"])), st
 
 
@@ -163,7 +163,7 @@ def find_state(cat: Catalogue, code: str) -> int:
     if count == 1 << rep.n:
         return first + mask
     for i in range(first, first + count):
-        if int(cat.row(cat.state_file_of(i), i)["mask"]) == mask:
+        if int(cat.state(i)["mask"]) == mask:
             return i
     raise missing
 
@@ -214,7 +214,7 @@ def stats(cat: Catalogue) -> dict:
             "by_knot": {str(k): int(v) for k, v in st["by_knot"].items()},
             "by_endpoints": {str(k): int(v) for k, v in st["by_endpoints"].items()},
             "shadows_by_crossings": {str(k): int(v) for k, v in st["shadows_by_crossings"].items()},
-            "edges": int(cat.files.get("edges.parquet", (0, 0))[0]),
+            "edges": sum(cat.files[n][0] for n in _edge_files(cat)),
         }
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise CatalogueError(f"catalogue {cat.path} is damaged (stats: {exc!r})") from None
@@ -292,7 +292,7 @@ def cheapest_with_knot(cat: Catalogue, knot: str, max_crossings: int) -> int | N
     is ``knot`` (ties: the smallest id), or None."""
     if knot not in cat.knots:
         return None
-    ends = [e for f, e, name in cat.state_files if int(name[7:9]) <= max_crossings]
+    ends = [e for _f, e, name in cat.state_files if int(name[7:9]) <= max_crossings]
     if not ends:
         return None
     sql = (
@@ -326,22 +326,22 @@ def edges_of(cat: Catalogue, code: str) -> list[Edge]:
     return out
 
 
+def _edge_files(cat: Catalogue) -> list[str]:
+    return sorted(n for n in cat.files if n.startswith("edges-"))
+
+
 def stored_edges(cat: Catalogue, code: str | None = None) -> list[Edge]:
     """Edges stored by ``build --edges`` (all, or those leaving ``code``)."""
-    if "edges.parquet" not in cat.files:
+    files = _edge_files(cat)
+    if not files:
         return []
     where, args = "", []
     if code is not None:
         where, args = " WHERE src = ?", [find_state(cat, code)]
+    names = ", ".join(f"'{cat.file(n).as_posix()}'" for n in files)
+    sql = f"SELECT src, dst, move FROM read_parquet([{names}]){where} ORDER BY id"
     with guard(cat.path):
-        rows = (
-            cat.db()
-            .execute(
-                f"SELECT src, dst, move FROM read_parquet(?){where} ORDER BY src, dst, move",
-                [str(cat.file("edges.parquet")), *args],
-            )
-            .fetchall()
-        )
+        rows = cat.db().execute(sql, args).fetchall()
     costs = cat.settings.costs
     out = []
     for src, dst, mv in rows:
@@ -351,7 +351,7 @@ def stored_edges(cat: Catalogue, code: str | None = None) -> list[Edge]:
 
 
 def has_stored_edges(cat: Catalogue) -> bool:
-    return "edges.parquet" in cat.files
+    return bool(_edge_files(cat))
 
 
 def iter_edges(cat: Catalogue) -> Iterator[Edge]:

@@ -18,13 +18,8 @@ import json
 import os
 import shutil
 import socket
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from knotplan.core.canonical import ENDS, SURFACES
 from knotplan.core.moves import ALL_KINDS, PAPER_MOVES
@@ -37,33 +32,6 @@ ENV_VAR = "KNOTPLAN_CATALOG"
 DEFAULT_FILE = "knotplan.catalogue"
 MANIFEST = "catalogue.json"
 ROW_GROUP = 1 << 16  # rows per Parquet row group: a point lookup reads one group
-
-SHADOW_SCHEMA = pa.schema(
-    [
-        ("id", pa.int64()),
-        ("crossings", pa.int8()),
-        ("word", pa.binary()),  # crossing (0-based) per passage, one byte each
-        ("eps", pa.binary()),  # 1 for eps = +1, 0 for -1, one byte per crossing
-        ("outer", pa.int16()),  # smallest dart of the outer face, -1 on the sphere
-        ("i_outer", pa.bool_()),
-        ("t_outer", pa.bool_()),
-        ("kinks", pa.int8()),  # crossings whose two passages are consecutive
-        ("first_state", pa.int64()),
-        ("states", pa.int32()),
-    ]
-)
-STATE_SCHEMA = pa.schema(
-    [
-        ("id", pa.int64()),
-        ("shadow", pa.int64()),
-        ("mask", pa.int32()),  # bit c: crossing c's first passage is over
-        ("cost", pa.float64()),
-        ("pred", pa.int64()),
-        ("move", pa.int32()),  # index into the manifest's moves
-        ("knot", pa.int16()),  # index into the manifest's knots
-    ]
-)
-EDGE_SCHEMA = pa.schema([("src", pa.int64()), ("dst", pa.int64()), ("move", pa.int32())])
 
 
 @dataclass(frozen=True)
@@ -141,7 +109,7 @@ def lock_path(path: str | Path) -> Path:
     return p.with_name(p.name + ".lock")
 
 
-def _previous_path(path: Path) -> Path:
+def previous_path(path: Path) -> Path:
     return path.with_name(path.name + ".previous")
 
 
@@ -187,107 +155,18 @@ def acquire_lock(path: Path) -> Path:
 
 def recover(path: Path) -> None:
     """Finish a commit that was killed between its two renames (see ``docs/catalogue.md``)."""
-    prev = _previous_path(path)
+    prev = previous_path(path)
     if prev.exists() and not path.exists():
         os.rename(prev, path)
     elif prev.exists():
-        _remove(prev)
+        remove_path(prev)
 
 
-def _remove(p: Path) -> None:
+def remove_path(p: Path) -> None:
     if p.is_dir() and not p.is_symlink():
         shutil.rmtree(p)
     elif p.exists() or p.is_symlink():
         p.unlink()
-
-
-# -- writing -----------------------------------------------------------------------------------
-class CatalogueWriter:
-    """Writes one catalogue into ``PATH.partial/``; :meth:`commit` renames it onto ``PATH``.
-
-    Holds the writer's lock from construction to :meth:`commit` or :meth:`abort`.
-    """
-
-    def __init__(self, path: str | Path, settings: BuildSettings) -> None:
-        self.path = Path(path)
-        self.lock = acquire_lock(self.path)
-        try:
-            recover(self.path)
-            self.tmp = partial_path(self.path)
-            _remove(self.tmp)
-            self.tmp.mkdir(parents=True)
-        except BaseException:
-            self.lock.unlink(missing_ok=True)
-            raise
-        self.settings = settings
-        self.started = time.time()
-        self._writers: dict[str, pq.ParquetWriter] = {}
-        self._files: dict[str, dict] = {}
-
-    def _append(self, name: str, schema: pa.Schema, columns: dict) -> None:
-        table = pa.Table.from_pydict(columns, schema=schema)
-        if not table.num_rows:
-            return
-        if name not in self._writers:
-            self._writers[name] = pq.ParquetWriter(
-                self.tmp / name, schema, compression="zstd", write_statistics=["id", "crossings"]
-            )
-            self._files[name] = {"rows": 0, "first_id": int(table["id"][0].as_py())}
-        self._writers[name].write_table(table, row_group_size=ROW_GROUP)
-        self._files[name]["rows"] += table.num_rows
-
-    def add_shadows(self, columns: dict) -> None:
-        """Columns of :data:`SHADOW_SCHEMA` (ids consecutive from 0 over all calls)."""
-        self._append("shadows.parquet", SHADOW_SCHEMA, columns)
-
-    def add_states(self, crossings: int, columns: dict) -> None:
-        """Columns of :data:`STATE_SCHEMA` for ``crossings``-crossing states, ids consecutive."""
-        self._append(f"states-{crossings:02d}.parquet", STATE_SCHEMA, columns)
-
-    def add_edges(self, columns: dict) -> None:
-        """Columns ``src``, ``dst`` (state ids), ``move`` (index into the moves)."""
-        t = pa.Table.from_pydict(columns, schema=EDGE_SCHEMA)
-        name = "edges.parquet"
-        if name not in self._writers:
-            self._writers[name] = pq.ParquetWriter(self.tmp / name, EDGE_SCHEMA, compression="zstd")
-            self._files[name] = {"rows": 0, "first_id": 0}
-        self._writers[name].write_table(t, row_group_size=ROW_GROUP)
-        self._files[name]["rows"] += t.num_rows
-
-    def commit(self, info: dict) -> Path:
-        """Write the manifest (``info``: moves, knots, stats, summary ...) and move into place."""
-        for w in self._writers.values():
-            w.close()
-        self._writers.clear()
-        manifest = {
-            "application": APPLICATION,
-            "schema_version": SCHEMA_VERSION,
-            "settings": self.settings.as_json(),
-            "built_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "build_seconds": round(time.time() - self.started, 3),
-            "row_group": ROW_GROUP,
-            "files": self._files,
-            **info,
-        }
-        (self.tmp / MANIFEST).write_text(json.dumps(manifest), encoding="utf-8")
-        prev = _previous_path(self.path)
-        if self.path.exists() or self.path.is_symlink():
-            os.rename(self.path, prev)
-        os.rename(self.tmp, self.path)
-        _remove(prev)
-        self.lock.unlink(missing_ok=True)
-        return self.path
-
-    def abort(self) -> None:
-        """Drop the partial directory; the previous catalogue stays as it was."""
-        for w in self._writers.values():
-            try:
-                w.close()
-            except Exception:  # noqa: BLE001 - a half-written file is deleted anyway
-                pass
-        self._writers.clear()
-        _remove(self.tmp)
-        self.lock.unlink(missing_ok=True)
 
 
 # -- opening and validating --------------------------------------------------------------------
@@ -340,27 +219,34 @@ class Catalogue:
             self.knots: list[str] = [str(k) for k in manifest["knots"]]
             self.row_group = int(manifest["row_group"])
             self.files = {
-                str(k): (int(v["rows"]), int(v["first_id"])) for k, v in manifest["files"].items()
+                str(k): (int(v["rows"]), int(v["first_id"]), int(v["bytes"]))
+                for k, v in manifest["files"].items()
             }
         except (KeyError, TypeError, ValueError) as exc:
             raise CatalogueError(f"{path}: damaged {MANIFEST} ({exc!r})") from None
-        self._readers: dict[str, pq.ParquetFile] = {}
+        self._readers: dict = {}
         self._groups: dict[tuple[str, int], dict] = {}
-        self._rg_starts: dict[str, np.ndarray] = {}
+        self._rg_starts: dict = {}
         self._db = None
         self.code_cache: dict[int, str] = {}
-        self.state_files = sorted(
+        self.state_files = self._ranges("states-")
+        self.shadow_files = self._ranges("shadows-")
+        self.total = sum(end - first for first, end, _n in self.state_files)
+
+    def _ranges(self, prefix: str) -> list[tuple[int, int, str]]:
+        return sorted(
             (first, first + rows, name)
-            for name, (rows, first) in self.files.items()
-            if name.startswith("states-")
+            for name, (rows, first, _b) in self.files.items()
+            if name.startswith(prefix)
         )
-        self.total = sum(rows for first, end, name in self.state_files for rows in [end - first])
 
     def file(self, name: str) -> Path:
         return self.path / name
 
-    def reader(self, name: str) -> pq.ParquetFile:
+    def reader(self, name: str):
         if name not in self._readers:
+            import pyarrow.parquet as pq
+
             with guard(self.path):
                 self._readers[name] = pq.ParquetFile(self.file(name))
         return self._readers[name]
@@ -378,17 +264,22 @@ class Catalogue:
             }
         return self._groups[key]
 
-    def _starts(self, name: str) -> np.ndarray:
+    def _starts(self, name: str):
         """First row offset of each row group of a file."""
+        import numpy as np
+
         if name not in self._rg_starts:
-            meta = self.reader(name).metadata
-            sizes = [meta.row_group(i).num_rows for i in range(meta.num_row_groups)]
+            with guard(self.path):
+                meta = self.reader(name).metadata
+                sizes = [meta.row_group(i).num_rows for i in range(meta.num_row_groups)]
             self._rg_starts[name] = np.concatenate(([0], np.cumsum(sizes)))
         return self._rg_starts[name]
 
     def row(self, name: str, row_id: int) -> dict:
         """Row ``row_id`` (its id) of a file whose ids are consecutive from its first id."""
-        rows, first = self.files[name]
+        import numpy as np
+
+        rows, first, _b = self.files[name]
         off = row_id - first
         if not 0 <= off < rows:
             raise CatalogueError(f"{self.path}: id {row_id} outside {name}")
@@ -401,27 +292,28 @@ class Catalogue:
             raise CatalogueError(f"{self.path}: {name} is damaged (row {row_id} holds {out['id']})")
         return out
 
-    def state_file_of(self, state_id: int) -> str:
-        for first, end, name in self.state_files:
-            if first <= state_id < end:
+    def _file_of(self, ranges, row_id: int, what: str) -> str:
+        for first, end, name in ranges:
+            if first <= row_id < end:
                 return name
-        raise CatalogueError(f"{self.path}: no state {state_id} (damaged predecessor link?)")
+        raise CatalogueError(f"{self.path}: no {what} {row_id} (damaged link?)")
+
+    def state(self, state_id: int) -> dict:
+        return self.row(self._file_of(self.state_files, state_id, "state"), state_id)
+
+    def shadow(self, shadow_id: int) -> dict:
+        return self.row(self._file_of(self.shadow_files, shadow_id, "shadow"), shadow_id)
 
     def db(self):
-        """A DuckDB connection with views ``states``, ``shadows`` (and ``edges``)."""
+        """A DuckDB connection with views ``states`` and ``shadows`` over the Parquet files."""
         if self._db is None:
             import duckdb
 
             self._db = duckdb.connect()
-            names = [self.file(n).as_posix() for _f, _e, n in self.state_files]
             with guard(self.path):
-                shadows = _q(self.file("shadows.parquet"))
-                self._db.execute(f"CREATE VIEW shadows AS SELECT * FROM read_parquet('{shadows}')")
-                self._db.execute(
-                    "CREATE VIEW states AS SELECT * FROM read_parquet(["
-                    + ", ".join(f"'{_q(Path(n))}'" for n in names)
-                    + "])"
-                )
+                for view, ranges in (("shadows", self.shadow_files), ("states", self.state_files)):
+                    files = ", ".join(f"'{_q(self.file(n))}'" for _f, _e, n in ranges)
+                    self._db.execute(f"CREATE VIEW {view} AS SELECT * FROM read_parquet([{files}])")
         return self._db
 
 
@@ -442,6 +334,7 @@ class guard:
         if exc is None or isinstance(exc, CatalogueError):
             return False
         import duckdb
+        import pyarrow as pa
 
         if isinstance(exc, pa.ArrowException | OSError | duckdb.Error | ValueError):
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -453,25 +346,25 @@ class guard:
 
 def open_catalogue(path: str | Path | None = None) -> Catalogue:
     """Open a catalogue for reading; :class:`CatalogueError` if it is missing, foreign, of
-    another schema or damaged (every file named by the manifest must be there, readable
-    Parquet, with the row count the manifest records)."""
+    another schema or damaged (every file named by the manifest must be there with the size
+    the manifest records; a file damaged inside fails when read, with the same error)."""
     p = Path(path) if path is not None else default_catalogue_path()
-    if not p.exists() and _previous_path(p).exists():
+    if not p.exists() and previous_path(p).exists():
         raise CatalogueError(
-            f"no catalogue at {p}, but {_previous_path(p)} is there: a build was killed while "
+            f"no catalogue at {p}, but {previous_path(p)} is there: a build was killed while "
             "moving its result into place; the next knotplan build restores it"
         )
     cat = Catalogue(p, _load_manifest(p))
-    if "shadows.parquet" not in cat.files:
-        raise CatalogueError(f"{p}: damaged {MANIFEST} (no shadows file)")
-    for name, (rows, _first) in cat.files.items():
+    if not cat.shadow_files or not cat.state_files:
+        raise CatalogueError(f"{p}: damaged {MANIFEST} (no shadow or state files)")
+    for name, (_rows, _first, size) in cat.files.items():
         f = cat.file(name)
         if not f.is_file():
             raise CatalogueError(f"{p} is damaged: {name} is missing")
-        with guard(p):
-            got = pq.read_metadata(f).num_rows
-        if got != rows:
-            raise CatalogueError(f"{p} is damaged: {name} has {got} rows, {rows} expected")
+        if f.stat().st_size != size:
+            raise CatalogueError(
+                f"{p} is damaged: {name} has {f.stat().st_size} bytes, {size} expected"
+            )
     return cat
 
 
@@ -505,7 +398,3 @@ def mask_of(word: tuple[int, ...], over: tuple[bool, ...]) -> int:
             mask |= int(o) << c
             seen |= 1 << c
     return mask
-
-
-def as_array(x, dtype) -> np.ndarray:
-    return np.asarray(x, dtype=dtype)

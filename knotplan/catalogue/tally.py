@@ -15,13 +15,34 @@ _ENDS = ("inner", "outer")
 class Tally:
     """Per-crossing state and shadow counts, endpoint-face counts and knot type counts."""
 
-    def __init__(self) -> None:
+    def __init__(self, knots: tuple[str, ...] | None = None) -> None:
+        """``knots``: the knot names in id order (default: every name the knot table can
+        give, so that ids agree between tasks run in different processes)."""
+        if knots is None:
+            from knotplan.knots.fastknot import knot_names
+
+            knots = knot_names()
         self.by_crossings: dict[int, int] = {}
         self.shadows_by_crossings: dict[int, int] = {}
         self.by_endpoints: dict[tuple[bool, bool], int] = {}
-        self.knots: list[str] = []
-        self._index: dict[str, int] = {}
-        self.knot_counts = np.zeros(0, np.int64)
+        self.knots: list[str] = list(knots)
+        self._index: dict[str, int] = {k: i for i, k in enumerate(self.knots)}
+        self.knot_counts = np.zeros(len(self.knots), np.int64)
+
+    def merge(self, other: Tally) -> None:
+        """Add another tally's counts (same knot ids, as every task uses the default list)."""
+        for mine, theirs in (
+            (self.by_crossings, other.by_crossings),
+            (self.shadows_by_crossings, other.shadows_by_crossings),
+            (self.by_endpoints, other.by_endpoints),
+        ):
+            for k, v in theirs.items():
+                mine[k] = mine.get(k, 0) + v
+        for name in other.knots[len(self.knots) :]:
+            self.knot_index(name)
+        if other.knots != self.knots[: len(other.knots)]:
+            raise ValueError("tallies with different knot ids")
+        self.knot_counts[: len(other.knots)] += other.knot_counts
 
     def knot_index(self, name: str) -> int:
         if name not in self._index:

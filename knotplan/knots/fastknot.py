@@ -22,7 +22,7 @@ EXACT_UPTO = 7  # the knot table's bound: Jones alone is decisive below it when 
 _MAXN = 16
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _reduce(word, over, sign, m):
     """Remove kinks (cyclically adjacent passages of one crossing) in place; new length."""
     changed = True
@@ -43,7 +43,7 @@ def _reduce(word, over, sign, m):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _normalised_bracket(word, over, sign, m, out, off):
     """``f(A)`` of the closed diagram into ``out`` (coefficient of ``A^(4i)`` at ``off + i``)."""
     for i in range(out.shape[0]):
@@ -125,7 +125,7 @@ def _normalised_bracket(word, over, sign, m, out, off):
             out[off + e // 4] += sgn * c
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _batch(word, eps, out, off):
     s_count, n = eps.shape
     size = 1 << n
@@ -185,6 +185,11 @@ def _state(word, eps, mask: int) -> tuple:
 def _name(word, over, sign) -> str:
     k = knot_type(word, over, sign)
     return k.name if k is not None else "unknown"
+
+
+def knot_names() -> tuple[str, ...]:
+    """Every name :func:`knot_type` can give (table order, then ``unknown``): fixed ids."""
+    return (*(entry[0].name for entry in knot_table(EXACT_UPTO).entries), "unknown")
 
 
 class KnotNamer:

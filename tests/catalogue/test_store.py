@@ -28,13 +28,8 @@ from knotplan.catalogue.read import (
     stats,
     stored_edges,
 )
-from knotplan.catalogue.store import (
-    BuildSettings,
-    CatalogueWriter,
-    lock_path,
-    open_catalogue,
-    partial_path,
-)
+from knotplan.catalogue.store import BuildSettings, lock_path, open_catalogue, partial_path
+from knotplan.catalogue.writer import CatalogueWriter
 from knotplan.cli import main
 from knotplan.core.diagram import Diagram
 from knotplan.core.moves import apply_move
@@ -165,7 +160,7 @@ def test_interrupted_build_leaves_previous_catalogue(tmp_path, sig):
     )
     part = partial_path(path)
     deadline = time.time() + 60
-    while time.time() < deadline and not (part / "states-05.parquet").exists():
+    while time.time() < deadline and not (part / "states-05-00000.parquet").exists():
         time.sleep(0.05)
     assert proc.poll() is None, "build finished before it could be interrupted"
     assert "locked by pid" in lock_path(path).read_text()
@@ -206,13 +201,22 @@ def test_damaged_and_foreign_catalogues(tmp_path, cat4):
     with sqlite3.connect(old) as c:
         c.execute("CREATE TABLE things(x)")
     truncated = _copy(cat4, tmp_path / "trunc")
-    f = truncated / "states-04.parquet"
+    f = truncated / "states-04-00000.parquet"
     f.write_bytes(f.read_bytes()[:5000])
     missing_file = _copy(cat4, tmp_path / "nofile")
-    (missing_file / "shadows.parquet").unlink()
+    (missing_file / "shadows-04-00000.parquet").unlink()
     for bad in (garbage, old, truncated, missing_file, tmp_path / "missing"):
         with pytest.raises(CatalogueError):
             stats(open_catalogue(bad))
+    scrambled = _copy(cat4, tmp_path / "scrambled")  # same size, garbage inside
+    f = scrambled / "states-04-00000.parquet"
+    data = bytearray(f.read_bytes())
+    data[len(data) // 4 : len(data) // 2] = bytes(len(data) // 2 - len(data) // 4)
+    f.write_bytes(bytes(data))
+    with pytest.raises(CatalogueError):
+        cat = open_catalogue(scrambled)
+        list(iter_states(cat))
+        plan_from_straight(cat, query(cat, crossings=4, limit=1)[0]["code"])
     result = CliRunner().invoke(main, ["stats", "--catalog", str(garbage)])
     assert result.exit_code == 1
     assert result.output.strip().count("\n") == 0 and "not a knotplan catalogue" in result.output
@@ -221,13 +225,16 @@ def test_damaged_and_foreign_catalogues(tmp_path, cat4):
 def test_predecessor_loop_is_refused(tmp_path, cat4):
     """A stored predecessor chain is never trusted to end: a loop is a one-line error."""
     bad = _copy(cat4, tmp_path / "loop")
-    f = bad / "states-03.parquet"
+    f = bad / "states-03-00000.parquet"
     table = pq.read_table(f)
     first = table["id"][0].as_py()
     pred = table["pred"].to_pylist()
     pred[0] = first  # the first 3-crossing state is its own predecessor
     table = table.set_column(table.schema.get_field_index("pred"), "pred", pa.array(pred))
     pq.write_table(table, f)
+    manifest = json.loads((bad / "catalogue.json").read_text())
+    manifest["files"][f.name]["bytes"] = f.stat().st_size  # a consistent, hostile catalogue
+    (bad / "catalogue.json").write_text(json.dumps(manifest))
     cat = open_catalogue(bad)
     code = query(cat, crossings=3, limit=1)[0]["code"]
     with pytest.raises(CatalogueError, match="loops"):
