@@ -304,11 +304,13 @@ def build_catalogue(
     progress: Progress | None = None,
     builder: str = "auto",
     runner: Runner | None = None,
+    chunk_states: int = CHUNK_STATES,
 ) -> dict:
     """Build a catalogue into ``path`` (default :func:`default_catalogue_path`); return a summary.
 
     ``builder`` is ``auto`` (the kernel where it applies), ``fast`` (the kernel) or ``generic``;
-    ``runner`` runs the kernel's tasks elsewhere (:mod:`knotplan.catalogue.cluster`). The
+    ``runner`` runs the kernel's tasks elsewhere (:mod:`knotplan.catalogue.cluster`), each
+    of about ``chunk_states`` states. The
     catalogue appears only when the build completes: until then it is ``PATH.partial`` and
     ``PATH`` is untouched.
     """
@@ -331,7 +333,7 @@ def build_catalogue(
     t0 = time.perf_counter()
     try:
         if use_fast:
-            out = build_fast(settings, writer, progress, runner or local_runner)
+            out = build_fast(settings, writer, progress, runner or local_runner, chunk_states)
         else:
             from knotplan.catalogue.generic import build_generic
 

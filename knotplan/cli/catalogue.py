@@ -71,26 +71,44 @@ def _reporter(bar: Progress):
     help="Fast shadow builder where it applies, or plain BFS.",
 )
 @catalog_option
+@click.option("--scheduler", help="Run the build's tasks on this Dask scheduler (tcp://HOST:PORT).")
+@click.option("--workers", type=int, help="Run the build's tasks on a local Dask cluster of K.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @domain_errors
 def build(
-    max_crossings, surface, ends, moves_list, edges, costs_path, builder, catalog, as_json
-) -> None:
+    max_crossings, surface, ends, moves_list, edges, costs_path, builder, catalog, scheduler,
+    workers, as_json,
+) -> None:  # fmt: skip
     """Build the state catalogue up to --max-crossings (written atomically on success).
+
+    --scheduler/--workers need the cluster extra (pip install 'knotplan[cluster]') and a
+    catalogue path every worker can reach.
 
     \b
     Example:
         knotplan build --max-crossings 4 --catalog states.catalogue
+        knotplan build --max-crossings 7 --workers 2 --catalog /work/tmp/c7.catalogue
     """
+    from contextlib import nullcontext
+
     from knotplan.catalogue.build import build_catalogue
     from knotplan.catalogue.store import BuildSettings, default_catalogue_path
+    from knotplan.errors import KnotplanError
 
     kinds = parse_kinds(moves_list, default=PAPER_MOVES)
     settings = BuildSettings(max_crossings, surface, ends, kinds, edges, load_costs(costs_path))
     settings.check()
     path = catalog or default_catalogue_path()
-    with _progress_bar(disable=as_json) as bar:
-        summary = build_catalogue(settings, path, _reporter(bar), builder)
+    if scheduler is not None and workers is not None:
+        raise KnotplanError("give --scheduler or --workers, not both")
+    if scheduler is not None or workers is not None:
+        from knotplan.catalogue.cluster import dask_runner
+
+        cluster = dask_runner(scheduler, workers)
+    else:
+        cluster = nullcontext(None)
+    with cluster as runner, _progress_bar(disable=as_json) as bar:
+        summary = build_catalogue(settings, path, _reporter(bar), builder, runner)
     if as_json:
         emit_json(summary)
         return
