@@ -38,15 +38,10 @@ IOS = ("in", "out")
 Runner = Callable[[list["LevelTask"]], Iterable[dict]]
 
 
-def move_code(kind, side, mark, t, io, k):
-    """Packed id of a kernel move (works on numpy arrays)."""
-    return kind + 3 * (side + 2 * (mark + 2 * (t + 3 * (io + 2 * k))))
-
-
 def kernel_moves(max_crossings: int) -> list[tuple[str, str]]:
     """(text, class) for every packed move id up to ``max_crossings`` (unused ids included)."""
     out = []
-    for code in range(move_code(0, 0, 0, 0, 0, 2 * max_crossings + 2)):
+    for code in range(K.move_code(0, 0, 0, 0, 0, 2 * max_crossings + 2)):
         rest, kind = divmod(code, 3)
         rest, side = divmod(rest, 2)
         rest, mark = divmod(rest, 2)
@@ -115,12 +110,16 @@ def _pred_index(t: LevelTask, edges: dict) -> np.ndarray:
     return np.where(valid, order[pos], 0)
 
 
-def _move_ids(edges: dict, best: dict, size: int) -> np.ndarray:
-    sh = np.repeat(np.arange(len(edges["count"])), size)
-    rank = best["rank"].astype(np.int64)
-    f = {x: edges[x][sh, rank].astype(np.int64) for x in ("kind", "side", "t", "io", "k")}
-    mark = best["mark"].astype(np.int64)
-    return move_code(f["kind"], f["side"], mark, f["t"], f["io"], f["k"]).astype(np.int32)
+def _binary(rows: np.ndarray):
+    """A PyArrow binary array of the rows of a 2-d uint8 array (built from buffers, no loop)."""
+    import pyarrow as pa
+
+    count, width = rows.shape
+    offsets = (np.arange(count + 1, dtype=np.int32) * width).tobytes()
+    data = np.ascontiguousarray(rows).tobytes()
+    return pa.Array.from_buffers(
+        pa.binary(), count, [None, pa.py_buffer(offsets), pa.py_buffer(data)]
+    )
 
 
 def _shadow_columns(t: LevelTask, w, e, o, i_out, t_out) -> dict:
@@ -128,8 +127,8 @@ def _shadow_columns(t: LevelTask, w, e, o, i_out, t_out) -> dict:
     return {
         "id": t.first_shadow + np.arange(s_count),
         "crossings": np.full(s_count, t.n, np.int8),
-        "word": [bytes(x) for x in w.astype(np.uint8)],
-        "eps": [bytes(x) for x in (e > 0).astype(np.uint8)],
+        "word": _binary(w.astype(np.uint8)),
+        "eps": _binary((e > 0).astype(np.uint8)),
         "outer": o,
         "i_outer": i_out,
         "t_outer": t_out,
@@ -174,7 +173,7 @@ def run_task(t: LevelTask) -> dict:
         "mask": np.tile(np.arange(size, dtype=np.int32), len(w)),
         "cost": best["cost"],
         "pred": best["pred"],
-        "move": _move_ids(edges, best, size),
+        "move": K.move_ids(edges, best, t.n),
         "knot": knots,
     }
     if t.keep_cost:
@@ -212,12 +211,35 @@ def local_runner(tasks: list[LevelTask]) -> Iterator[dict]:
 
 def _straight(writer: CatalogueWriter, tally: Tally) -> None:
     unknot = tally.knot_index("0_1")
-    writer.add(part_name("shadows", 0), "shadows", {
-        "id": [0], "crossings": [0], "word": [b""], "eps": [b""], "outer": [0], "i_outer": [True],
-        "t_outer": [True], "kinks": [0], "first_state": [0], "states": [1]})  # fmt: skip
-    writer.add(part_name("states", 0), "states", {
-        "id": [0], "shadow": [0], "mask": [0], "cost": [0.0], "pred": [-1], "move": [-1],
-        "knot": [unknot]})  # fmt: skip
+    writer.add(
+        part_name("shadows", 0),
+        "shadows",
+        {
+            "id": [0],
+            "crossings": [0],
+            "word": [b""],
+            "eps": [b""],
+            "outer": [0],
+            "i_outer": [True],
+            "t_outer": [True],
+            "kinks": [0],
+            "first_state": [0],
+            "states": [1],
+        },
+    )
+    writer.add(
+        part_name("states", 0),
+        "states",
+        {
+            "id": [0],
+            "shadow": [0],
+            "mask": [0],
+            "cost": [0.0],
+            "pred": [-1],
+            "move": [-1],
+            "knot": [unknot],
+        },
+    )
     tally.shadow(0)
     tally.states(0, 1, True, True)
     tally.knots_seen(np.array([unknot]))
@@ -242,7 +264,7 @@ def _tasks(directory, n, s_count, states, shadows, prev_base, settings, chunk) -
             c,
             k,
             keep,
-        )  # fmt: skip
+        )
         for i, a in enumerate(range(0, s_count, step))
     ]
 
@@ -271,8 +293,12 @@ def build_fast(
         t0 = time.perf_counter()
         keys = K.shadow_keys(word, eps, outer)
         order = np.argsort(keys, kind="stable")
-        word, eps, outer, _parent = K.children(word, eps, outer)
+        parents = len(word)
+        word, eps, outer, parent = K.children(word, eps, outer)
         _save_level(writer.tmp, n, word, eps, outer, keys[order], order)
+        first_child = shadows + np.searchsorted(parent, np.arange(parents))
+        tree = {"id": shadows - parents + np.arange(parents), "first_child": first_child}
+        writer.add(part_name("tree", n - 1), "tree", tree)
         s_count, size = len(word), 1 << n
         if n < settings.max_crossings:
             np.lib.format.open_memmap(work / f"cost-{n}.npy", "w+", np.float64, (s_count * size,))
@@ -285,17 +311,31 @@ def build_fast(
             done += 1
             if progress:
                 progress(f"{n} crossings", done, len(tasks), states + tally.by_crossings.get(n, 0))
-        for old in (f"cost-{n - 1}", f"keys-{n - 1}", f"order-{n - 1}", f"word-{n - 1}",
-                    f"eps-{n - 1}", f"outer-{n - 1}"):  # fmt: skip
+        for old in (
+            f"cost-{n - 1}",
+            f"keys-{n - 1}",
+            f"order-{n - 1}",
+            f"word-{n - 1}",
+            f"eps-{n - 1}",
+            f"outer-{n - 1}",
+        ):
             (work / f"{old}.npy").unlink(missing_ok=True)
         prev_base = states
         states += s_count * size
         shadows += s_count
-        levels[n] = {"shadows": s_count, "states": s_count * size,
-                     "seconds": round(time.perf_counter() - t0, 3)}  # fmt: skip
+        levels[n] = {
+            "shadows": s_count,
+            "states": s_count * size,
+            "seconds": round(time.perf_counter() - t0, 3),
+        }
     remove_path(work)
-    return {"states": states, "shadows": shadows, "levels": levels,
-            "moves": kernel_moves(settings.max_crossings), **tally.as_json()}  # fmt: skip
+    return {
+        "states": states,
+        "shadows": shadows,
+        "levels": levels,
+        "moves": kernel_moves(settings.max_crossings),
+        **tally.as_json(),
+    }
 
 
 def build_catalogue(
@@ -341,8 +381,15 @@ def build_catalogue(
         name = "fast" if use_fast else "generic"
         summary = {k: v for k, v in out.items() if k not in ("moves", "knots", "stats")}
         summary["builder"] = name
-        writer.commit({"builder": name, "moves": out["moves"], "knots": out["knots"],
-                       "stats": out["stats"], "summary": summary})  # fmt: skip
+        writer.commit(
+            {
+                "builder": name,
+                "moves": out["moves"],
+                "knots": out["knots"],
+                "stats": out["stats"],
+                "summary": summary,
+            }
+        )
     except BaseException:
         writer.abort()
         raise

@@ -437,6 +437,29 @@ def cheapest(
 
 
 @njit(cache=True, nogil=True)
+def _move_ids(kind, side, t, io, k, rank, mark, size, out):
+    for i in range(out.shape[0]):
+        s, r = i // size, rank[i]
+        rest = np.int64(io[s, r]) + 2 * np.int64(k[s, r])
+        rest = np.int64(t[s, r]) + 3 * rest
+        rest = np.int64(mark[i]) + 2 * rest
+        out[i] = np.int64(kind[s, r]) + 3 * (np.int64(side[s, r]) + 2 * rest)
+
+
+def move_ids(edges: dict[str, np.ndarray], best: dict[str, np.ndarray], n: int) -> np.ndarray:
+    """Packed move id (:func:`move_code`) of each state's cheapest move."""
+    out = np.empty(len(best["rank"]), np.int32)
+    f = [edges[x] for x in ("kind", "side", "t", "io", "k")]
+    _move_ids(*f, best["rank"], best["mark"], 1 << n, out)
+    return out
+
+
+def move_code(kind, side, mark, t, io, k):
+    """Packed id of a kernel move from its kind, side, mark, t, in/out and segment (numpy ok)."""
+    return kind + 3 * (side + 2 * (mark + 2 * (t + 3 * (io + 2 * k))))
+
+
+@njit(cache=True, nogil=True)
 def _endpoints(word, eps, outer, n, i_out, t_out):
     m = 2 * (2 * n + 1)
     nxt = np.empty(m, np.int64)

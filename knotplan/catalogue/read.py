@@ -24,6 +24,7 @@ from knotplan.catalogue.store import (
 )
 from knotplan.core.canonical import canonical
 from knotplan.core.diagram import Diagram
+from knotplan.core.moves import Move, apply_move, candidate_moves
 from knotplan.core.notation import format_code, parse_code, pdata_text
 from knotplan.errors import CatalogueError
 
@@ -141,6 +142,12 @@ def find_state(cat: Catalogue, code: str) -> int:
     )
     if rep.n > s.max_crossings:
         raise missing
+    mask = mask_of(rep.word, rep.over)
+    if cat.tree_files:
+        sid = _tree_shadow(cat, rep)
+        if sid is None:
+            raise missing
+        return int(cat.shadow(sid)["first_state"]) + mask
     with guard(cat.path):
         hit = (
             cat.db()
@@ -159,13 +166,41 @@ def find_state(cat: Catalogue, code: str) -> int:
     if not hit:
         raise missing
     first, count = int(hit[0][0]), int(hit[0][1])
-    mask = mask_of(rep.word, rep.over)
     if count == 1 << rep.n:
         return first + mask
     for i in range(first, first + count):
         if int(cat.state(i)["mask"]) == mask:
             return i
     raise missing
+
+
+def _same_shadow(a: Diagram, b: Diagram) -> bool:
+    return (a.word, a.eps, a.outer) == (b.word, b.eps, b.outer)
+
+
+def _tree_shadow(cat: Catalogue, d: Diagram) -> int | None:
+    """Shadow id of ``d`` in a kernel catalogue by the construction tree: retract ``I`` down to
+    the straight string, then at each level step to the child of the stored ``first_child``
+    plus the rank of the child among its parent's ``C_I+`` children (model order)."""
+    orig, chain = d, []
+    while d.n:
+        parent = apply_move(d, Move("C_I-")).state
+        chain.append((d, parent))
+        d = parent
+    sid = 0
+    for child, parent in reversed(chain):
+        kids = [
+            apply_move(parent, m).state for m in candidate_moves(parent, ("C_I+",)) if m.mark == "U"
+        ]
+        rank = next((i for i, k in enumerate(kids) if _same_shadow(k, child)), None)
+        if rank is None:  # pragma: no cover - every plane shadow is its parent's child
+            return None
+        sid = int(cat.tree(sid)["first_child"]) + rank
+    row = cat.shadow(sid)
+    stored = (bytes(row["word"]), bytes(row["eps"]), int(row["outer"]))
+    if stored != (word_bytes(orig.word), eps_bytes(orig.eps), orig.outer):
+        raise CatalogueError(f"catalogue {cat.path} is damaged (its construction tree is wrong)")
+    return sid
 
 
 def get_state(cat: Catalogue, code: str) -> dict:

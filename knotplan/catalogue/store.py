@@ -231,6 +231,7 @@ class Catalogue:
         self.code_cache: dict[int, str] = {}
         self.state_files = self._ranges("states-")
         self.shadow_files = self._ranges("shadows-")
+        self.tree_files = self._ranges("tree-")
         self.total = sum(end - first for first, end, _n in self.state_files)
 
     def _ranges(self, prefix: str) -> list[tuple[int, int, str]]:
@@ -303,6 +304,10 @@ class Catalogue:
 
     def shadow(self, shadow_id: int) -> dict:
         return self.row(self._file_of(self.shadow_files, shadow_id, "shadow"), shadow_id)
+
+    def tree(self, shadow_id: int) -> dict:
+        """The construction-tree row of a shadow (kernel builds only)."""
+        return self.row(self._file_of(self.tree_files, shadow_id, "tree entry"), shadow_id)
 
     def db(self):
         """A DuckDB connection with views ``states`` and ``shadows`` over the Parquet files."""

@@ -55,6 +55,8 @@ SCHEMAS = {
             ("knot", pa.int16()),  # index into the manifest's knots, -1 where not closable
         ]
     ),
+    # the construction tree: shadow ``id``'s C_I+ children are ids first_child, first_child + 1...
+    "tree": pa.schema([("id", pa.int64()), ("first_child", pa.int64())]),
     "edges": pa.schema(
         [("id", pa.int64()), ("src", pa.int64()), ("dst", pa.int64()), ("move", pa.int32())]
     ),
@@ -66,6 +68,7 @@ DICTIONARY = {
     "shadows": ["crossings", "outer", "kinks", "states"],
     "states": ["mask", "cost", "move", "knot"],
     "edges": ["move"],
+    "tree": [],
 }
 
 

@@ -67,7 +67,7 @@ def test_children_equal_the_model_through_4():
 
 def _kernel_states(n_max: int):
     """Kernel states through ``n_max`` as {state: (cost, pred state, move text, class)}."""
-    from knotplan.catalogue.build import cost_tables, move_code
+    from knotplan.catalogue.build import cost_tables
     from knotplan.catalogue.store import BuildSettings
 
     tables = cost_tables(BuildSettings(n_max))
@@ -84,14 +84,16 @@ def _kernel_states(n_max: int):
         best = K.cheapest(e2, edges, idx, *tables, prev_cost, base)
         size = 1 << n
         states = [diagram(w2[s], e2[s], o2[s], m) for s in range(len(w2)) for m in range(size)]
+        packed = K.move_ids(edges, best, n)
         for i, d in enumerate(states):
             sh, rank = divmod(i, size)[0], int(best["rank"][i])
             fields = (edges[x][sh, rank] for x in ("kind", "side"))
-            code = move_code(
+            code = K.move_code(
                 *(int(x) for x in fields),
                 int(best["mark"][i]),
                 *(int(edges[x][sh, rank]) for x in ("t", "io", "k")),
             )
+            assert packed[i] == code
             pred = prev_states[int(best["pred"][i]) - base]
             out[d] = (float(best["cost"][i]), pred, *moves[code])
         base += len(prev_states)
