@@ -77,6 +77,7 @@ class LevelTask:
     cross: tuple[tuple[float, float], tuple[float, float]]
     kink: tuple[float, float]
     keep_cost: bool
+    sphere: bool = False
 
 
 def _work(directory: str | Path) -> Path:
@@ -164,9 +165,9 @@ def run_task(t: LevelTask) -> dict:
     best = K.cheapest(
         e, edges, _pred_index(t, edges), cross, kink, np.asarray(prev_cost), t.prev_base
     )
-    i_out, t_out = K.endpoints_outer(w, e, o)
+    i_out, t_out, same = K.endpoints(w, e, o)
     tally = Tally()
-    knots = _knots(w, e, i_out & t_out, tally)
+    knots = _knots(w, e, same if t.sphere else i_out & t_out, tally)
     states = {
         "id": t.first_state + np.arange(len(w) * size, dtype=np.int64),
         "shadow": t.first_shadow + np.repeat(np.arange(len(w)), size),
@@ -209,39 +210,17 @@ def local_runner(tasks: list[LevelTask]) -> Iterator[dict]:
         yield from pool.map(run_task, tasks)
 
 
-def _straight(writer: CatalogueWriter, tally: Tally) -> None:
+def _straight(writer: CatalogueWriter, tally: Tally, sphere: bool) -> None:
     unknot = tally.knot_index("0_1")
-    writer.add(
-        part_name("shadows", 0),
-        "shadows",
-        {
-            "id": [0],
-            "crossings": [0],
-            "word": [b""],
-            "eps": [b""],
-            "outer": [0],
-            "i_outer": [True],
-            "t_outer": [True],
-            "kinks": [0],
-            "first_state": [0],
-            "states": [1],
-        },
-    )
-    writer.add(
-        part_name("states", 0),
-        "states",
-        {
-            "id": [0],
-            "shadow": [0],
-            "mask": [0],
-            "cost": [0.0],
-            "pred": [-1],
-            "move": [-1],
-            "knot": [unknot],
-        },
-    )
+    shadow = {"id": [0], "crossings": [0], "word": [b""], "eps": [b""],
+              "outer": [-1 if sphere else 0], "i_outer": [not sphere], "t_outer": [not sphere],
+              "kinks": [0], "first_state": [0], "states": [1]}  # fmt: skip
+    writer.add(part_name("shadows", 0), "shadows", shadow)
+    state = {"id": [0], "shadow": [0], "mask": [0], "cost": [0.0], "pred": [-1], "move": [-1],
+             "knot": [unknot]}  # fmt: skip
+    writer.add(part_name("states", 0), "states", state)
     tally.shadow(0)
-    tally.states(0, 1, True, True)
+    tally.states(0, 1, not sphere, not sphere)
     tally.knots_seen(np.array([unknot]))
 
 
@@ -264,6 +243,7 @@ def _tasks(directory, n, s_count, states, shadows, prev_base, settings, chunk) -
             c,
             k,
             keep,
+            settings.surface == "sphere",
         )
         for i, a in enumerate(range(0, s_count, step))
     ]
@@ -276,14 +256,15 @@ def build_fast(
     runner: Runner = local_runner,
     chunk_states: int = CHUNK_STATES,
 ) -> dict:
-    """Build a plane oriented catalogue over the paper's moves with the kernel (see the module
-    docstring); ``runner`` executes each level's tasks (here, or on a Dask cluster)."""
+    """Build an oriented catalogue (plane or sphere) over the paper's moves with the kernel
+    (see the module docstring); ``runner`` executes each level's tasks (here, or on Dask)."""
     if settings.max_crossings > K.KEY_MAX_CROSSINGS:
         raise CatalogueError(f"the kernel builder goes to {K.KEY_MAX_CROSSINGS} crossings")
     tally = Tally()
-    _straight(writer, tally)
+    sphere = settings.surface == "sphere"
+    _straight(writer, tally, sphere)
     word, eps = np.zeros((1, 0), np.int8), np.zeros((1, 0), np.int8)
-    outer = np.zeros(1, np.int16)
+    outer = np.full(1, -1 if sphere else 0, np.int16)
     work = _work(writer.tmp)
     work.mkdir(exist_ok=True)
     np.save(work / "cost-0.npy", np.zeros(1))
@@ -358,17 +339,13 @@ def build_catalogue(
     target = Path(path) if path is not None else default_catalogue_path()
     use_fast = settings.fast if builder == "auto" else builder == "fast"
     if use_fast and not settings.fast:
-        raise CatalogueError(
-            "the fast builder needs --surface plane --ends oriented and the paper's moves"
-        )
+        raise CatalogueError("the fast builder needs --ends oriented and exactly the paper's moves")
     if settings.edges and use_fast:
         if builder == "fast":
             raise CatalogueError("the fast builder does not store edges; use --builder generic")
         use_fast = False
     if runner is not None and not use_fast:
-        raise CatalogueError(
-            "only the kernel builder runs on a cluster (plane, oriented, paper moves)"
-        )
+        raise CatalogueError("only the kernel builder runs on a cluster (oriented, paper moves)")
     writer = CatalogueWriter(target, settings)
     t0 = time.perf_counter()
     try:

@@ -1,10 +1,11 @@
-"""Numba kernel of the plane / oriented / paper-moves catalogue build.
+"""Numba kernel of the oriented / paper-moves catalogue build (plane or sphere).
 
 A *level* holds every n-crossing shadow (a diagram without over/under) as arrays: ``word``
 ``(S, 2n)`` (crossing met at each passage, numbered by first passage), ``eps`` ``(S, n)``
-(local orientation +1/-1) and ``outer`` ``(S,)`` (smallest dart of the outer face; darts as in
-:mod:`knotplan.core.diagram`: ``2*(segment-1) + (0 forward | 1 backward)``). The states of a
-shadow are its ``2**n`` over/under masks: bit ``c`` says crossing ``c``'s first passage is over.
+(local orientation +1/-1) and ``outer`` ``(S,)`` (smallest dart of the outer face, -1 on the
+sphere; darts as in :mod:`knotplan.core.diagram`: ``2*(segment-1) + (0 fwd | 1 back)``). The
+states of a shadow are its ``2**n`` over/under masks: bit ``c`` says crossing ``c``'s first
+passage is over.
 
 * **Construction tree.** Every n-crossing plane diagram has exactly one ``C_I-`` parent, so the
   ``C_I+(k, d, U, t)`` moves of the (n-1)-crossing shadows give every n-crossing shadow once
@@ -107,7 +108,7 @@ def _count_children(word, eps, outer, n):
         _next_darts(word[p], eps[p], n, nxt)
         _faces(nxt, m, fid, fmin)
         face = fid[0]
-        nts = 2 if fid[outer[p]] == face else 1
+        nts = 2 if outer[p] >= 0 and fid[outer[p]] == face else 1
         for k in range(1, 2 * n + 2):
             for side in range(2):  # 0 = l (forward dart), 1 = r
                 if fid[2 * (k - 1) + side] == face:
@@ -125,7 +126,7 @@ def _fill_children(word, eps, outer, n, starts, cw, ce, co, cp):
         _next_darts(word[p], eps[p], n, nxt)
         _faces(nxt, m, fid, fmin)
         face = fid[0]
-        split = fid[outer[p]] == face
+        split = outer[p] >= 0 and fid[outer[p]] == face
         j = starts[p]
         for k in range(1, 2 * n + 2):
             for side in range(2):
@@ -148,7 +149,7 @@ def _fill_children(word, eps, outer, n, starts, cw, ce, co, cp):
                         o = outer[p]
                         seg = o // 2 + 1
                         od = 2 * (seg + 1 + (1 if k < seg else 0) - 1) + o % 2
-                    co[j] = _face_min_of(cw[j], ce[j], n + 1, od)
+                    co[j] = _face_min_of(cw[j], ce[j], n + 1, od) if outer[p] >= 0 else -1
                     cp[j] = p
                     j += 1
 
@@ -175,7 +176,7 @@ def _key_of(word, eps, n, outer):
     for c in range(n):
         if eps[c] > 0:
             key |= np.int64(1) << np.int64(48 + c)
-    return key | (np.int64(outer) << np.int64(56))
+    return key | (np.int64(outer + 1) << np.int64(56))
 
 
 @njit(cache=True, nogil=True)
@@ -210,6 +211,8 @@ def _removed_key(word, eps, n, nxt, fid, outer, a, b, lost1, lost2, pw, pe):
         if x != c:
             pe[j] = eps[x]
             j += 1
+    if outer < 0:  # the sphere: no outer face to follow
+        return _key_of(pw, pe, n - 1, -1)
     m = 2 * (2 * n + 1)
     seen = np.zeros(m, np.bool_)
     stack = np.empty(m + 1, np.int64)
@@ -269,7 +272,7 @@ def _edges(word, eps, outer, n, e_key, e_c, e_kind, e_k, e_side, e_t, e_io, e_co
         w, ep = word[s], eps[s]
         _next_darts(w, ep, n, nxt)
         _faces(nxt, m, fid, fmin)
-        of = fid[outer[s]]
+        of = fid[outer[s]] if outer[s] >= 0 else -1  # -1: the sphere, no outer face
         # C_I+: crossing 0, its second passage b is the segment the endpoint crossed
         b = 1
         while w[b] != 0:
@@ -460,7 +463,7 @@ def move_code(kind, side, mark, t, io, k):
 
 
 @njit(cache=True, nogil=True)
-def _endpoints(word, eps, outer, n, i_out, t_out):
+def _endpoints(word, eps, outer, n, i_out, t_out, same):
     m = 2 * (2 * n + 1)
     nxt = np.empty(m, np.int64)
     fid = np.empty(m, np.int64)
@@ -468,14 +471,16 @@ def _endpoints(word, eps, outer, n, i_out, t_out):
     for s in range(word.shape[0]):
         _next_darts(word[s], eps[s], n, nxt)
         _faces(nxt, m, fid, fmin)
-        of = fid[outer[s]]
+        of = fid[outer[s]] if outer[s] >= 0 else -1
         i_out[s] = fid[0] == of
         t_out[s] = fid[m - 2] == of
+        same[s] = fid[0] == fid[m - 2]
 
 
-def endpoints_outer(word: np.ndarray, eps: np.ndarray, outer: np.ndarray):
-    """Per shadow: is the initial endpoint in the outer face, is the terminal one."""
+def endpoints(word: np.ndarray, eps: np.ndarray, outer: np.ndarray):
+    """Per shadow: is ``I`` in the outer face, is ``T``, are they in one face."""
     i_out = np.empty(word.shape[0], np.bool_)
     t_out = np.empty(word.shape[0], np.bool_)
-    _endpoints(word, eps, outer, eps.shape[1], i_out, t_out)
-    return i_out, t_out
+    same = np.empty(word.shape[0], np.bool_)
+    _endpoints(word, eps, outer, eps.shape[1], i_out, t_out, same)
+    return i_out, t_out, same

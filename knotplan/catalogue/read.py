@@ -198,7 +198,8 @@ def _tree_shadow(cat: Catalogue, d: Diagram) -> int | None:
         sid = int(cat.tree(sid)["first_child"]) + rank
     row = cat.shadow(sid)
     stored = (bytes(row["word"]), bytes(row["eps"]), int(row["outer"]))
-    if stored != (word_bytes(orig.word), eps_bytes(orig.eps), orig.outer):
+    outer = -1 if orig.outer is None else orig.outer
+    if stored != (word_bytes(orig.word), eps_bytes(orig.eps), outer):
         raise CatalogueError(f"catalogue {cat.path} is damaged (its construction tree is wrong)")
     return sid
 

@@ -62,10 +62,9 @@ class BuildSettings:
 
     @property
     def fast(self) -> bool:
-        """True if the kernel builder applies (plane, oriented, the paper's moves)."""
-        return (self.surface, self.ends) == ("plane", "oriented") and set(self.moves) == set(
-            PAPER_MOVES
-        )
+        """True if the kernel builder applies (oriented ends, exactly the paper's moves, plane
+        or sphere)."""
+        return self.ends == "oriented" and set(self.moves) == set(PAPER_MOVES)
 
     def as_json(self) -> dict:
         return {

@@ -4,10 +4,12 @@ A state of a shadow is its mask (bit ``c``: crossing ``c``'s first passage is ov
 kernel computes, per state, the normalised Kauffman bracket ``f(A) = (-A^3)^-w <D>`` of the
 closure after removing its kinks (a knot invariant: ``V(t) = f(t^(-1/4))``); mask ``m`` and
 ``m ^ full`` are mirror images, so one of each pair is summed and the other is ``f(1/A)``.
-States are then grouped by ``f``. A group whose Jones polynomial names at most one knot of the
-table (:func:`knotplan.knots.invariants.knot_type`'s first, decisive test) gets the name of one
-representative; the rare group that needs Alexander to decide is named state by state. So the
-result is exactly ``knot_type`` per state (``tests/knots/test_fastknot.py`` checks it).
+States are then grouped by ``f`` (and whether more than 7 crossings remain). A group
+whose Jones polynomial names no knot of the table, or exactly one when the reduced closure has
+at most 7 crossings
+(:func:`knotplan.knots.invariants.knot_type`'s decisive tests), gets the name of one
+representative; a group that needs Alexander to decide is named state by state. So the
+result is exactly ``knot_type`` per state (``tests/catalogue/test_kernel.py`` checks it).
 """
 
 from __future__ import annotations
@@ -134,7 +136,7 @@ def _batch(word, eps, out, off):
     w = np.empty(m0, np.int64)
     o = np.empty(m0, np.bool_)
     sign = np.empty(n, np.int64)
-    width = out.shape[1]
+    width = out.shape[1] - 1  # the last column: 1 if more than EXACT_UPTO crossings are left
     for s in range(s_count):
         for mask in range(size):
             if mask > (mask ^ full):
@@ -151,19 +153,22 @@ def _batch(word, eps, out, off):
                 sign[c] = eps[s, c] if (mask >> c) & 1 else -eps[s, c]
             m = _reduce(w, o, sign, m0)
             row = s * size + mask
-            _normalised_bracket(w, o, sign, m, out[row], off)
+            _normalised_bracket(w, o, sign, m, out[row, :width], off)
+            out[row, width] = 1 if m // 2 > EXACT_UPTO else 0
             mirror = s * size + (mask ^ full)
             if mirror != row:
                 for i in range(width):
                     out[mirror, i] = out[row, 2 * off - i]
+                out[mirror, width] = out[row, width]
 
 
 def normalised_brackets(word: np.ndarray, eps: np.ndarray) -> np.ndarray:
     """``f(A)`` per (shadow, mask), flat rows; column ``off + i`` holds the ``A^(4i)``
-    coefficient, ``off = 2n``."""
+    coefficient, ``off = 2n``; the last column is 1 where the closure keeps more than
+    ``EXACT_UPTO`` crossings after its kinks are removed."""
     s_count, n = eps.shape
     off = 2 * n
-    out = np.zeros((s_count << n, 2 * off + 1), np.int64)
+    out = np.zeros((s_count << n, 2 * off + 2), np.int64)
     _batch(word.astype(np.int64), eps.astype(np.int64), out, off)
     return out
 
@@ -207,10 +212,12 @@ class KnotNamer:
             self.names.append(name)
         return self._index[name]
 
-    def _decide(self, key: bytes, state: tuple) -> None:
-        """Remember the group's name if Jones alone decides it (see the module docstring)."""
+    def _decide(self, key: bytes, state: tuple, big: bool) -> None:
+        """Remember the group's name if Jones alone decides it, as in ``knot_candidates``: no
+        table knot has it (``unknown``), or exactly one does and the reduced closure has at
+        most ``EXACT_UPTO`` crossings (``big`` is False)."""
         hits = self._table.by_jones.get(jones_polynomial(*state).terms, ())
-        if len(hits) <= 1 and len(state[2]) <= EXACT_UPTO:
+        if not hits or (len(hits) == 1 and not big):
             self._decided[key] = self.index(_name(*state))
 
     def shadows(self, word: np.ndarray, eps: np.ndarray) -> np.ndarray:
@@ -232,7 +239,7 @@ class KnotNamer:
             members = order[bounds[g] : bounds[g + 1]]
             key = uniq[g].tobytes()
             if key not in self._decided:
-                self._decide(key, state(int(members[0])))
+                self._decide(key, state(int(members[0])), bool(polys[members[0], -1]))
             if key in self._decided:
                 out[members] = self._decided[key]
             else:  # Jones is shared by several table knots: decide state by state

@@ -48,7 +48,7 @@ def test_counts_a054993():
     total, outer = [1], [1]
     for w, e, o, _p in levels(6):
         total.append(len(w))
-        i_out, t_out = K.endpoints_outer(w, e, o)
+        i_out, t_out, _same = K.endpoints(w, e, o)
         outer.append(int(np.count_nonzero(i_out & t_out)))
     assert total[:6] == SHADOWS
     assert outer == A054993
@@ -138,7 +138,7 @@ def test_every_state_through_4_minimal(kernel4):
 
 def test_knot_kernel_equals_knot_type_through_4():
     for n, (w, e, o, _p) in enumerate(levels(4), 1):
-        i_out, t_out = K.endpoints_outer(w, e, o)
+        i_out, t_out, _same = K.endpoints(w, e, o)
         rows = np.nonzero(i_out & t_out)[0]
         names, ids = closure_knots(w[rows], e[rows])
         for j, s in enumerate(rows):
@@ -151,7 +151,7 @@ def test_knot_kernel_equals_knot_type_through_4():
 @pytest.mark.slow
 def test_knot_kernel_equals_knot_type_level_5():
     w, e, o, _p = levels(5)[-1]
-    i_out, t_out = K.endpoints_outer(w, e, o)
+    i_out, t_out, _same = K.endpoints(w, e, o)
     rows = np.nonzero(i_out & t_out)[0]
     names, ids = closure_knots(w[rows], e[rows])
     for j, s in enumerate(rows):

@@ -283,3 +283,17 @@ def test_cli_build_stats_query_export(tmp_path):
         assert row == (0.0, "0_1")
     r = run(main, ["build", "--max-crossings", "1", "--moves", "R_X", "--catalog", path])
     assert r.exit_code == 1 and "unknown move kind" in r.output
+
+
+def test_kernel_sphere_matches_reference(tmp_path):
+    """The kernel on the sphere (no outer face, no t, every class 'in') equals the generic
+    builder state by state through 3 crossings."""
+    fast, slow = tmp_path / "fast.catalogue", tmp_path / "slow.catalogue"
+    build_catalogue(BuildSettings(3, "sphere"), fast, builder="fast")
+    build_catalogue(BuildSettings(3, "sphere"), slow, builder="generic")
+    a, b = records(fast), records(slow)
+    assert len(a) == 573 and a == b
+    assert stats(open_catalogue(fast))["builder"] == "fast"
+    cat = open_catalogue(fast)
+    for code in list(a)[::25]:
+        assert get_state(cat, code)["code"] == code
