@@ -1,13 +1,15 @@
 """Catalogue benchmarks (issue 25): whole ``knotplan build`` runs and catalogue queries.
 
-Run: ``python bench/bench_catalogue.py --max 7 --dir /work/tmp/catbench`` (catalogues stay out of
-git: give a directory under /tmp or /work/tmp). For each bound 5..max it prints the whole-process
-build time, peak RSS and size on disk, and the ratio to a *plain enumeration* in the same run:
-the kernel's construction tree and face labelling alone (every shadow from its ``C_I+`` parent,
-the outer face named, ``2**n`` states counted; no costs, knots or storage). On the largest
-catalogue it times ``stats``, ``query --knot 6_1 --limit 10``, ``query --plan`` and
-``plan --knot K --catalog`` for every knot type the catalogue holds, each a whole process
-(``--repeat`` runs, median and max).
+Run: ``python bench/bench_catalogue.py --max 7 --dir /work/tmp/catbench`` (catalogues stay out
+of git: give a directory under /tmp or /work/tmp). For each bound 5..max (from
+``--settings-at`` if lower) it prints the whole-process build time, peak RSS and size on disk,
+and the ratio to a *plain enumeration* in the same run: the kernel's construction tree and face
+labelling alone (every shadow from its ``C_I+`` parent, the outer face named, ``2**n`` states
+counted; no costs, knots or storage). On the largest catalogue it times ``stats``,
+``query --knot 6_1 --limit 10``, ``query --plan`` and ``plan --knot K --catalog`` for every
+knot type the catalogue holds, each a whole process (``--repeat`` runs, median and max), and
+``plan_from_straight`` in process. ``--settings-at N`` also builds the sphere, unoriented and
+paper+inverse-moves catalogues through N and prints each time as a ratio to the plane build.
 """
 
 from __future__ import annotations
@@ -61,9 +63,26 @@ def timed(args: list[str], repeat: int) -> tuple[float, float]:
     return statistics.median(times), max(times)
 
 
-def bench_builds(root: Path, n_max: int) -> Path:
-    path = root
-    for n in range(5, n_max + 1):
+def bench_settings(root: Path, n: int, plane_wall: float) -> None:
+    """Other build settings at bound ``n``, as ratios to the plane oriented build's time."""
+    for name, extra in (
+        ("sphere", ["--surface", "sphere"]),
+        ("unoriented", ["--ends", "unoriented"]),
+        ("paper+inverse moves", ["--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-"]),
+    ):
+        path = root / f"cat-{n}-{name.replace(' ', '_').replace('+', '')}.catalogue"
+        wall, rss, out = cli(["build", "--max-crossings", str(n), *extra, "--catalog", str(path),
+                              "--json"])  # fmt: skip
+        summary = json.loads(out)
+        print(
+            f"{name} through {n} ({summary['builder']}): {summary['states']:,} states, "
+            f"{wall:.2f} s, {wall / plane_wall:.1f}x the plane oriented build"
+        )
+
+
+def bench_builds(root: Path, n_min: int, n_max: int) -> tuple[Path, dict[int, float]]:
+    path, walls = root, {}
+    for n in range(n_min, n_max + 1):
         plain, states = plain_enumeration(n)
         path = root / f"cat-{n}.catalogue"
         wall, rss, out = cli(["build", "--max-crossings", str(n), "--catalog", str(path), "--json"])
@@ -74,7 +93,8 @@ def bench_builds(root: Path, n_max: int) -> Path:
             f"peak RSS {rss / 2**30:.2f} GiB, {disk(path) / 2**20:,.1f} MiB on disk; "
             f"plain enumeration {plain:.3f} s, ratio {wall / plain:,.1f}x"
         )
-    return path
+        walls[n] = wall
+    return path, walls
 
 
 def plan_lookups(path: Path, count: int = 50, seed: int = 0) -> float:
@@ -122,11 +142,14 @@ def main() -> None:
     ap.add_argument("--max", type=int, default=6, help="largest bound built (5..7)")
     ap.add_argument("--dir", type=Path, required=True, help="where catalogues are written")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--settings-at", type=int, help="also build sphere/unoriented/inverse here")
     a = ap.parse_args()
     a.dir.mkdir(parents=True, exist_ok=True)
     print(f"load average at start: {os.getloadavg()[0]:.2f}")
-    path = bench_builds(a.dir, a.max)
+    path, walls = bench_builds(a.dir, min(5, a.settings_at or 5), a.max)
     bench_queries(path, a.repeat)
+    if a.settings_at:
+        bench_settings(a.dir, a.settings_at, walls[a.settings_at])
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
 
 

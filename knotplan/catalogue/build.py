@@ -187,6 +187,8 @@ def run_task(t: LevelTask) -> dict:
         if hits:
             tally.states(t.n, hits * size, a, b)
     tally.knots_seen(knots.astype(np.int64))
+    kink_free = np.repeat((w[:, 1:] != w[:, :-1]).all(axis=1), size)
+    tally.cheapest_seen(t.n, np.where(kink_free, knots, -1), best["cost"], states["id"])
     sh_name, st_name = part_name("shadows", t.n, t.part), part_name("states", t.n, t.part)
     return {
         "files": {
@@ -222,6 +224,7 @@ def _straight(writer: CatalogueWriter, tally: Tally, sphere: bool) -> None:
     tally.shadow(0)
     tally.states(0, 1, not sphere, not sphere)
     tally.knots_seen(np.array([unknot]))
+    tally.cheapest_seen(0, np.array([unknot]), np.zeros(1), np.zeros(1, np.int64))
 
 
 def _tasks(directory, n, s_count, states, shadows, prev_base, settings, chunk) -> list[LevelTask]:

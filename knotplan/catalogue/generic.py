@@ -145,6 +145,8 @@ def _tables(reps, order, dist, pred, edges, move_id, tally: Tally):
         )
         tally.states(d.n, 1, sh["i_outer"], sh["t_outer"])
         tally.knots_seen(np.array([knot]))
+        if sh["kinks"] == 0:
+            tally.cheapest_seen(d.n, np.array([knot]), np.array([dist[i]]), np.array([k]))
     return list(shadows.values()), states, new_id
 
 

@@ -325,19 +325,14 @@ def query_ids(cat, crossings=None, knot=None, i_face=None, t_face=None, limit=20
 
 def cheapest_with_knot(cat: Catalogue, knot: str, max_crossings: int) -> int | None:
     """Id of the cheapest kink-free state with at most ``max_crossings`` crossings whose closure
-    is ``knot`` (ties: the smallest id), or None."""
-    if knot not in cat.knots:
-        return None
-    ends = [e for _f, e, name in cat.state_files if int(name[7:9]) <= max_crossings]
-    if not ends:
-        return None
-    sql = (
-        "SELECT s.id FROM states s JOIN shadows sh ON sh.id = s.shadow WHERE s.knot = ? "
-        "AND sh.kinks = 0 AND s.id < ? AND isfinite(s.cost) ORDER BY s.cost, s.id LIMIT 1"
-    )
-    with guard(cat.path):
-        hit = cat.db().execute(sql, [cat.knots.index(knot), max(ends)]).fetchall()
-    return int(hit[0][0]) if hit else None
+    is ``knot`` (ties: the smallest id), or None. The build records the cheapest per knot and
+    level in the manifest, so this reads nothing else."""
+    try:
+        levels = cat.manifest["stats"].get("cheapest_kink_free", {}).get(knot, {})
+        found = [(float(c), int(i)) for n, (c, i) in levels.items() if int(n) <= max_crossings]
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise CatalogueError(f"catalogue {cat.path} is damaged (cheapest: {exc!r})") from None
+    return min(found)[1] if found else None
 
 
 def iter_states(cat: Catalogue) -> Iterator[dict]:

@@ -28,6 +28,24 @@ class Tally:
         self.knots: list[str] = list(knots)
         self._index: dict[str, int] = {k: i for i, k in enumerate(self.knots)}
         self.knot_counts = np.zeros(len(self.knots), np.int64)
+        self.cheapest: dict[tuple[int, int], tuple[float, int]] = {}
+
+    def cheapest_seen(self, n: int, knots: np.ndarray, costs: np.ndarray, ids: np.ndarray) -> None:
+        """Remember, per knot id, the cheapest (cost, id) among these kink-free states."""
+        keep = (knots >= 0) & np.isfinite(costs)
+        if not keep.any():
+            return
+        k, c, i = knots[keep], costs[keep], ids[keep]
+        order = np.lexsort((i, c, k))
+        k, c, i = k[order], c[order], i[order]
+        first = np.concatenate(([True], k[1:] != k[:-1]))
+        for kk, cc, ii in zip(k[first], c[first], i[first], strict=True):
+            self._best(int(kk), n, (float(cc), int(ii)))
+
+    def _best(self, knot: int, n: int, value: tuple[float, int]) -> None:
+        old = self.cheapest.get((knot, n))
+        if old is None or value < old:
+            self.cheapest[knot, n] = value
 
     def merge(self, other: Tally) -> None:
         """Add another tally's counts (same knot ids, as every task uses the default list)."""
@@ -43,6 +61,8 @@ class Tally:
         if other.knots != self.knots[: len(other.knots)]:
             raise ValueError("tallies with different knot ids")
         self.knot_counts[: len(other.knots)] += other.knot_counts
+        for (knot, n), value in other.cheapest.items():
+            self._best(knot, n, value)
 
     def knot_index(self, name: str) -> int:
         if name not in self._index:
@@ -65,6 +85,13 @@ class Tally:
         if ids.size:
             self.knot_counts += np.bincount(ids, minlength=len(self.knots))[: len(self.knots)]
 
+    def _cheapest_json(self) -> dict[str, dict[str, list]]:
+        """{knot: {crossings: [cost, state id]}}: the cheapest kink-free state per level."""
+        out: dict[str, dict[str, list]] = {}
+        for (knot, n), (cost, sid) in sorted(self.cheapest.items()):
+            out.setdefault(self.knots[knot], {})[str(n)] = [cost, sid]
+        return out
+
     def as_json(self) -> dict:
         order = sorted(range(len(self.knots)), key=lambda i: (-self.knot_counts[i], self.knots[i]))
         return {
@@ -81,5 +108,6 @@ class Tally:
                     f"I {_ENDS[i]}, T {_ENDS[t]}": c
                     for (i, t), c in sorted(self.by_endpoints.items())
                 },
+                "cheapest_kink_free": self._cheapest_json(),
             },
         }
