@@ -17,7 +17,6 @@ import contextlib
 import functools
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,12 +24,18 @@ import numpy as np
 from knotplan.core.canonical import canonical_code, from_code
 from knotplan.core.diagram import Diagram
 from knotplan.errors import KnotplanError, NoPlanError
-from knotplan.geometry.recognize import recognize
+from knotplan.geometry.recognize import recognize_code
 from knotplan.planning.costs import CostModel, load_costs
 from knotplan.planning.plan import Plan
 from knotplan.planning.search import KnotGoal, knot_goal, plan, successors
 from knotplan.planning.targets import load_target, resolve_state, target_names
-from knotplan.sim.execute import ExecutionResult, execute_plan, place_chain
+from knotplan.sim.execute import (
+    ExecutionResult,
+    PlannedRun,
+    RunSettings,
+    execute_moves,
+    place_chain,
+)
 from knotplan.sim.primitives import plan_is_executable, plan_problems
 
 __all__ = [
@@ -66,19 +71,6 @@ REPLAN_SECONDS = 20.0
 
 class RunError(KnotplanError):
     """A run that cannot be started: bad start/goal, no plan, a start that cannot be laid out."""
-
-
-@dataclass(frozen=True)
-class PlannedRun:
-    """The moves to execute and the canonical state code expected after each."""
-
-    moves: tuple[str, ...]
-    expected: tuple[str, ...]
-
-
-def recognize_code(points: np.ndarray) -> str:
-    """Canonical code of the state recognised from a rope's link centres (raises on failure)."""
-    return canonical_code(recognize(np.asarray(points, dtype=float)))
 
 
 def resolve_goal(target: str | Diagram | KnotGoal | None, knot: str | None = None):
@@ -150,9 +142,8 @@ def crossings_under_carries(p: Plan) -> int:
     with v = U), summed: the tie-break among equally cheap executable plans.
 
     A carried end drags its tail through the crossings it is anchored by, and in the
-    simulator that fails more often the more there are (figure-eight benchmark, seeds 0..19:
-    ``C_T+(2,l,U)`` at two crossings 7/14 attempts, ``C_T+(3,l,U)`` at three 7/27), so an
-    over-crossing is best made early. Cheaper plans still always win.
+    simulator that fails more often the more there are, so an over-crossing is best made
+    early. Cheaper plans still always win.
     """
     states = [p.start, *(st.state for st in p.steps)]
     return sum(
@@ -281,11 +272,10 @@ def retract_first(
     Not the cheapest plan overall (that needs the inverse-move search), but found in
     milliseconds: the fallback when that search runs out of time. Failed steps typically
     leave a wrong crossing at an end (a kink in the T tail, an end on the wrong side), which a
-    few retracts take away (figure-eight seed 16 at 4abd074: the search from
-    ``po:1U1L2L2U:-+:1`` outlived its 20 s and the run ended, while ``C_T-`` and the
-    original plan were there). Some states lead on only by retracting every crossing: with
-    at most three retracts, figure-eight seed 5 at e7ab568 ended in
-    ``po:1U2U3L4L4U3U1L2L:+-+-:1`` with three of its five failures left.
+    few retracts take away (from ``po:1U1L2L2U:-+:1`` the full search can outlive its
+    deadline while ``C_T-`` followed by the original plan is there). Some states lead on
+    only by retracting every crossing (``po:1U2U3L4L4U3U1L2L:+-+-:1`` needs four), hence the
+    default depth.
     """
     best: tuple[float, int, PlannedRun] | None = None
     # state code -> (retracts, their codes, segments before each, cost so far, state)
@@ -407,12 +397,12 @@ def run(
         log_path: MCAP log to write (None: no log).
         costs: a cost model or the path of a cost TOML (default: the paper's Table I).
         max_retries: failed attempts allowed in total (each followed by a retry or a replan;
-            a move refused before the hand moved does not count, see ``execute_plan``).
+            a move refused before the hand moved does not count, see :class:`RunSettings`).
         planned: moves and expected codes to execute first (e.g. from ``knotplan plan --json``);
             default: the planner's cheapest plan.
         replan_seconds: time limit of one replanning search.
         stop_after: end after this many executed moves (see
-            :func:`knotplan.sim.execute.execute_plan`).
+            :class:`knotplan.sim.execute.RunSettings`).
 
     Returns the :class:`~knotplan.sim.execute.ExecutionResult` (``success`` when the
     recognised final state is the goal).
@@ -423,22 +413,17 @@ def run(
         new = replan_within(code, to, cost, replan_seconds, refused)
         return (new.moves, new.expected) if new is not None else ((), ())
 
-    return execute_plan(
+    return execute_moves(
         start_points(s),
-        list(todo.moves),
-        list(todo.expected),
-        seed=seed,
-        log_path=log_path,
-        gui=gui,
-        recognize_fn=recognize_code,
+        todo,
+        recognize_code,
+        settings=RunSettings(seed, gui, max_retries, images, stop_after),
         replan_fn=replan_fn,
-        max_retries=max_retries,
-        start_code=canonical_code(s),
-        costs={"name": cost.name},
-        images=images,
-        stop_after=stop_after,
         is_goal=_is_goal(g),
+        start_code=canonical_code(s),
+        log_path=log_path,
         metadata={
+            "costs": {"name": cost.name},
             "goal": g.name if isinstance(g, KnotGoal) else canonical_code(g),
             "planned_to": to.name if isinstance(to, KnotGoal) else canonical_code(to),
             "start_code": canonical_code(s),

@@ -143,6 +143,7 @@ def digest(p: Path) -> dict:
     return {f.name: f.read_bytes() for f in sorted(p.iterdir())}
 
 
+@pytest.mark.xdist_group("subprocess-build")  # _producers_of looks at every build process
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
 def test_interrupted_build_leaves_previous_catalogue(tmp_path, sig):
     path = tmp_path / "cat.catalogue"
