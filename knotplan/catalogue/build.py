@@ -78,6 +78,7 @@ class LevelTask:
     kink: tuple[float, float]
     keep_cost: bool
     sphere: bool = False
+    edges: bool = False  # also write every edge into the states of these shadows
 
 
 def _work(directory: str | Path) -> Path:
@@ -162,9 +163,8 @@ def run_task(t: LevelTask) -> dict:
     edges = K.pred_edges(w, e, o)
     prev_cost = np.load(_work(t.directory) / f"cost-{t.n - 1}.npy", mmap_mode="r")
     cross, kink = np.array(t.cross), np.array(t.kink)
-    best = K.cheapest(
-        e, edges, _pred_index(t, edges), cross, kink, np.asarray(prev_cost), t.prev_base
-    )
+    pred_index = _pred_index(t, edges)
+    best = K.cheapest(e, edges, pred_index, cross, kink, np.asarray(prev_cost), t.prev_base)
     i_out, t_out, same = K.endpoints(w, e, o)
     tally = Tally()
     knots = _knots(w, e, same if t.sphere else i_out & t_out, tally)
@@ -190,15 +190,19 @@ def run_task(t: LevelTask) -> dict:
     kink_free = np.repeat((w[:, 1:] != w[:, :-1]).all(axis=1), size)
     tally.cheapest_seen(t.n, np.where(kink_free, knots, -1), best["cost"], states["id"])
     sh_name, st_name = part_name("shadows", t.n, t.part), part_name("states", t.n, t.part)
-    return {
-        "files": {
-            sh_name: write_part(
-                t.directory, sh_name, "shadows", _shadow_columns(t, w, e, o, i_out, t_out)
-            ),
-            st_name: write_part(t.directory, st_name, "states", states),
-        },
-        "tally": tally,
+    files = {
+        sh_name: write_part(
+            t.directory, sh_name, "shadows", _shadow_columns(t, w, e, o, i_out, t_out)
+        ),
+        st_name: write_part(t.directory, st_name, "states", states),
     }
+    if t.edges:
+        ed = K.all_edges(e, edges, pred_index, t.prev_base, t.first_state)
+        columns = {"id": ed["dst"] * 16 + ed["rank"], "src": ed["src"], "dst": ed["dst"],
+                   "move": ed["move"]}  # fmt: skip
+        name = part_name("edges", t.n, t.part)
+        files[name] = write_part(t.directory, name, "edges", columns)
+    return {"files": files, "tally": tally}
 
 
 def local_runner(tasks: list[LevelTask]) -> Iterator[dict]:
@@ -247,6 +251,7 @@ def _tasks(directory, n, s_count, states, shadows, prev_base, settings, chunk) -
             k,
             keep,
             settings.surface == "sphere",
+            settings.edges,
         )
         for i, a in enumerate(range(0, s_count, step))
     ]
@@ -343,10 +348,6 @@ def build_catalogue(
     use_fast = settings.fast if builder == "auto" else builder == "fast"
     if use_fast and not settings.fast:
         raise CatalogueError("the fast builder needs --ends oriented and exactly the paper's moves")
-    if settings.edges and use_fast:
-        if builder == "fast":
-            raise CatalogueError("the fast builder does not store edges; use --builder generic")
-        use_fast = False
     if runner is not None and not use_fast:
         raise CatalogueError("only the kernel builder runs on a cluster (oriented, paper moves)")
     writer = CatalogueWriter(target, settings)

@@ -440,6 +440,48 @@ def cheapest(
 
 
 @njit(cache=True, nogil=True)
+def _all_edges(eps, e_pred, e_c, e_kind, e_side, e_t, e_io, e_k, e_count, prev_base, first,
+               src, dst, move, rank):  # fmt: skip
+    s_count, n = eps.shape
+    size = 1 << n
+    half = size >> 1
+    j = 0
+    for s in range(s_count):
+        for msk in range(size):
+            for r in range(e_count[s]):
+                c = e_c[s, r]
+                bit = (msk >> c) & 1
+                pm = (msk & ((1 << c) - 1)) | ((msk >> (c + 1)) << c)
+                mk = _mark(e_kind[s, r], eps[s, c], bit)
+                src[j] = prev_base + e_pred[s, r] * half + pm
+                dst[j] = first + s * size + msk
+                rest = np.int64(e_io[s, r]) + 2 * np.int64(e_k[s, r])
+                rest = np.int64(e_t[s, r]) + 3 * rest
+                move[j] = np.int64(e_kind[s, r]) + 3 * (
+                    np.int64(e_side[s, r]) + 2 * (mk + 2 * rest)
+                )
+                rank[j] = r
+                j += 1
+
+
+def all_edges(eps, edges, pred_index, prev_base: int, first_state: int) -> dict[str, np.ndarray]:
+    """Every edge into the states of these shadows: ``src``, ``dst`` (state ids), ``move``
+    (packed move id) and ``rank`` (the edge's rank at its shadow), in (shadow, mask, rank)
+    order."""
+    size = 1 << eps.shape[1]
+    total = int(edges["count"].astype(np.int64).sum()) * size
+    out = {
+        "src": np.empty(total, np.int64),
+        "dst": np.empty(total, np.int64),
+        "move": np.empty(total, np.int32),
+        "rank": np.empty(total, np.int64),
+    }
+    f = [edges[x] for x in ("c", "kind", "side", "t", "io", "k", "count")]
+    _all_edges(eps, pred_index, *f, prev_base, first_state, *out.values())
+    return out
+
+
+@njit(cache=True, nogil=True)
 def _move_ids(kind, side, t, io, k, rank, mark, size, out):
     for i in range(out.shape[0]):
         s, r = i // size, rank[i]

@@ -43,10 +43,10 @@ KEYS = tuple(k for k in STATE_COLS if not k.startswith("pred"))
 
 @pytest.fixture(scope="module")
 def cats(tmp_path_factory):
-    """Kernel and reference (generic, with edges) catalogues through 3 crossings."""
+    """Kernel and reference (generic) catalogues through 3 crossings, both with edges."""
     d = tmp_path_factory.mktemp("cat")
     fast, slow = d / "fast.catalogue", d / "slow.catalogue"
-    build_catalogue(BuildSettings(3), fast, builder="fast")
+    build_catalogue(BuildSettings(3, edges=True), fast, builder="fast")
     build_catalogue(BuildSettings(3, edges=True), slow, builder="generic")
     return fast, slow
 
@@ -66,6 +66,11 @@ def test_kernel_matches_reference(cats):
     a, b = (records(p) for p in cats)
     assert len(a) == 2241
     assert a == b  # same codes, texts, endpoint faces, costs and knot types
+
+
+def test_kernel_edges_equal_the_reference(cats):
+    fast, slow = (stored_edges(open_catalogue(p)) for p in cats)
+    assert len(fast) == len(slow) and set(fast) == set(slow)
 
 
 def test_stored_edges_are_real_moves_and_equal_on_demand(cats):
