@@ -16,6 +16,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from knotplan.catalogue.build import build_catalogue
 from knotplan.catalogue.read import (
@@ -303,3 +305,23 @@ def test_kernel_sphere_matches_reference(tmp_path):
     cat = open_catalogue(fast)
     for code in list(a)[::25]:
         assert get_state(cat, code)["code"] == code
+
+
+@settings(max_examples=150, deadline=None)
+@given(sid=st.integers(0, 42080))
+def test_any_state_round_trips(cat4, sid):
+    """Any stored state: its derived code leads back to its id (the construction-tree lookup),
+    its record describes the same diagram, and its plan replays to its cost."""
+    from knotplan.catalogue.read import find_state, state_code
+
+    cat = open_catalogue(cat4)
+    code = state_code(cat, sid)
+    assert find_state(cat, code) == sid
+    rec = get_state(cat, code)
+    d = parse_code(code)[0]
+    assert rec["face_list"] == d.face_list_text() and rec["crossings"] == d.n
+    state, total = Diagram.straight(), 0.0
+    for move, _cls, cost, _code in plan_from_straight(cat, code):
+        state = apply_move(state, parse_move(move)).state
+        total += cost
+    assert state == d and total == rec["cost"]
