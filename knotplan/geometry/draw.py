@@ -19,7 +19,8 @@ import numpy as np
 
 from knotplan.core.diagram import Diagram
 from knotplan.errors import KnotplanError
-from knotplan.geometry.embed import BUMP, Layout, crossing_heights, face_at, layout_2d
+from knotplan.geometry.embed import layout_2d
+from knotplan.geometry.layout import BUMP, Layout, crossing_heights, face_at
 from knotplan.geometry.recognize import find_passages
 
 __all__ = ["DrawError", "draw", "draw_plan", "drawing_curve", "label_boxes", "label_points"]
