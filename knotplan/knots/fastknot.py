@@ -168,7 +168,7 @@ def normalised_brackets(word: np.ndarray, eps: np.ndarray) -> np.ndarray:
     ``EXACT_UPTO`` crossings after its kinks are removed."""
     s_count, n = eps.shape
     off = 2 * n
-    out = np.zeros((s_count << n, 2 * off + 2), np.int64)
+    out = np.zeros((s_count << n, 2 * off + 2), np.int32)  # |coefficients| < 2**n * 2**n
     _batch(word.astype(np.int64), eps.astype(np.int64), out, off)
     return out
 
@@ -225,7 +225,7 @@ class KnotNamer:
         s_count, n = eps.shape
         size = 1 << n
         polys = np.ascontiguousarray(normalised_brackets(word, eps))
-        rows = polys.view(np.dtype((np.void, polys.shape[1] * 8))).ravel()
+        rows = polys.view(np.dtype((np.void, polys.shape[1] * polys.itemsize))).ravel()
         uniq, inverse = np.unique(rows, return_inverse=True)
         inverse = inverse.ravel()
         order = np.argsort(inverse, kind="stable")
