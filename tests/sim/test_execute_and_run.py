@@ -53,6 +53,7 @@ def test_execute_one_move_logs_steps(tmp_path) -> None:
     assert back.metadata["knotplan.outcome"] == {"success": "true", "final": "1U- 1L-"}
 
 
+@pytest.mark.slow  # a real-physics run of 10-15 s: the slow step
 def test_stop_after_runs_the_first_moves_as_the_full_plan_would() -> None:
     """The figure-eight plan stopped after its kink: one step, right, no success claimed; and
     not the motion of the kink planned alone, because the later ``C_I+`` still reaches the
@@ -83,6 +84,7 @@ def test_stop_after_runs_the_first_moves_as_the_full_plan_would() -> None:
     assert first[0].time > alone[0].time
 
 
+@pytest.mark.slow  # a real-physics run of 10-15 s: the slow step
 def test_a_kink_at_an_end_is_undone() -> None:
     """``R_I-(2)`` on the kink the overhand starts with: the I end retracted through it."""
     res = _first_attempts(["R_I+(1,l,-,ccw)", "R_I-(2)"], ["1U- 1L-", ""])
@@ -356,6 +358,7 @@ def test_a_refused_move_is_replanned_around_not_retried() -> None:
     ]
 
 
+@pytest.mark.slow  # a real-physics run of 10-15 s: the slow step
 def test_refusals_are_no_attempts_but_are_bounded() -> None:
     """A refused move costs no attempt on the rope (``max_retries=0`` still replans around
     it); :data:`MAX_REFUSALS` different refusals on the same rope end the run."""

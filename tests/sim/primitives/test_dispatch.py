@@ -107,6 +107,7 @@ def test_plan_problems_name_each_move_the_arm_cannot_do() -> None:
     assert "not a move" in unsupported_reason("X(1)", 3)
 
 
+@pytest.mark.slow  # a real-physics run of 10-15 s: the slow step
 def test_the_lift_follows_an_approach_only_if_that_kept_the_crossings(monkeypatch) -> None:
     import knotplan.sim.primitives.dispatch as prim
 
