@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import click
 
-from knotplan.cli import catalogue, geometry, plan, sim, state
+from knotplan.cli import calibrate, catalogue, geometry, plan, sim, state
 
 
 @click.group()
@@ -38,5 +38,6 @@ for command in (
     geometry.draw,
     sim.execute_cmd,
     sim.replay_cmd,
+    calibrate.calibrate_cmd,
 ):
     main.add_command(command)
