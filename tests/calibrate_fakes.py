@@ -10,3 +10,8 @@ def fake_trial(trial) -> dict:
     ok = trial.seed % 2 == 0
     keys = {"class": trial.cls, "state": trial.state, "move": trial.move, "seed": trial.seed}
     return {**keys, "success": ok, "recognized": trial.expected if ok else "", "sim_seconds": 2.0}
+
+
+def broken_trial(trial) -> dict:
+    """A trial whose worker fails."""
+    raise RuntimeError("physics server lost")

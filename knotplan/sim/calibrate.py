@@ -294,6 +294,16 @@ def _open_for_append(path: Path):
     return path.open("a", encoding="utf-8")
 
 
+def _record_of(fut, trial: Trial) -> dict:
+    """The record a worker returned; a trial that raised stops the calibration, naming it
+    (the trials recorded so far stay in the file)."""
+    try:
+        return fut.result()
+    except Exception as exc:  # noqa: BLE001 - any worker failure, pickling included
+        what = f"{trial.cls} {trial.state} {trial.move} seed {trial.seed}"
+        raise CalibrationError(f"trial {what} failed: {type(exc).__name__}: {exc}") from None
+
+
 def calibrate(
     trials: Sequence[Trial],
     results: str | Path,
@@ -319,9 +329,9 @@ def calibrate(
     if todo:
         ctx = multiprocessing.get_context("spawn")  # no fork of a process holding threads
         with _open_for_append(path) as out, ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
-            futures = [pool.submit(run_fn, t) for t in todo]
+            futures = {pool.submit(run_fn, t): t for t in todo}
             for fut in as_completed(futures):
-                rec = fut.result()
+                rec = _record_of(fut, futures[fut])
                 out.write(json.dumps(rec, sort_keys=True) + "\n")
                 out.flush()
                 done[_key(rec)] = rec
@@ -538,12 +548,13 @@ def run_calibration(
     jobs: int = 1,
     command: str = "",
     on_result: Callable[[dict], None] | None = None,
+    run_fn: Callable[[Trial], dict] = run_trial,
 ) -> Calibration:
-    """Plan the trials, run the missing ones (:func:`calibrate`), derive the costs and write
-    the cost model TOML to ``output``."""
+    """Plan the trials, run the missing ones (:func:`calibrate`, with ``run_fn``), derive the
+    costs and write the cost model TOML to ``output``."""
     planned = plan_trials(classes, trials, seeds)
     before = len(read_results(results))
-    records = calibrate(planned, results, jobs=jobs, on_result=on_result)
+    records = calibrate(planned, results, jobs=jobs, run_fn=run_fn, on_result=on_result)
     estimates, unit = derive_costs(estimate(classes, records))
     text = calibrated_toml(estimates, unit, command=command)
     Path(output).write_text(text, encoding="utf-8")

@@ -8,7 +8,7 @@ import math
 import tomllib
 
 import pytest
-from calibrate_fakes import fake_trial
+from calibrate_fakes import broken_trial, fake_trial
 from click.testing import CliRunner
 from hypothesis import given
 from hypothesis import strategies as st
@@ -27,6 +27,7 @@ from knotplan.sim.calibrate import (
     parse_seeds,
     plan_trials,
     read_results,
+    run_calibration,
     wilson,
 )
 from knotplan.sim.primitives import unsupported_reason
@@ -152,6 +153,25 @@ def test_a_killed_calibration_resumes_from_its_results_file(tmp_path) -> None:
     assert len(stored) == len(trials) and path.read_text("utf-8").endswith("\n")
     again = calibrate(trials, path, jobs=1, run_fn=fake_trial)  # nothing left to run
     assert again == records and len(read_results(path)) == len(trials)
+
+
+def test_run_calibration_writes_the_cost_model_from_the_named_trials(tmp_path) -> None:
+    classes = parse_class_list("CR+(U,out),CR-(L,in)")
+    res, out = tmp_path / "r.jsonl", tmp_path / "c.toml"
+    extra = fake_trial(plan_trials(parse_class_list("RM_I+(in)"), 1, range(1))[0])
+    res.write_text(json.dumps(extra) + "\n", "utf-8")  # another class: kept, not used
+    cal = run_calibration(classes, 2, range(2), res, out, command="cmd", run_fn=fake_trial)
+    assert cal.new_trials == 4 and len(read_results(res)) == 5
+    assert [e.name for e in cal.estimates] == ["CR+(U,out)", "CR-(L,in)"]
+    assert all((e.trials, e.successes) == (2, 1) for e in cal.estimates)  # even seeds succeed
+    assert set(tomllib.loads(out.read_text("utf-8"))["costs"]) == {"CR+(U,out)", "CR-(L,in)"}
+    assert load_costs(out)("CR+(U,out)") == 1.0
+
+
+def test_a_failing_worker_stops_with_the_trial_named(tmp_path) -> None:
+    trials = plan_trials(parse_class_list("CR-(L,in)"), 1, range(5, 6))
+    with pytest.raises(CalibrationError, match="CR-\\(L,in\\) .* seed 5 failed: RuntimeError"):
+        calibrate(trials, tmp_path / "r.jsonl", run_fn=broken_trial)
 
 
 def test_a_damaged_results_line_is_an_error_naming_it(tmp_path) -> None:
