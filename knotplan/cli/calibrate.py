@@ -38,6 +38,23 @@ def _render(rec: dict) -> None:
     console.print(f"{rec['new_trials']} new trials in {rec['results']}; costs in {rec['output']}")
 
 
+def _list(chosen, as_json: bool) -> None:
+    from knotplan.sim.calibrate import describe_classes
+
+    rows = describe_classes(chosen)
+    if as_json:
+        emit_json(rows)
+        return
+    table = Table("class", "prices", "what the arm does")
+    table.add_column("start state", no_wrap=True)
+    table.add_column("move", no_wrap=True)
+    for r in rows:
+        for i, st in enumerate(r["starts"]):
+            head = (r["class"], r["cost_class"], r["about"]) if i == 0 else ("", "", "")
+            table.add_row(*head, st["state"], st["move"])
+    console.print(table)
+
+
 @click.command(name="calibrate")
 @click.option("--classes", help="Comma list of classes (default: all), e.g. 'CR+(L,in),RM_I+(in)'.")
 @click.option("--trials", type=click.IntRange(1), default=4, show_default=True, help="Per class.")
@@ -47,14 +64,14 @@ def _render(rec: dict) -> None:
 @click.option("--jobs", type=click.IntRange(1), default=1, show_default=True, help="Processes.")
 @click.option(
     "--results",
-    required=True,
     type=click.Path(dir_okay=False),
-    help="JSON-lines trial file; trials already in it are not run again (resume).",
+    help="JSON-lines trial file; trials already in it are not run again (resume). Required.",
 )
-@output_option(True, "Cost model TOML to write.")
+@output_option(False, "Cost model TOML to write. Required.")
+@click.option("--list", "list_only", is_flag=True, help="List the classes and start states.")
 @json_option
 @domain_errors
-def calibrate_cmd(classes, trials, seeds, jobs, results, output, as_json) -> None:
+def calibrate_cmd(classes, trials, seeds, jobs, results, output, list_only, as_json) -> None:
     """Measure each primitive class on the simulated arm and write a cost model from it.
 
     Each trial performs one move of the class from one of its start states on one seed, with
@@ -63,13 +80,25 @@ def calibrate_cmd(classes, trials, seeds, jobs, results, output, as_json) -> Non
 
     \b
     Example:
+        knotplan calibrate --list
         knotplan calibrate --classes 'CR+(L,in),RM_I+(in)' --trials 4 --seeds 0..3 \\
             --results cal.jsonl -o calibrated.toml && knotplan plan --to overhand \\
             --costs calibrated.toml
     """
-    from knotplan.sim.calibrate import parse_class_list, parse_seeds, plan_trials, run_calibration
+    from knotplan.sim.calibrate import (
+        CalibrationError,
+        parse_class_list,
+        parse_seeds,
+        plan_trials,
+        run_calibration,
+    )
 
     chosen = parse_class_list(classes)
+    if list_only:
+        _list(chosen, as_json)
+        return
+    if results is None or output is None:
+        raise CalibrationError("give --results FILE and -o FILE (or --list)")
     seed_range = parse_seeds(seeds)
     total = len(plan_trials(chosen, trials, seed_range))
     names = ",".join(c.name for c in chosen)

@@ -52,6 +52,7 @@ __all__ = [
     "calibrate",
     "calibrated_toml",
     "derive_costs",
+    "describe_classes",
     "estimate",
     "parse_class_list",
     "plan_trials",
@@ -157,6 +158,23 @@ def parse_class_list(text: str | None) -> tuple[CalibrationClass, ...]:
             f"unknown calibration class {unknown[0]!r}; use {', '.join(_BY_NAME)}"
         )
     return tuple(_BY_NAME[n] for n in dict.fromkeys(names))
+
+
+def describe_classes(classes: Sequence[CalibrationClass]) -> list[dict]:
+    """The classes as records: name, cost class, what the arm does, start states with the
+    code each move should give (``knotplan calibrate --list``)."""
+    return [
+        {
+            "class": c.name,
+            "cost_class": c.cost_class,
+            "about": c.about,
+            "starts": [
+                {"state": s.state, "move": s.move, "expected": expected_code(s, c.cost_class)}
+                for s in c.starts
+            ],
+        }
+        for c in classes
+    ]
 
 
 # -- trials ----------------------------------------------------------------------------------------

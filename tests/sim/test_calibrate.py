@@ -187,13 +187,26 @@ def test_a_damaged_results_line_is_an_error_naming_it(tmp_path) -> None:
         (["--classes", "RM_II-"], "unknown calibration class"),
         (["--seeds", "3..1"], "seeds must be A..B"),
         (["--trials", "5", "--seeds", "0..1"], "need 5 seeds"),
+        (["--trials", "2", "--no-files"], "give --results FILE and -o FILE"),
     ],
 )
 def test_cli_bad_input_is_one_line(tmp_path, args, message) -> None:
     out = ["--results", str(tmp_path / "r.jsonl"), "-o", str(tmp_path / "c.toml")]
+    if "--no-files" in args:
+        args, out = args[:-1], []
     res = CliRunner().invoke(main, ["calibrate", *args, *out])
     assert res.exit_code == 1 and message in res.output
     assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
+
+
+def test_cli_lists_the_classes_and_their_start_states() -> None:
+    res = CliRunner().invoke(main, ["calibrate", "--list", "--classes", "CR+(L,in)", "--json"])
+    assert res.exit_code == 0, res.output
+    (row,) = json.loads(res.output)
+    assert row["cost_class"] == "CR+(L,in)" and len(row["starts"]) == 2
+    assert row["starts"][0]["expected"] == "po:1U2L3U1L2U3L:---:1"  # the overhand
+    text = CliRunner().invoke(main, ["calibrate", "--list"])
+    assert text.exit_code == 0 and "po:1U2L3U1L3L2U:-++:2b" in text.output
 
 
 @pytest.mark.slow
