@@ -101,9 +101,9 @@ def calibrate_cmd(classes, trials, seeds, jobs, results, output, list_only, as_j
         raise CalibrationError("give --results FILE and -o FILE (or --list)")
     seed_range = parse_seeds(seeds)
     total = len(plan_trials(chosen, trials, seed_range))
-    names = ",".join(c.name for c in chosen)
+    names = "" if classes is None else f"--classes '{','.join(c.name for c in chosen)}' "
     command = (
-        f"knotplan calibrate --classes '{names}' --trials {trials} --seeds {seeds} "
+        f"knotplan calibrate {names}--trials {trials} --seeds {seeds} "
         f"--jobs {jobs} --results {results} -o {output}"
     )
     with _progress_bar(disable=as_json) as bar:
