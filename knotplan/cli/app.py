@@ -6,12 +6,40 @@ exit status 1 (:func:`knotplan.cli.options.domain_errors`); the modules hold no 
 
 from __future__ import annotations
 
+import sys
+
 import click
 
 from knotplan.cli import catalogue, geometry, plan, sim, state
 
 
-@click.group()
+class OneLineErrors(click.Group):
+    """A group whose every error, usage errors included, is one line on stderr."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, False, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, False, **extra)
+        except click.ClickException as exc:
+            click.echo(f"Error: {one_line(exc)}", err=True)
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            click.echo("Error: aborted", err=True)
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def one_line(exc: click.ClickException) -> str:
+    """The message of ``exc`` on one line, with where to find help for a usage error."""
+    text = " ".join(exc.format_message().split())
+    ctx = getattr(exc, "ctx", None)
+    if isinstance(exc, click.UsageError) and ctx is not None:
+        text += f" (see {ctx.command_path} --help)"
+    return text
+
+
+@click.group(cls=OneLineErrors)
 @click.version_option(package_name="knotplan")
 def main() -> None:
     """Knot-state explorer and planner for robot string tying (P-data + Face List).

@@ -27,6 +27,8 @@ from knotplan.cli.options import (
 )
 from knotplan.cli.render import console, render_query, render_stats
 from knotplan.core.moves import PAPER_MOVES, parse_kinds
+from knotplan.files import atomic_output, check_not_input
+from knotplan.limits import MAX_STATE_CROSSINGS
 from knotplan.planning.costs import load_costs
 
 
@@ -119,7 +121,11 @@ def stats(catalog, as_json) -> None:
 
 @click.command()
 @catalog_option
-@click.option("--crossings", type=int, help="Only states with this many crossings.")
+@click.option(
+    "--crossings",
+    type=click.IntRange(0, MAX_STATE_CROSSINGS),
+    help="Only states with this many crossings.",
+)
 @click.option("--knot", help="Only states whose closure is this knot (e.g. m3_1, 0_1).")
 @click.option("--ends-outer", is_flag=True, help="Both endpoints in the outer face.")
 @click.option("--I", "i_face", type=click.Choice(["inner", "outer"]), help="Face of I.")
@@ -169,15 +175,16 @@ def export(catalog, fmt, output, no_edges) -> None:
     Example:
         knotplan export --format graphml -o states.graphml
     """
+    from knotplan.catalogue.store import default_catalogue_path, open_catalogue
     from knotplan.catalogue.store import export as catalogue_export
-    from knotplan.catalogue.store import open_catalogue
 
+    if output is not None:
+        check_not_input(output, [catalog or default_catalogue_path()])
     conn = open_catalogue(catalog)
     if output is None:
         out = sys.stdout.buffer if fmt == "graphml" else sys.stdout
         catalogue_export(conn, fmt, out, not no_edges)
         return
-    mode = "wb" if fmt == "graphml" else "w"
-    with open(output, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as out:
+    with atomic_output(output, [catalog or default_catalogue_path()], fmt == "graphml") as out:
         counts = catalogue_export(conn, fmt, out, not no_edges)
     click.echo(f"wrote {counts['states']} states, {counts['edges']} edges to {output}", err=True)

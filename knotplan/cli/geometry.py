@@ -9,6 +9,7 @@ from knotplan.cli.options import (
     emit_json,
     ends_option,
     json_option,
+    layout_limit,
     output_option,
     state_options,
     surface_option,
@@ -98,6 +99,7 @@ def embed(state, pdata, faces, surface, ends, output, rope, plain, max_length, a
     if plain and max_length is not None:
         raise click.UsageError("--max-length applies to the rope layout, not to --plain")
     d = resolve_state(state, pdata, faces, surface, ends)
+    layout_limit(d)
     points, quality = embed_with_quality(
         d, rope=True if rope else (False if plain else None), max_length=max_length
     )
@@ -129,5 +131,7 @@ def draw(state, pdata, faces, surface, ends, output) -> None:
     """
     from knotplan.geometry.draw import draw as draw_state
 
-    draw_state(resolve_state(state, pdata, faces, surface, ends), output)
+    d = resolve_state(state, pdata, faces, surface, ends)
+    layout_limit(d)
+    draw_state(d, output)
     console.print(f"wrote {output}")

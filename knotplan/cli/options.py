@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 
 import click
 
 from knotplan.errors import KnotplanError
+from knotplan.inputs import InputLimitError
+from knotplan.limits import MAX_LAYOUT_CROSSINGS
 
 
 def domain_errors(fn):
@@ -31,9 +34,20 @@ def domain_errors(fn):
     return wrapper
 
 
+def _strict(obj):
+    """``obj`` with every non-finite float replaced: infinity by "forbidden", NaN by None."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None if math.isnan(obj) else "forbidden"
+    if isinstance(obj, dict):
+        return {k: _strict(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_strict(v) for v in obj]
+    return obj
+
+
 def emit_json(obj) -> None:
-    """Print ``obj`` as indented JSON."""
-    click.echo(json.dumps(obj, indent=2))
+    """Print ``obj`` as indented strict JSON (never a bare NaN or Infinity token)."""
+    click.echo(json.dumps(_strict(obj), indent=2, allow_nan=False))
 
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
@@ -73,6 +87,15 @@ def state_options(fn):
     fn = click.option("--faces", help="Face List in the paper's notation (with --pdata).")(fn)
     fn = click.option("--pdata", help="P-data rows separated by ';' (instead of STATE).")(fn)
     return fn
+
+
+def layout_limit(d) -> None:
+    """Refuse to lay out a state beyond MAX_LAYOUT_CROSSINGS (``draw``, ``embed``)."""
+    if d.n > MAX_LAYOUT_CROSSINGS:
+        raise InputLimitError(
+            f"state has {d.n} crossings; draw/embed lay out at most {MAX_LAYOUT_CROSSINGS}"
+            " (docs/limits.md)"
+        )
 
 
 def output_option(required: bool, help: str):

@@ -2,31 +2,53 @@
 
 from __future__ import annotations
 
+import time
+
 import click
 
-from knotplan.cli.options import costs_option, domain_errors, emit_json, json_option, surface_option
+from knotplan.cli.options import (
+    costs_option,
+    domain_errors,
+    emit_json,
+    json_option,
+    layout_limit,
+    surface_option,
+)
 from knotplan.cli.render import render_plan, render_tree
-from knotplan.errors import KnotplanError
+from knotplan.core.diagram import Diagram
+from knotplan.errors import KnotplanError, SearchLimitError
+from knotplan.files import check_not_input
+from knotplan.limits import PLAN_TIMEOUT_S
 from knotplan.planning.costs import load_costs
-from knotplan.planning.search import knot_goal, plan, search_tree
+from knotplan.planning.search import choose_moves, knot_goal, plan, search_tree
 from knotplan.planning.targets import resolve_state
 
 
-def _plans(s, goal, cost, move_set, max_crossings, k, catalog_path):
-    if catalog_path is None:
-        return plan(s, goal, cost=cost, moves=move_set, max_crossings=max_crossings, k=k)
-    from knotplan.catalogue.lookup import plan_with_catalogue
+def _plans(s, goal, cost, move_set, max_crossings, k, catalog_path, deadline):
+    if catalog_path is not None and isinstance(goal, Diagram) and k == 1:
+        from knotplan.catalogue.lookup import stored_plan
 
-    return plan_with_catalogue(
-        catalog_path, s, goal, cost=cost, moves=move_set, max_crossings=max_crossings, k=k
+        bound_ok = max_crossings is None or max(s.n, goal.n) <= max_crossings
+        hit = stored_plan(catalog_path, s, goal, choose_moves(s, goal, move_set), cost)
+        if hit is not None and bound_ok:
+            return [hit]
+    return plan(
+        s, goal, cost=cost, moves=move_set, max_crossings=max_crossings, k=k, deadline=deadline
     )
 
 
-def _draw(best, path: str) -> None:
+def _draw(best, path: str, inputs) -> None:
     from knotplan.geometry.draw import draw_plan
 
     states = [best.start, *[st.state for st in best.steps]]
+    for d in states:
+        layout_limit(d)
+    check_not_input(path, inputs)
     draw_plan(states, [str(st.move) for st in best.steps], [st.cost for st in best.steps], path)
+
+
+def _ran_out(exc: SearchLimitError, timeout: float) -> KnotplanError:
+    return SearchLimitError(f"no plan within --timeout {timeout:g} s ({exc}); allow more time")
 
 
 @click.command(name="plan")
@@ -52,6 +74,14 @@ def _draw(best, path: str) -> None:
     type=click.Path(dir_okay=False),
     help="Catalogue to speed up the search (never changes the answer).",
 )
+@click.option(
+    "--timeout",
+    type=click.FloatRange(0, 86400, min_open=True),
+    default=PLAN_TIMEOUT_S,
+    show_default=True,
+    metavar="SECONDS",
+    help="Give up (one line, exit 1) when the search has run this long.",
+)
 @click.option("--tree", is_flag=True, help="Draw the search tree around the optimum.")
 @click.option(
     "--draw", "draw_path", type=click.Path(dir_okay=False), help="Draw the plan (SVG/PNG)."
@@ -60,10 +90,12 @@ def _draw(best, path: str) -> None:
 @json_option
 @domain_errors
 def plan_cmd(
-    start, target, knot, costs_path, move_set, max_crossings, k, catalog_path, tree, draw_path,
-    surface, as_json,
+    start, target, knot, costs_path, move_set, max_crossings, k, catalog_path, timeout, tree,
+    draw_path, surface, as_json,
 ) -> None:  # fmt: skip
     """Minimum-cost plan from --from to --to (a state) or --knot (a knot type).
+
+    The search gives up after --timeout seconds (default 60) with a one-line error.
 
     \b
     Example (the paper's overhand knot, cost 17, with the tree of Fig. 11):
@@ -75,15 +107,20 @@ def plan_cmd(
     cost = load_costs(costs_path)
     s = resolve_state(start, surface=surface)
     goal = resolve_state(target, surface=surface) if target is not None else knot_goal(knot)
-    plans = _plans(s, goal, cost, move_set, max_crossings, k, catalog_path)
+    deadline = time.monotonic() + timeout
+    try:
+        plans = _plans(s, goal, cost, move_set, max_crossings, k, catalog_path, deadline)
+        tree_rec = None
+        if tree:
+            tree_rec = search_tree(
+                s, goal, plans[0], cost=cost, moves=move_set, max_crossings=max_crossings,
+                deadline=deadline,
+            )  # fmt: skip
+    except SearchLimitError as exc:
+        raise _ran_out(exc, timeout) from None
     recs = [p.to_dict("oriented") for p in plans]
     if draw_path:
-        _draw(plans[0], draw_path)
-    tree_rec = None
-    if tree:
-        tree_rec = search_tree(
-            s, goal, plans[0], cost=cost, moves=move_set, max_crossings=max_crossings
-        )
+        _draw(plans[0], draw_path, (costs_path, catalog_path))
     if as_json:
         out = dict(recs[0])
         out.update({"costs": cost.name, "moves": move_set})

@@ -31,12 +31,16 @@ def render_state(rec: dict, title: str | None = None) -> None:
     console.print(f"code: {rec['code']}")
 
 
-def render_moves(rows: list[dict]) -> None:
+def render_moves(rows: list[dict], total: int) -> None:
     table = Table("move", "class", "cost", "result Face List")
     for r in rows:
-        table.add_row(r["move"], r["class"], f"{r['cost']:g}", r["face_list"])
+        cost = r["cost"] if isinstance(r["cost"], str) else f"{r['cost']:g}"
+        table.add_row(r["move"], r["class"], cost, r["face_list"])
     console.print(table)
-    console.print(f"{len(rows)} legal moves")
+    if total > len(rows):
+        console.print(f"{total:,} legal moves; the first {len(rows):,} listed (--limit 0 for all)")
+    else:
+        console.print(f"{total:,} legal moves")
 
 
 def render_plan(rec: dict, title: str) -> None:

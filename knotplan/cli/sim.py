@@ -8,6 +8,7 @@ import click
 
 from knotplan.cli.options import costs_option, domain_errors, emit_json, json_option
 from knotplan.cli.render import err_console, render_execution, render_plan_warnings, render_replay
+from knotplan.files import atomic_path, check_not_input
 
 
 @click.command(name="execute")
@@ -46,24 +47,19 @@ def execute_cmd(
 
     if sum(x is not None for x in (plan_path, target, knot)) != 1:
         raise RunError("give exactly one of --plan PLAN.json, --to TARGET or --knot TYPE")
+    check_not_input(log_path, (plan_path, costs_path))
     planned, warnings = None, []
     if plan_path is not None:
         start, planned, target = planned_from_plan(read_plan(plan_path), start)
         warnings = plan_warnings(start, planned)
         if not as_json:
             render_plan_warnings(warnings)
-    res = run(
-        start,
-        target,
-        knot=knot,
-        seed=seed,
-        log_path=log_path,
-        costs=costs_path,
-        gui=gui,
-        max_retries=max_retries,
-        planned=planned,
-    )
-    rec = res.to_dict()
+    with atomic_path(log_path, inputs=(plan_path, costs_path)) as tmp_log:
+        res = run(
+            start, target, knot=knot, seed=seed, log_path=tmp_log, costs=costs_path, gui=gui,
+            max_retries=max_retries, planned=planned,
+        )  # fmt: skip
+    rec = {**res.to_dict(), "log": log_path}
     if as_json:
         emit_json({**rec, "warnings": warnings})
     else:

@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import itertools
+
 import click
 
 from knotplan.cli.options import costs_option, domain_errors, emit_json, json_option, state_options
 from knotplan.cli.render import console, render_moves, render_state, render_targets
+from knotplan.core.canonical import canonical_code
 from knotplan.core.describe import describe
-from knotplan.core.moves import apply_moves, legal_steps, parse_kinds
+from knotplan.core.moves import apply_move, apply_moves, candidate_moves, count_moves, parse_kinds
 from knotplan.core.notation import parse_moves
-from knotplan.planning.costs import load_costs
+from knotplan.errors import NotationError
+from knotplan.limits import MOVES_LIST_DEFAULT
+from knotplan.planning.costs import cost_json, load_costs
 from knotplan.planning.targets import resolve_state, target_table
 
 
@@ -44,7 +49,10 @@ def apply(moves, start, pdata, faces, surface, ends, as_json) -> None:
         knotplan apply 'R_I+(1,l,-,ccw)' 'C_T+(2,r,U,ccw)'
     """
     state = resolve_state(start, pdata, faces, surface, ends)
-    done = apply_moves(state, parse_moves(list(moves)), numbered=True)
+    parsed = parse_moves(list(moves))
+    if not parsed:
+        raise NotationError("no move given (e.g. knotplan apply 'R_I+(1,l,-,ccw)')")
+    done = apply_moves(state, parsed, numbered=True)
     steps = [
         {"move": str(s.move), "class": s.cost_class, "state": describe(s.state, ends)} for s in done
     ]
@@ -62,9 +70,16 @@ def apply(moves, start, pdata, faces, surface, ends, as_json) -> None:
 @state_options
 @click.option("--kinds", help="Comma-separated move kinds (default: all).")
 @costs_option
+@click.option(
+    "--limit",
+    type=click.IntRange(0, None),
+    default=MOVES_LIST_DEFAULT,
+    show_default=True,
+    help="List at most this many moves (all are counted); 0 lists every one.",
+)
 @json_option
 @domain_errors
-def moves_cmd(state, pdata, faces, surface, ends, kinds, costs_path, as_json) -> None:
+def moves_cmd(state, pdata, faces, surface, ends, kinds, costs_path, limit, as_json) -> None:
     """Every legal move from STATE with its cost class, cost and resulting Face List.
 
     \b
@@ -73,20 +88,25 @@ def moves_cmd(state, pdata, faces, surface, ends, kinds, costs_path, as_json) ->
     """
     cost = load_costs(costs_path)
     d = resolve_state(state, pdata, faces, surface, ends)
-    rows = [
-        {
-            "move": str(s.move),
-            "class": s.cost_class,
-            "cost": cost(s.cost_class),
-            "face_list": s.state.face_list_text(),
-            "code": describe(s.state, ends)["code"],
-        }
-        for s in legal_steps(d, parse_kinds(kinds))
-    ]
+    chosen = parse_kinds(kinds)
+    total = count_moves(d, chosen)
+    listed = itertools.islice(candidate_moves(d, chosen), limit or None)
+    rows = []
+    for m in listed:
+        step = apply_move(d, m)
+        rows.append(
+            {
+                "move": str(step.move),
+                "class": step.cost_class,
+                "cost": cost_json(cost(step.cost_class)),
+                "face_list": step.state.face_list_text(),
+                "code": canonical_code(step.state, step.state.surface, ends),
+            }
+        )
     if as_json:
-        emit_json({"state": describe(d, ends)["code"], "moves": rows})
+        emit_json({"state": describe(d, ends)["code"], "moves": rows, "count": total})
         return
-    render_moves(rows)
+    render_moves(rows, total)
 
 
 @click.command()

@@ -460,6 +460,25 @@ def candidate_moves(d: Diagram, kinds: Iterable[str] = ALL_KINDS) -> Iterator[Mo
             yield m
 
 
+def count_moves(d: Diagram, kinds: Iterable[str] = ALL_KINDS) -> int:
+    """``len(list(candidate_moves(d, kinds)))`` without listing the R_II+ moves one by one.
+
+    R_II+ pairs two darts of one face on different segments, with a mark (U/L) and, in the
+    outer face, a turn (cw/ccw): their number is read off the face sizes in O(segments).
+    """
+    kinds = tuple(kinds)
+    n = sum(1 for _ in candidate_moves(d, tuple(k for k in kinds if k != "R_II+")))
+    if "R_II+" not in kinds:
+        return n
+    for walk in d.faces_raw:
+        per_seg: dict[int, int] = {}
+        for x in walk:
+            per_seg[dart_segment(x)] = per_seg.get(dart_segment(x), 0) + 1
+        pairs = len(walk) ** 2 - sum(c * c for c in per_seg.values())
+        n += pairs * 2 * len(_ts(d, walk[0]))
+    return n
+
+
 def preview(d: Diagram, m: Move) -> tuple[str, int]:
     """Cost class and crossing count of ``apply_move(d, m)``, read off ``d`` alone.
 

@@ -16,6 +16,8 @@ import re
 from knotplan.core.diagram import Diagram, dart
 from knotplan.core.moves import Move
 from knotplan.errors import DiagramError, NotationError
+from knotplan.inputs import NUMBER, bounded_int, clip
+from knotplan.limits import MAX_NOTATION_CHARS, MAX_STATE_CROSSINGS
 
 # -- moves -----------------------------------------------------------------------------------------
 _MOVE_RE = re.compile(
@@ -35,9 +37,18 @@ _ARITY = {
 
 
 def _seg(text: str, move: str) -> int:
-    if not text.isdigit() or int(text) < 1:
-        raise NotationError(f"{move}: segment number must be a positive integer, got {text!r}")
-    return int(text)
+    return bounded_int(text, f"{move}: segment number")
+
+
+def _bounded_text(text: str, what: str) -> str:
+    """``text`` if it is a string no longer than MAX_NOTATION_CHARS."""
+    if not isinstance(text, str):
+        raise NotationError(f"{what} must be text, got {type(text).__name__}")
+    if len(text) > MAX_NOTATION_CHARS:
+        raise NotationError(
+            f"{what} is {len(text):,} characters, more than the limit of {MAX_NOTATION_CHARS:,}"
+        )
+    return text
 
 
 def _pick(text: str, allowed: tuple[str, ...], what: str, move: str) -> str:
@@ -48,12 +59,14 @@ def _pick(text: str, allowed: tuple[str, ...], what: str, move: str) -> str:
 
 def parse_move(text: str) -> Move:
     """Parse one move such as ``R_I+(1,l,-,ccw)``, ``C_T+(3,l,L)``, ``R_II-(4,7)`` or ``C_I-``."""
-    m = _MOVE_RE.match(text)
+    m = _MOVE_RE.match(_bounded_text(text, "move"))
     if not m:
         raise NotationError(
-            f"not a move: {text!r} (expected e.g. R_I+(1,l,-,ccw), C_T+(3,l,L), R_I-(2), C_I-)"
+            f"not a move: {clip(text)!r} "
+            "(expected e.g. R_I+(1,l,-,ccw), C_T+(3,l,L), R_I-(2), C_I-)"
         )
     kind, body = m.group(1), m.group(3)
+    text = clip(text)
     args = [a.strip() for a in body.split(",")] if body and body.strip() else []
     usage = f"{kind}({_ARITY[kind].replace(' ', ',')})"
     if kind in ("C_I-", "C_T-"):
@@ -89,6 +102,7 @@ def parse_moves(texts: list[str]) -> list[Move]:
     """Parse several moves; each text may also hold several moves separated by spaces/arrows."""
     out = []
     for t in texts:
+        _bounded_text(t, "move")
         for part in re.split(r"\s*(?:->|→|;)\s*|\s+(?![^(]*\))", t.strip()):
             if part:
                 out.append(parse_move(part))
@@ -123,7 +137,7 @@ def pdata_text(d: Diagram) -> str:
 
 def _pdata_parse(text: str) -> tuple[list[int], list[bool], dict[int, int]]:
     """Rows of P-data -> (word labels, over, eps by label)."""
-    body = text.strip()
+    body = _bounded_text(text, "P-data").strip()
     if body in ("", "[]", "()", "-", "empty"):
         return [], [], {}
     rows = [r.split() for r in re.split(r"[;\n/]", body.replace(",", " ")) if r.strip()]
@@ -134,6 +148,8 @@ def _pdata_parse(text: str) -> tuple[list[int], list[bool], dict[int, int]]:
     if len({len(r) for r in rows}) != 1:
         raise NotationError(f"P-data rows differ in length: {[len(r) for r in rows]}")
     m = len(rows[0])
+    if m > 2 * MAX_STATE_CROSSINGS:
+        raise NotationError(f"P-data has {m // 2} crossings, more than {MAX_STATE_CROSSINGS}")
     if m % 2:
         raise NotationError(
             f"P-data has {m} columns; every crossing is passed twice, so it must be even"
@@ -141,13 +157,10 @@ def _pdata_parse(text: str) -> tuple[list[int], list[bool], dict[int, int]]:
     for i, x in enumerate(rows[0]):
         if x != str(i + 1):
             raise NotationError(f"P-data row 1 must count passages 1..{m}; column {i + 1} is {x!r}")
-    labels = []
-    for i, x in enumerate(rows[1]):
-        if not x.isdigit() or int(x) < 1:
-            raise NotationError(
-                f"P-data row 2, column {i + 1}: crossing number {x!r} is not positive"
-            )
-        labels.append(int(x))
+    labels = [
+        bounded_int(x, f"P-data row 2, column {i + 1}: crossing number")
+        for i, x in enumerate(rows[1])
+    ]
     for i, x in enumerate(rows[2]):
         if x not in ("+", "-"):
             raise NotationError(f"P-data row 3, column {i + 1}: sign must be + or -, got {x!r}")
@@ -186,18 +199,18 @@ def _pdata_parse(text: str) -> tuple[list[int], list[bool], dict[int, int]]:
 
 
 # -- Face List -------------------------------------------------------------------------------------
-_FACE_RE = re.compile(r"F\s*(\d+)\s*\(([^()]*)\)")
-_ENTRY_RE = re.compile(r"^(\d+)([fb]?)$")
+_FACE_RE = re.compile(rf"F\s*({NUMBER})\s*\(([^()]*)\)", re.ASCII)
+_ENTRY_RE = re.compile(rf"^({NUMBER})([fb]?)$", re.ASCII)
 
 
 def parse_face_list(text: str) -> list[tuple[tuple[int, int], ...]]:
     """Parse ``F1(2b,4f) F2(2f,5,3f) F3(1,3b,4b)`` into entry tuples (outer face last)."""
-    body = text.strip()
+    body = _bounded_text(text, "Face List").strip()
     faces = []
     pos = 0
     for m in _FACE_RE.finditer(body):
         if body[pos : m.start()].strip():
-            raise NotationError(f"Face List: cannot read {body[pos : m.start()].strip()!r}")
+            raise NotationError(f"Face List: cannot read {clip(body[pos : m.start()].strip())!r}")
         pos = m.end()
         if int(m.group(1)) != len(faces) + 1:
             raise NotationError(
@@ -208,13 +221,14 @@ def parse_face_list(text: str) -> list[tuple[tuple[int, int], ...]]:
             e = _ENTRY_RE.match(raw.strip())
             if not e:
                 raise NotationError(
-                    f"Face List: entry {raw.strip()!r} in F{m.group(1)} is not like 3, 2f or 4b"
+                    f"Face List: entry {clip(raw.strip())!r} in F{m.group(1)} "
+                    "is not like 3, 2f or 4b"
                 )
             kind = {"": 0, "b": 1, "f": 2}[e.group(2)]
             entries.append((int(e.group(1)), kind))
         faces.append(tuple(entries))
     if body[pos:].strip():
-        raise NotationError(f"Face List: cannot read {body[pos:].strip()!r}")
+        raise NotationError(f"Face List: cannot read {clip(body[pos:].strip())!r}")
     if not faces:
         raise NotationError("Face List is empty (a straight string is F1(1))")
     return faces
@@ -263,7 +277,7 @@ def from_pdata(pdata: str, faces: str | None = None, surface: str = "plane") -> 
 
 
 # -- state codes -----------------------------------------------------------------------------------
-_CODE_RE = re.compile(r"^([ps])([ou]):((?:\d+[UL])*):([+-]*)(?::(\d+[fb]?))?$")
+_CODE_RE = re.compile(rf"^([ps])([ou]):((?:{NUMBER}[UL])*):([+-]*)(?::({NUMBER}[fb]?))?$", re.ASCII)
 
 
 def _outer_entry(d: Diagram) -> str:
@@ -285,15 +299,22 @@ def format_code(d: Diagram, ends: str = "oriented") -> str:
 
 def parse_code(code: str) -> tuple[Diagram, str]:
     """Parse a state code back into (diagram, ends)."""
-    m = _CODE_RE.match(code.strip())
+    m = _CODE_RE.match(_bounded_text(code, "state code").strip())
     if not m:
-        raise NotationError(f"not a state code: {code!r} (expected e.g. po:1U2L3U1L2U3L:---:1)")
+        raise NotationError(
+            f"not a state code: {clip(code)!r} (expected e.g. po:1U2L3U1L2U3L:---:1)"
+        )
     surf, ends, passages, signs, outer = m.groups()
+    code = clip(code)
     if (surf == "p") != (outer is not None):
         raise NotationError(
             f"state code {code!r}: a plane code ends with its outer face, a sphere code does not"
         )
-    toks = re.findall(r"(\d+)([UL])", passages)
+    toks = re.findall(r"([0-9]+)([UL])", passages)
+    if len(toks) > 2 * MAX_STATE_CROSSINGS:
+        raise NotationError(
+            f"state code has {len(toks) // 2} crossings, more than {MAX_STATE_CROSSINGS}"
+        )
     labels = [int(n) for n, _ in toks]
     over = [u == "U" for _, u in toks]
     n = len(set(labels))

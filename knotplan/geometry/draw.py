@@ -19,6 +19,7 @@ import numpy as np
 
 from knotplan.core.diagram import Diagram
 from knotplan.errors import KnotplanError
+from knotplan.files import atomic_path
 from knotplan.geometry.embed import BUMP, Layout, _heights, face_at, layout_2d
 from knotplan.geometry.recognize import find_passages
 
@@ -264,12 +265,13 @@ def _png(shapes: list[_Shape], w: float, h: float, path: Path) -> None:
 
 def _write(shapes: list[_Shape], w: float, h: float, path: str | Path) -> Path:
     path = Path(path)
-    if path.suffix.lower() == ".svg":
-        path.write_text(_svg(shapes, w, h))
-    elif path.suffix.lower() == ".png":
-        _png(shapes, w, h, path)
-    else:
+    if path.suffix.lower() not in (".svg", ".png"):
         raise DrawError(f"{path}: drawing must be .svg or .png")
+    with atomic_path(path) as tmp:
+        if path.suffix.lower() == ".svg":
+            tmp.write_text(_svg(shapes, w, h), encoding="utf-8")
+        else:
+            _png(shapes, w, h, tmp)
     return path
 
 

@@ -13,7 +13,6 @@ outer face from a ray cast from beyond the chain. Rules and tolerances: ``docs/g
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,8 @@ import numpy as np
 
 from knotplan.core.diagram import Diagram, dart
 from knotplan.errors import KnotplanError
+from knotplan.inputs import check_file_size, load_json_bounded
+from knotplan.limits import MAX_CHAIN_POINTS, MAX_INPUT_BYTES
 
 __all__ = [
     "PointChainError",
@@ -73,6 +74,8 @@ def _as_chain(points: np.ndarray) -> np.ndarray:
         raise PointChainError(f"point chain is not a numeric array: {exc}") from None
     if a.ndim != 2 or a.shape[1] != 3:
         raise PointChainError(f"point chain must have shape (N, 3), got {a.shape}")
+    if len(a) > MAX_CHAIN_POINTS:
+        raise _too_many(len(a))
     if len(a) < 2:
         raise PointChainError(f"point chain needs at least 2 points, got {len(a)}")
     bad = ~np.isfinite(a).all(axis=1)
@@ -98,31 +101,66 @@ def _merge_close(a: np.ndarray, tol: float) -> np.ndarray:
 
 
 def load_points(path: str | Path) -> np.ndarray:
-    """Read an (N,3) chain from ``.csv`` (header optional), ``.npy`` (no pickles) or ``.json``."""
+    """Read an (N,3) chain from ``.csv`` (header optional), ``.npy`` (no pickles) or ``.json``.
+
+    Files over MAX_INPUT_BYTES, JSON nested deeper than MAX_JSON_DEPTH and chains of more than
+    MAX_CHAIN_POINTS points are refused before anything large is allocated.
+    """
     path = Path(path)
     suffix = path.suffix.lower()
     try:
+        if suffix not in (".npy", ".json", ".csv", ".txt"):
+            raise PointChainError(f"{path}: unknown point file type {suffix!r} (csv, npy, json)")
+        check_file_size(path, MAX_INPUT_BYTES, "point chain")
         if suffix == ".npy":
-            data = np.load(path, allow_pickle=False)
+            data = _read_npy(path)
         elif suffix == ".json":
-            obj = json.loads(path.read_text())
+            obj = load_json_bounded(path.read_bytes(), str(path), PointChainError)
             data = obj.get("points") if isinstance(obj, dict) else obj
             if data is None:
                 raise PointChainError(f"{path}: JSON object has no 'points'")
-        elif suffix in (".csv", ".txt"):
-            data = _read_csv(path.read_text())
         else:
-            raise PointChainError(f"{path}: unknown point file type {suffix!r} (csv, npy, json)")
+            data = _read_csv(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise PointChainError(f"{path}: {exc.strerror or exc}") from None
-    except (ValueError, json.JSONDecodeError) as exc:
+    except (ValueError, UnicodeDecodeError) as exc:
         raise PointChainError(f"{path}: cannot read points: {exc}") from None
+    if isinstance(data, list) and len(data) > MAX_CHAIN_POINTS:
+        raise _too_many(len(data))
     return _as_chain(data)
+
+
+def _too_many(n: int) -> PointChainError:
+    return PointChainError(
+        f"point chain has {n:,} points, more than the limit of {MAX_CHAIN_POINTS:,}"
+    )
+
+
+def _read_npy(path: Path) -> np.ndarray:
+    """An .npy array whose header (shape, dtype) is checked before the data is read."""
+    with open(path, "rb") as f:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            shape, _fortran, dtype = np.lib.format.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, _fortran, dtype = np.lib.format.read_array_header_2_0(f)
+        else:
+            raise PointChainError(f"{path}: unsupported .npy version {version}")
+    if dtype.hasobject:
+        raise PointChainError(f"{path}: .npy holds Python objects (never unpickled)")
+    count = math.prod(shape)
+    if count > 3 * MAX_CHAIN_POINTS:
+        raise _too_many(count // 3 if len(shape) == 2 else count)
+    if count * dtype.itemsize > path.stat().st_size:
+        raise PointChainError(f"{path}: .npy header claims more data than the file holds")
+    return np.load(path, allow_pickle=False)
 
 
 def _read_csv(text: str) -> list[list[float]]:
     rows = []
     for n, line in enumerate(text.splitlines(), 1):
+        if len(rows) > MAX_CHAIN_POINTS:
+            raise _too_many(len(rows))
         line = line.strip()
         if not line or line.startswith("#"):
             continue

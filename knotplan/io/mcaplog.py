@@ -42,6 +42,9 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from knotplan.errors import KnotplanError
+from knotplan.inputs import load_json_bounded
+
 __all__ = [
     "OUTCOME_RECORD",
     "LogReadResult",
@@ -507,12 +510,13 @@ def read_log(path: str | Path, *, validate_crcs: bool = True) -> LogReadResult:
                     metadata[record.name] = dict(record.metadata)
                 elif isinstance(record, Message):
                     topic = channels[record.channel_id].topic
-                    msg = json.loads(record.data)
+                    msg = load_json_bounded(record.data, f"message on {topic}", LogShapeError)
                     count += 1
                     _collect(topic, msg, record.log_time, steps, points, images, logs)
             complete = True
         except (
             McapError,
+            LogShapeError,
             ValueError,
             KeyError,
             EOFError,
@@ -535,6 +539,10 @@ def read_log(path: str | Path, *, validate_crcs: bool = True) -> LogReadResult:
     )
 
 
+class LogShapeError(KnotplanError):
+    """A log message that is not of the shape knotplan writes on its topic."""
+
+
 def _collect(
     topic: str,
     msg: dict[str, Any],
@@ -544,27 +552,43 @@ def _collect(
     images: list[tuple[float, bytes]],
     logs: list[str],
 ) -> None:
-    t = log_time / 1e9
+    try:
+        _collect_one(topic, msg, log_time / 1e9, steps, points, images, logs)
+    except (KeyError, TypeError, AttributeError, ValueError, OverflowError, RecursionError) as exc:
+        raise LogShapeError(f"unexpected {topic} message ({type(exc).__name__}: {exc})") from None
+
+
+def _chain(raw: Any) -> np.ndarray:
+    """Logged link centres as an (N,3) array (N may be 0)."""
+    a = np.array(raw, dtype=float)
+    if a.size == 0:
+        return np.zeros((0, 3))
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"points of shape {a.shape}, not (N, 3)")
+    return a
+
+
+def _collect_one(topic, msg, t, steps, points, images, logs) -> None:
     if topic == "/steps":
         steps.append(
             LoggedStep(
                 step=int(msg["step"]),
                 attempt=int(msg.get("attempt", 0)),
-                move=msg["move"],
-                expected=msg["expected"],
-                recognized=msg["recognized"],
+                move=str(msg["move"]),
+                expected=str(msg["expected"]),
+                recognized=str(msg["recognized"]),
                 ok=bool(msg["ok"]),
                 time=t,
-                points=np.array(msg.get("points", []), dtype=float),
+                points=_chain(msg.get("points", [])),
                 error=str(msg.get("error", "")),
             )
         )
     elif topic == "/rope_points":
-        points.append((int(msg["step"]), np.array(msg["points"], dtype=float)))
+        points.append((int(msg["step"]), _chain(msg["points"])))
     elif topic == "/camera":
         images.append((t, base64.b64decode(msg["data"])))
     elif topic == "/log":
-        logs.append(msg["message"])
+        logs.append(str(msg["message"]))
 
 
 def summary_stats(path: str | Path) -> dict[str, Any]:

@@ -17,6 +17,7 @@ import numpy as np
 
 from knotplan.core.canonical import canonical_code
 from knotplan.errors import KnotplanError
+from knotplan.files import write_bytes_atomic
 from knotplan.geometry.recognize import recognize
 from knotplan.io.mcaplog import OUTCOME_RECORD, LogReadResult, read_log
 
@@ -96,10 +97,14 @@ def write_frames(log: LogReadResult, folder: str | Path) -> tuple[str, ...]:
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for n, (t, jpeg) in enumerate(log.images):
-        f = out / f"frame_{n:03d}_{t:07.2f}s.jpg"
-        f.write_bytes(jpeg)
+        f = write_bytes_atomic(out / f"frame_{n:03d}_{t:07.2f}s.jpg", jpeg)
         paths.append(str(f))
     return tuple(paths)
+
+
+def is_knotplan_log(log: LogReadResult) -> bool:
+    """Whether a log read back holds anything knotplan writes (its run record, steps, rope)."""
+    return "knotplan" in log.metadata or bool(log.steps) or bool(log.rope_points)
 
 
 def _finished(log: LogReadResult) -> str | None:
@@ -121,6 +126,11 @@ def replay_log(
     log = read_log(path)
     if log.message_count == 0 and not log.complete and not log.metadata:
         raise ReplayError(f"{path}: not a readable MCAP log ({log.error})")
+    if log.complete and not is_knotplan_log(log):
+        raise ReplayError(
+            f"{path}: not a knotplan log (no knotplan metadata, steps or rope points"
+            f" in {log.message_count} messages)"
+        )
     start = next((_again(recognize_fn, p) for k, p in log.rope_points if k == -1), None)
     frames = write_frames(log, frames_dir) if frames_dir else ()
     return Replay(str(path), log, start, _step_rows(log, recognize_fn), _finished(log), frames)

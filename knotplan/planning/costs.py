@@ -7,12 +7,15 @@
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from knotplan.errors import CostError
+from knotplan.inputs import clip, read_text_bounded
+from knotplan.limits import MAX_COST, MAX_COSTS_BYTES
 from knotplan.planning.shipped import shipped
 
 #: Every cost class a move can have (see ``docs/notation.md``).
@@ -39,10 +42,16 @@ CLASSES: tuple[str, ...] = (
 
 DEFAULT_NAME = "paper-table1"
 
+#: The word a cost table uses for a move that must never be made (its cost is ``math.inf``).
+FORBIDDEN = "forbidden"
+
 
 @dataclass(frozen=True)
 class CostModel:
-    """A total map from cost class to a non-negative cost; call it with a class name."""
+    """A total map from cost class to a non-negative cost; call it with a class name.
+
+    A forbidden class costs ``math.inf``; searches never take such a move.
+    """
 
     name: str
     table: tuple[tuple[str, float], ...]
@@ -82,6 +91,8 @@ def parse_costs(text: str, source: str = "<costs>") -> CostModel:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise CostError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise CostError(f"{source}: TOML nested too deeply") from None
     costs = data.get("costs")
     if not isinstance(costs, dict):
         raise CostError(f"{source}: no [costs] table")
@@ -96,11 +107,7 @@ def parse_costs(text: str, source: str = "<costs>") -> CostModel:
         where = f"{source}, line {line}" if line else source
         if key not in CLASSES:
             raise CostError(f"{where}: unknown cost class {key!r}")
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise CostError(f"{where}: cost of {key} must be a number, got {value!r}")
-        if value < 0 or value != value:
-            raise CostError(f"{where}: cost of {key} must be non-negative, got {value}")
-        table[key] = float(value)
+        table[key] = _cost_value(value, f"{where}: cost of {key}")
     missing = [c for c in CLASSES if c not in table]
     if missing:
         raise CostError(
@@ -111,15 +118,35 @@ def parse_costs(text: str, source: str = "<costs>") -> CostModel:
     return CostModel(str(data.get("name", source)), tuple((c, table[c]) for c in CLASSES))
 
 
+def _cost_value(value: object, what: str) -> float:
+    """A finite cost in [0, MAX_COST], or ``math.inf`` for the word ``forbidden``."""
+    if value == FORBIDDEN:
+        return math.inf
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise CostError(f"{what} must be a number or {FORBIDDEN!r}, got {clip(value)!r}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise CostError(
+            f"{what} must be finite, got {value} (write {FORBIDDEN!r} for an impossible move)"
+        )
+    if value < 0:
+        raise CostError(f"{what} must be non-negative, got {clip(value)}")
+    if value > MAX_COST:
+        raise CostError(f"{what} must be at most {MAX_COST:g}, got {clip(value)}")
+    return float(value)
+
+
+def cost_json(cost: float) -> float | str:
+    """A cost as JSON: the number, or ``"forbidden"`` for an impossible move."""
+    return FORBIDDEN if math.isinf(cost) else cost
+
+
 def load_costs(path: str | Path | None = None) -> CostModel:
     """Load a cost model from a TOML file, or the shipped Table I model when ``path`` is None."""
     if path is None:
         return parse_costs(_shipped(DEFAULT_NAME), DEFAULT_NAME)
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_text_bounded(p, MAX_COSTS_BYTES, "cost file")
     except OSError as exc:
         raise CostError(f"cannot read cost file {p}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise CostError(f"cost file {p} is not UTF-8 text") from None
     return parse_costs(text, str(p))

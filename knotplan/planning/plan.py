@@ -9,7 +9,6 @@ recorded states disagree with its moves is refused rather than executed.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,8 @@ from knotplan.core.diagram import Diagram
 from knotplan.core.moves import Move, apply_move
 from knotplan.core.notation import parse_move
 from knotplan.errors import KnotplanError
+from knotplan.inputs import InputLimitError, load_json_bounded, read_text_bounded
+from knotplan.limits import MAX_INPUT_BYTES, MAX_PLAN_STEPS
 
 
 class PlanFileError(KnotplanError):
@@ -88,6 +89,8 @@ class Plan:
             ]
         except (KeyError, TypeError, AttributeError) as exc:
             raise PlanFileError(f"not a plan from 'knotplan plan --json' (missing {exc})") from None
+        if len(raw) > MAX_PLAN_STEPS:
+            raise PlanFileError(f"plan has {len(raw):,} steps, more than {MAX_PLAN_STEPS:,}")
         try:
             start, _ = from_code(start_code)
         except KnotplanError as exc:
@@ -116,15 +119,10 @@ def _checked_step(state: Diagram, text: str, code: str, cost: Any) -> PlanStep:
 def read_plan(path: str | Path) -> Plan:
     """The plan in a plan file (``knotplan plan --json > PLAN.json``)."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise PlanFileError(f"{path}: not a text file") from None
-    try:
-        rec = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PlanFileError(f"{path}: not JSON: {exc.msg} (line {exc.lineno})") from None
-    except RecursionError:
-        raise PlanFileError(f"{path}: JSON nested too deeply") from None
+        text = read_text_bounded(path, MAX_INPUT_BYTES, "plan file")
+    except InputLimitError as exc:
+        raise PlanFileError(str(exc)) from None
+    rec = load_json_bounded(text, str(path), PlanFileError)
     try:
         return Plan.from_dict(rec)
     except PlanFileError as exc:

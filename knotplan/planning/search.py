@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -107,7 +108,9 @@ def successors(d: Diagram, kinds: Iterable[str], cost: Cost) -> Iterator[tuple[S
     """Every legal move of ``d`` of the given kinds, with its cost."""
     for m in candidate_moves(d, kinds):
         step = apply_move(d, m)
-        yield step, cost(step.cost_class)
+        c = cost(step.cost_class)
+        if c != math.inf:  # a forbidden move is never taken
+            yield step, c
 
 
 def predecessors(
@@ -126,7 +129,9 @@ def predecessors(
             continue
         for fm in forward_moves(pred, d, kind, um):
             step = apply_move(pred, fm)
-            yield step, pred, cost(step.cost_class)
+            c = cost(step.cost_class)
+            if c != math.inf:
+                yield step, pred, c
 
 
 class _Budget:
@@ -252,6 +257,8 @@ def _search(
             goals.append(label)
             continue
         for m, mcls, mc, he in h.expand(label.state, kinds, cost, max_crossings):
+            if mc == math.inf:
+                continue  # a forbidden move is never taken
             heapq.heappush(heap, (g + mc + he, g + mc, next(tie), label, m, mcls, mc, he))
     return goals
 
@@ -516,9 +523,11 @@ def search_tree(
     moves=None,
     max_crossings: int | None = None,
     width: int = 6,
+    deadline: float | None = None,
 ) -> dict:
     """The tree of Fig. 9/11: at each state of ``best``, the alternative moves and the cheapest
-    total reachable through each (``None`` if the goal cannot be reached through it)."""
+    total reachable through each (``None`` if the goal cannot be reached through it).
+    Raises :class:`SearchLimitError` past ``deadline`` (a :func:`time.monotonic` value)."""
     cost = cost or load_costs()
     kinds = choose_moves(start, goal, moves)
     levels = []
@@ -529,8 +538,13 @@ def search_tree(
             if max_crossings is not None and step.state.n > max_crossings:
                 continue
             try:
-                rest = plan(step.state, goal, cost=cost, moves=kinds, max_crossings=max_crossings)
+                rest = plan(
+                    step.state, goal, cost=cost, moves=kinds, max_crossings=max_crossings,
+                    deadline=deadline,
+                )  # fmt: skip
                 total: float | None = g + c + rest[0].total
+            except SearchLimitError:
+                raise
             except NoPlanError:
                 total = None
             alts.append(
