@@ -55,10 +55,12 @@ def atomic_path(path: str | Path, inputs: Iterable[str | Path | None] = ()) -> I
     check_not_input(target, inputs)
     if target.is_dir():
         raise OutputError(f"{path}: is a directory")
-    fd, tmp = tempfile.mkstemp(
-        dir=target.parent if str(target.parent) else ".", prefix=f".{target.name}.",
-        suffix=f".tmp{target.suffix}",
-    )  # fmt: skip
+    try:
+        fd, tmp = tempfile.mkstemp(
+            dir=target.parent, prefix=f".{target.name}.", suffix=f".tmp{target.suffix}"
+        )
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write there ({exc.strerror})") from None
     os.close(fd)
     os.chmod(tmp, _mode_for(target))
     try:

@@ -30,11 +30,12 @@ def check_contract(args: list[str], watch: Iterable[Path] = (), changes: bool = 
     """Invoke ``knotplan ARGS`` and assert the contract; ``watch`` are files that must be
     unchanged on failure (and, unless ``changes``, on success too)."""
     watch = list(watch)
+    shown = [a if len(str(a)) <= 80 else f"{str(a)[:80]}..." for a in map(str, args)]
     before = _snapshot(watch)
     result = CliRunner().invoke(main, [str(a) for a in args])
     exc = result.exception
     assert exc is None or isinstance(exc, SystemExit), (
-        f"knotplan {args!r} raised {type(exc).__name__}: {exc}"
+        f"knotplan {shown!r} raised {type(exc).__name__}: {exc}"
     )
     assert "Traceback" not in result.output + result.stderr
     if result.exit_code == 0:
@@ -42,9 +43,9 @@ def check_contract(args: list[str], watch: Iterable[Path] = (), changes: bool = 
             _strict_json(result.stdout)
     else:
         lines = result.stderr.strip().splitlines()
-        assert len(lines) == 1, f"knotplan {args!r}: stderr is not one line: {result.stderr!r}"
+        assert len(lines) == 1, f"knotplan {shown!r}: stderr is not one line: {result.stderr!r}"
     if result.exit_code != 0 or not changes:
         after = _snapshot(watch)
         for p, data in before.items():
-            assert after.get(p) == data, f"knotplan {args!r} changed {p} (exit {result.exit_code})"
+            assert after.get(p) == data, f"knotplan {shown!r} changed {p} (exit {result.exit_code})"
     return result

@@ -139,13 +139,21 @@ def _too_many(n: int) -> PointChainError:
 def _read_npy(path: Path) -> np.ndarray:
     """An .npy array whose header (shape, dtype) is checked before the data is read."""
     with open(path, "rb") as f:
-        version = np.lib.format.read_magic(f)
-        if version == (1, 0):
-            shape, _fortran, dtype = np.lib.format.read_array_header_1_0(f)
-        elif version == (2, 0):
-            shape, _fortran, dtype = np.lib.format.read_array_header_2_0(f)
-        else:
-            raise PointChainError(f"{path}: unsupported .npy version {version}")
+        try:
+            version = np.lib.format.read_magic(f)
+            readers = {
+                (1, 0): np.lib.format.read_array_header_1_0,
+                (2, 0): np.lib.format.read_array_header_2_0,
+            }
+            if version not in readers:
+                raise PointChainError(f"{path}: unsupported .npy version {version}")
+            shape, _fortran, dtype = readers[version](f)
+        except PointChainError:
+            raise
+        except Exception as exc:  # numpy's header parser raises many types on bad headers
+            raise PointChainError(
+                f"{path}: not a valid .npy header ({type(exc).__name__})"
+            ) from None
     if dtype.hasobject:
         raise PointChainError(f"{path}: .npy holds Python objects (never unpickled)")
     count = math.prod(shape)

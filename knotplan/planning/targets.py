@@ -9,12 +9,14 @@ from), ``pdata`` and ``faces`` in the paper's notation. ``#`` starts a comment.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from knotplan.core.canonical import canonical, from_code
 from knotplan.core.diagram import Diagram
 from knotplan.core.notation import from_pdata
 from knotplan.errors import NotationError
+from knotplan.inputs import clip
 from knotplan.planning.shipped import shipped
 
 
@@ -52,6 +54,9 @@ def parse_target(text: str, name: str) -> Target:
     return Target(name, from_pdata(fields["pdata"], fields["faces"]), fields["source"])
 
 
+_TARGET_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}", re.ASCII)
+
+
 def load_target(name: str) -> Diagram:
     """The state of a shipped target."""
     return get_target(name).state
@@ -59,9 +64,9 @@ def load_target(name: str) -> Diagram:
 
 def get_target(name: str) -> Target:
     path = _dir() / f"{name}.txt"
-    if not path.is_file():
+    if not _TARGET_NAME.fullmatch(name) or not path.is_file():
         raise NotationError(
-            f"unknown state name {name!r} "
+            f"unknown state name {clip(name)!r} "
             f"(known: {', '.join(target_names())}; or give a state code)"
         )
     return parse_target(path.read_text(encoding="utf-8"), name)

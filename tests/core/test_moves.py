@@ -12,6 +12,7 @@ from knotplan.core.moves import (
     apply_move,
     apply_moves,
     candidate_moves,
+    count_moves,
     legal_steps,
     undoing_moves,
 )
@@ -144,3 +145,9 @@ def test_child_kinks_agrees_with_apply(d):
 
     for m in candidate_moves(d, ("R_I+", "C_I+", "C_T+", "R_II+")):
         assert child_kinks(d, m, kinks(d)) == kinks(apply_move(d, m).state)
+
+
+@given(states(max_steps=5, max_crossings=5), st.lists(st.sampled_from(ALL_KINDS), max_size=4))
+def test_count_moves_agrees_with_listing_them(d, kinds):
+    chosen = tuple(kinds) or ALL_KINDS
+    assert count_moves(d, chosen) == sum(1 for _ in candidate_moves(d, chosen))

@@ -252,6 +252,19 @@ def test_odd_messages_in_a_knotplan_log(tmp_path, msg):
     assert res.exit_code in (0, 2)
 
 
+def test_deep_json_in_an_mcap_message(tmp_path):
+    f = tmp_path / "run.mcap"
+    with open(f, "wb") as stream:
+        w = Writer(stream)
+        w.start("knotplan", "")
+        w.add_metadata("knotplan", {"plan": "[]"})
+        cid = w.register_channel("/steps", "json", w.register_schema("s", "jsonschema", b"{}"))
+        w.add_message(cid, 0, DEEP.encode(), 0)
+        w.finish()
+    result = check_contract(["replay", f])
+    assert result.exit_code == 2 and "nested" in result.stderr
+
+
 @pytest.mark.xfail(strict=True, reason=f"{CATALOGUE_XFAIL}: meta table not validated on read")
 def test_damaged_meta_table(catalogue, tmp_path):
     path = tmp_path / "meta.sqlite"
