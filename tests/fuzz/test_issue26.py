@@ -273,3 +273,24 @@ def test_damaged_meta_table(catalogue, tmp_path):
         conn.execute("UPDATE meta SET value = '{' WHERE key = 'settings'")
     for cmd in ("stats", "query"):
         fails([cmd, "--catalog", path])
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=f"{CATALOGUE_XFAIL}: no writer lock (readonly database)")
+def test_two_builds_to_one_catalogue_path(tmp_path):
+    """Two builds at once to one path: one wins (or the second is refused), never both lose."""
+    path = tmp_path / "c.sqlite"
+    cmd = [sys.executable, "-m", "knotplan.cli", "build", "--max-crossings", "4"]
+    procs = [
+        subprocess.Popen([*cmd, "--catalog", str(path)], stderr=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]
+    outs = [p.communicate(timeout=600)[1] for p in procs]
+    codes = [p.returncode for p in procs]
+    assert 0 in codes, outs
+    for code, err in zip(codes, outs, strict=True):
+        assert "Traceback" not in err
+        if code != 0:
+            assert len(err.strip().splitlines()) == 1, err
+    stats = _cli("stats", "--catalog", path, "--json")
+    assert stats.returncode == 0 and json.loads(stats.stdout)["states"] > 0
