@@ -18,7 +18,7 @@ from knotplan.inputs import clip, read_text_bounded
 from knotplan.limits import MAX_COST, MAX_COSTS_BYTES
 from knotplan.planning.shipped import shipped
 
-#: Every cost class a move can have (see ``docs/notation.md``).
+#: Every cost class a move can have (see ``docs/conventions.md``).
 CLASSES: tuple[str, ...] = (
     "RM_I+(in)",
     "RM_I+(out)",
