@@ -6,6 +6,7 @@ exit status 1 (:func:`knotplan.cli.options.domain_errors`); the modules hold no 
 
 from __future__ import annotations
 
+import signal
 import sys
 
 import click
@@ -19,6 +20,7 @@ class OneLineErrors(click.Group):
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, False, **extra)
+        signal.signal(signal.SIGTERM, _terminated)  # unwind: temporary outputs are removed
         try:
             code = super().main(args, prog_name, complete_var, False, **extra)
         except click.ClickException as exc:
@@ -28,6 +30,10 @@ class OneLineErrors(click.Group):
             click.echo("Error: aborted", err=True)
             sys.exit(1)
         sys.exit(code if isinstance(code, int) else 0)
+
+
+def _terminated(signum, _frame) -> None:
+    raise click.ClickException(f"terminated by signal {signum}")
 
 
 def one_line(exc: click.ClickException) -> str:

@@ -294,3 +294,18 @@ def test_two_builds_to_one_catalogue_path(tmp_path):
             assert len(err.strip().splitlines()) == 1, err
     stats = _cli("stats", "--catalog", path, "--json")
     assert stats.returncode == 0 and json.loads(stats.stdout)["states"] > 0
+
+
+@pytest.mark.slow
+def test_terminated_execute_keeps_the_previous_log(tmp_path):
+    log = tmp_path / "run.mcap"
+    log.write_bytes(b"previous log")
+    cmd = [sys.executable, "-m", "knotplan.cli", "execute", "--to", "overhand", "--log", str(log)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    time.sleep(5)  # started: imports done, the temporary log open
+    proc.terminate()
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode != 0 and err.strip().splitlines() == ["Error: terminated by signal 15"]
+    assert log.read_bytes() == b"previous log" and [p.name for p in tmp_path.iterdir()] == [
+        log.name
+    ]
