@@ -70,7 +70,7 @@ def _as_chain(points: np.ndarray) -> np.ndarray:
     """Validate an (N,3) finite float array with at least two points."""
     try:
         a = np.asarray(points, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise PointChainError(f"point chain is not a numeric array: {exc}") from None
     if a.ndim != 2 or a.shape[1] != 3:
         raise PointChainError(f"point chain must have shape (N, 3), got {a.shape}")

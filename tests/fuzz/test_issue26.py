@@ -157,6 +157,12 @@ def test_npy_header_claiming_a_huge_array(tmp_path):
     assert "limit" in fails(["recognize", f])
 
 
+def test_a_huge_integer_in_a_json_chain(tmp_path):
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps({"points": [[10**400, 0, 0], [0, 0, 0]]}))
+    assert "not a numeric array" in fails(["recognize", f])
+
+
 def test_pickled_npy_is_never_unpickled(tmp_path):
     f = tmp_path / "obj.npy"
     np.save(f, np.array([{"a": 1}], dtype=object), allow_pickle=True)
