@@ -11,7 +11,7 @@ import sys
 
 import click
 
-from knotplan.cli import catalogue, geometry, plan, sim, state
+from knotplan.cli import calibrate, catalogue, geometry, plan, sim, state
 
 
 class OneLineErrors(click.Group):
@@ -72,5 +72,6 @@ for command in (
     geometry.draw,
     sim.execute_cmd,
     sim.replay_cmd,
+    calibrate.calibrate_cmd,
 ):
     main.add_command(command)
