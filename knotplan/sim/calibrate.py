@@ -39,6 +39,7 @@ from knotplan.core.canonical import canonical_code, from_code
 from knotplan.core.moves import apply_move
 from knotplan.core.notation import parse_move
 from knotplan.errors import KnotplanError, MoveError, NotationError
+from knotplan.files import atomic_output, check_not_input
 from knotplan.planning.costs import CLASSES, DEFAULT_NAME
 
 __all__ = [
@@ -291,7 +292,7 @@ def read_results(path: str | Path) -> list[dict]:
             rec = json.loads(line)
             if not isinstance(rec, dict) or any(f not in rec for f in _FIELDS):
                 raise ValueError("not a trial record")
-        except ValueError as exc:
+        except (ValueError, RecursionError) as exc:
             if i == len(lines):  # the unterminated last line of a killed run
                 continue
             raise CalibrationError(f"{p}, line {i}: {exc}") from None
@@ -569,12 +570,14 @@ def run_calibration(
     run_fn: Callable[[Trial], dict] = run_trial,
 ) -> Calibration:
     """Plan the trials, run the missing ones (:func:`calibrate`, with ``run_fn``), derive the
-    costs and write the cost model TOML to ``output``."""
+    costs and write the cost model TOML to ``output`` (atomically; never onto ``results``)."""
+    check_not_input(output, (results,))
     planned = plan_trials(classes, trials, seeds)
     before = len(read_results(results))
     records = calibrate(planned, results, jobs=jobs, run_fn=run_fn, on_result=on_result)
     estimates, unit = derive_costs(estimate(classes, records))
     text = calibrated_toml(estimates, unit, command=command)
-    Path(output).write_text(text, encoding="utf-8")
+    with atomic_output(output, inputs=(results,)) as f:
+        f.write(text)
     new = len(read_results(results)) - before
     return Calibration(tuple(estimates), unit, str(results), str(output), new)
