@@ -29,5 +29,7 @@ MAX_PLAN_STEPS = 1_000
 MAX_COST = 1e9
 #: Default deadline of ``knotplan plan`` (``--timeout SECONDS``).
 PLAN_TIMEOUT_S = 60.0
+#: Default expansion budget of ``knotplan plan`` (``--max-expansions N``): about 2 GB of search.
+PLAN_MAX_EXPANSIONS = 1_000_000
 #: Moves listed by ``knotplan moves`` unless ``--limit`` says otherwise (all are counted).
 MOVES_LIST_DEFAULT = 100

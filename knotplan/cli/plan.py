@@ -18,13 +18,13 @@ from knotplan.cli.render import render_plan, render_tree
 from knotplan.core.diagram import Diagram
 from knotplan.errors import KnotplanError, SearchLimitError
 from knotplan.files import check_not_input
-from knotplan.limits import PLAN_TIMEOUT_S
+from knotplan.limits import PLAN_MAX_EXPANSIONS, PLAN_TIMEOUT_S
 from knotplan.planning.costs import load_costs
 from knotplan.planning.search import choose_moves, knot_goal, plan, search_tree
 from knotplan.planning.targets import resolve_state
 
 
-def _plans(s, goal, cost, move_set, max_crossings, k, catalog_path, deadline):
+def _plans(s, goal, cost, move_set, max_crossings, k, catalog_path, budget):
     if catalog_path is not None and isinstance(goal, Diagram) and k == 1:
         from knotplan.catalogue.lookup import stored_plan
 
@@ -32,9 +32,7 @@ def _plans(s, goal, cost, move_set, max_crossings, k, catalog_path, deadline):
         hit = stored_plan(catalog_path, s, goal, choose_moves(s, goal, move_set), cost)
         if hit is not None and bound_ok:
             return [hit]
-    return plan(
-        s, goal, cost=cost, moves=move_set, max_crossings=max_crossings, k=k, deadline=deadline
-    )
+    return plan(s, goal, cost=cost, moves=move_set, max_crossings=max_crossings, k=k, **budget)
 
 
 def _draw(best, path: str, inputs) -> None:
@@ -47,8 +45,11 @@ def _draw(best, path: str, inputs) -> None:
     draw_plan(states, [str(st.move) for st in best.steps], [st.cost for st in best.steps], path)
 
 
-def _ran_out(exc: SearchLimitError, timeout: float) -> KnotplanError:
-    return SearchLimitError(f"no plan within --timeout {timeout:g} s ({exc}); allow more time")
+def _ran_out(exc: SearchLimitError, timeout: float, budget: int) -> KnotplanError:
+    return SearchLimitError(
+        f"no plan within --timeout {timeout:g} s and --max-expansions {budget:,} ({exc}); "
+        "allow more"
+    )
 
 
 @click.command(name="plan")
@@ -82,6 +83,10 @@ def _ran_out(exc: SearchLimitError, timeout: float) -> KnotplanError:
     metavar="SECONDS",
     help="Give up (one line, exit 1) when the search has run this long.",
 )
+@click.option(
+    "--max-expansions", type=click.IntRange(1, None), default=PLAN_MAX_EXPANSIONS,
+    show_default=True, help="Give up (one line, exit 1) after this many expansions (bounds memory).",
+)  # fmt: skip
 @click.option("--tree", is_flag=True, help="Draw the search tree around the optimum.")
 @click.option(
     "--draw", "draw_path", type=click.Path(dir_okay=False), help="Draw the plan (SVG/PNG)."
@@ -90,12 +95,13 @@ def _ran_out(exc: SearchLimitError, timeout: float) -> KnotplanError:
 @json_option
 @domain_errors
 def plan_cmd(
-    start, target, knot, costs_path, move_set, max_crossings, k, catalog_path, timeout, tree,
-    draw_path, surface, as_json,
+    start, target, knot, costs_path, move_set, max_crossings, k, catalog_path, timeout,
+    max_expansions, tree, draw_path, surface, as_json,
 ) -> None:  # fmt: skip
     """Minimum-cost plan from --from to --to (a state) or --knot (a knot type).
 
-    The search gives up after --timeout seconds (default 60) with a one-line error.
+    The search gives up after --timeout seconds (default 60) or --max-expansions states taken
+    off its queue (default 1,000,000, about 2 GB) with a one-line error.
 
     \b
     Example (the paper's overhand knot, cost 17, with the tree of Fig. 11):
@@ -107,17 +113,17 @@ def plan_cmd(
     cost = load_costs(costs_path)
     s = resolve_state(start, surface=surface)
     goal = resolve_state(target, surface=surface) if target is not None else knot_goal(knot)
-    deadline = time.monotonic() + timeout
+    budget = {"deadline": time.monotonic() + timeout, "max_expansions": max_expansions}
     try:
-        plans = _plans(s, goal, cost, move_set, max_crossings, k, catalog_path, deadline)
+        plans = _plans(s, goal, cost, move_set, max_crossings, k, catalog_path, budget)
         tree_rec = None
         if tree:
             tree_rec = search_tree(
                 s, goal, plans[0], cost=cost, moves=move_set, max_crossings=max_crossings,
-                deadline=deadline,
+                deadline=budget["deadline"],
             )  # fmt: skip
     except SearchLimitError as exc:
-        raise _ran_out(exc, timeout) from None
+        raise _ran_out(exc, timeout, max_expansions) from None
     recs = [p.to_dict("oriented") for p in plans]
     if draw_path:
         _draw(plans[0], draw_path, (costs_path, catalog_path))

@@ -193,6 +193,13 @@ def test_plan_runs_out_of_time_in_one_line():
     assert "--timeout 1" in err and time.monotonic() - t0 < 30
 
 
+def test_plan_runs_out_of_expansions_in_one_line():
+    err = fails(
+        ["plan", "--to", "overhand", "--moves", "both", "-k", "10", "--max-expansions", "500"]
+    )
+    assert "--max-expansions 500" in err and "after 500 expansions" in err
+
+
 @pytest.mark.slow
 def test_moves_on_a_thousand_kinks_returns_a_bounded_list():
     t0 = time.monotonic()
