@@ -85,7 +85,7 @@ def _ran_out(exc: SearchLimitError, timeout: float, budget: int) -> KnotplanErro
 )
 @click.option(
     "--max-expansions", type=click.IntRange(1, None), default=PLAN_MAX_EXPANSIONS,
-    show_default=True, help="Give up (one line, exit 1) after this many expansions (bounds memory).",
+    show_default=True, help="Give up (one line, exit 1) past this many expansions (bounds memory).",
 )  # fmt: skip
 @click.option("--tree", is_flag=True, help="Draw the search tree around the optimum.")
 @click.option(
