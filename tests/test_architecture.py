@@ -12,6 +12,9 @@ ROOT = Path(knotplan.__file__).resolve().parent
 #: Layer of each subpackage; a module may import only from its own layer or lower ones.
 RANK = {
     "errors": 0,
+    "limits": 0,
+    "inputs": 0.5,  # the input layer: errors and limits only
+    "files": 0.5,  # atomic outputs: errors only
     "core": 1,
     "knots": 2,
     "planning": 3,
