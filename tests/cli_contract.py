@@ -16,7 +16,12 @@ from knotplan.cli import main
 
 
 def _snapshot(paths: Iterable[Path]) -> dict[Path, bytes]:
-    return {p: p.read_bytes() for p in paths if p.is_file()}
+    """Bytes of every watched file, and of every file under a watched directory (a catalogue)."""
+    out = {}
+    for p in map(Path, paths):
+        files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
+        out.update({f: f.read_bytes() for f in files if f.is_file()})
+    return out
 
 
 def _strict_json(text: str):

@@ -63,37 +63,38 @@ def _csv(cat: Catalogue, out, edges: bool) -> dict:
 def export_sqlite(cat: Catalogue, path: str | Path, edges: bool) -> dict:
     """A self-contained SQLite file: ``states`` (one row per state, every derived column) and
     ``edges`` (codes), for sqlite-utils / datasette. Written beside and renamed into place."""
-    import os
+    from knotplan.files import atomic_path
 
-    target = Path(path)
-    tmp = target.with_name(target.name + ".partial")
-    tmp.unlink(missing_ok=True)
-    conn = sqlite3.connect(tmp)
-    try:
-        cols = ", ".join(f"{c} {'REAL' if c == 'cost' else 'TEXT'}" for c in STATE_COLS)
-        conn.execute(f"CREATE TABLE states({cols})")
-        conn.execute("CREATE TABLE edges(src TEXT, dst TEXT, move TEXT, class TEXT, cost REAL)")
-        marks = ",".join("?" * len(STATE_COLS))
-        n_states = n_edges = 0
-        rows = ([rec[c] for c in STATE_COLS] for rec in iter_states(cat))
-        conn.executemany(f"INSERT INTO states VALUES ({marks})", rows)
-        n_states = conn.execute("SELECT COUNT(*) FROM states").fetchone()[0]
-        if edges:
-            conn.executemany(
-                "INSERT INTO edges VALUES (?,?,?,?,?)",
-                ((e.src, e.dst, e.move, e.cost_class, e.cost) for e in iter_edges(cat)),
-            )
-            n_edges = conn.execute("SELECT COUNT(*) FROM edges").fetchone()[0]
-        conn.execute("CREATE UNIQUE INDEX states_code ON states(code)")
-        conn.execute("CREATE INDEX states_knot ON states(knot)")
-        conn.commit()
-    except BaseException:
-        conn.close()
-        tmp.unlink(missing_ok=True)
-        raise
-    conn.close()
-    os.replace(tmp, target)
-    return {"states": n_states, "edges": n_edges}
+    with atomic_path(path, [cat.path]) as tmp:
+        tmp.unlink()  # sqlite3 starts a fresh file
+        conn = sqlite3.connect(tmp)
+        try:
+            counts = _fill_sqlite(cat, conn, edges)
+            conn.commit()
+        finally:
+            conn.close()
+    return counts
+
+
+def _fill_sqlite(cat: Catalogue, conn: sqlite3.Connection, edges: bool) -> dict:
+    cols = ", ".join(f"{c} {'REAL' if c == 'cost' else 'TEXT'}" for c in STATE_COLS)
+    conn.execute(f"CREATE TABLE states({cols})")
+    conn.execute("CREATE TABLE edges(src TEXT, dst TEXT, move TEXT, class TEXT, cost REAL)")
+    marks = ",".join("?" * len(STATE_COLS))
+    rows = ([rec[c] for c in STATE_COLS] for rec in iter_states(cat))
+    conn.executemany(f"INSERT INTO states VALUES ({marks})", rows)
+    if edges:
+        conn.executemany(
+            "INSERT INTO edges VALUES (?,?,?,?,?)",
+            ((e.src, e.dst, e.move, e.cost_class, e.cost) for e in iter_edges(cat)),
+        )
+    conn.execute("CREATE UNIQUE INDEX states_code ON states(code)")
+    conn.execute("CREATE INDEX states_knot ON states(knot)")
+    count = conn.execute
+    return {
+        "states": count("SELECT COUNT(*) FROM states").fetchone()[0],
+        "edges": count("SELECT COUNT(*) FROM edges").fetchone()[0],
+    }
 
 
 def export(cat: Catalogue, fmt: str, out, edges: bool = True) -> dict:

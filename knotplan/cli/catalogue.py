@@ -185,7 +185,7 @@ def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit
 @click.option(
     "--format", "fmt", type=click.Choice(["graphml", "json", "csv", "sqlite"]), required=True
 )
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="File (default: stdout).")
+@click.option("-o", "--output", type=click.Path(), help="File (default: stdout).")
 @click.option("--no-edges", is_flag=True, help="States only.")
 @domain_errors
 def export(catalog, fmt, output, no_edges) -> None:

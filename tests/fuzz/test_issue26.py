@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sqlite3
 import subprocess
 import sys
 import time
@@ -22,7 +21,6 @@ from knotplan.limits import MAX_CHAIN_POINTS, MAX_LAYOUT_CROSSINGS
 
 DEEP = "[" * 100_000 + "]" * 100_000
 HUGE = "1" * 4_400
-CATALOGUE_XFAIL = "catalogue code (knotplan/catalogue/**, owned by the catalogue rewrite)"
 
 
 def fails(args, watch=()):
@@ -45,7 +43,7 @@ def test_kinks_is_the_code_of_repeated_kinks():
 
 @pytest.fixture(scope="module")
 def catalogue(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("cat") / "c.sqlite"
+    path = tmp_path_factory.mktemp("cat") / "c.catalogue"
     check_contract(["build", "--max-crossings", "2", "--catalog", path, "--json"])
     return path
 
@@ -209,12 +207,24 @@ def test_moves_on_a_thousand_kinks_returns_a_bounded_list():
 
 
 def _looped(catalogue: Path, tmp_path: Path) -> Path:
-    path = tmp_path / "loop.sqlite"
-    path.write_bytes(catalogue.read_bytes())
-    with sqlite3.connect(path) as conn:
-        a, b = (r[0] for r in conn.execute("SELECT id FROM states WHERE crossings = 2 LIMIT 2"))
-        conn.execute("UPDATE states SET pred = ? WHERE id = ?", (b, a))
-        conn.execute("UPDATE states SET pred = ? WHERE id = ?", (a, b))
+    """A copy of the catalogue whose first two 2-crossing states are each other's predecessor
+    (the manifest's byte sizes updated, so only the loop is wrong)."""
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = tmp_path / "loop.catalogue"
+    shutil.copytree(catalogue, path)
+    f = next(path.glob("states-02-*.parquet"))
+    table = pq.read_table(f)
+    ids, pred = table["id"].to_pylist(), table["pred"].to_pylist()
+    pred[0], pred[1] = ids[1], ids[0]
+    table = table.set_column(table.schema.get_field_index("pred"), "pred", pa.array(pred))
+    pq.write_table(table, f)
+    manifest = json.loads((path / "catalogue.json").read_text())
+    manifest["files"][f.name]["bytes"] = f.stat().st_size
+    (path / "catalogue.json").write_text(json.dumps(manifest))
     return path
 
 
@@ -224,7 +234,6 @@ def _cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=f"{CATALOGUE_XFAIL}: stored predecessors trusted acyclic")
 def test_looping_predecessors_end(catalogue, tmp_path):
     path = _looped(catalogue, tmp_path)
     try:
@@ -278,21 +287,22 @@ def test_deep_json_in_an_mcap_message(tmp_path):
     assert result.exit_code == 2 and "nested" in result.stderr
 
 
-@pytest.mark.xfail(strict=True, reason=f"{CATALOGUE_XFAIL}: meta table not validated on read")
 def test_damaged_meta_table(catalogue, tmp_path):
-    path = tmp_path / "meta.sqlite"
-    path.write_bytes(catalogue.read_bytes())
-    with sqlite3.connect(path) as conn:
-        conn.execute("UPDATE meta SET value = '{' WHERE key = 'settings'")
+    import shutil
+
+    path = tmp_path / "meta.catalogue"
+    shutil.copytree(catalogue, path)
+    manifest = json.loads((path / "catalogue.json").read_text())
+    manifest["settings"] = "{"
+    (path / "catalogue.json").write_text(json.dumps(manifest))
     for cmd in ("stats", "query"):
         fails([cmd, "--catalog", path])
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=f"{CATALOGUE_XFAIL}: no writer lock (readonly database)")
 def test_two_builds_to_one_catalogue_path(tmp_path):
     """Two builds at once to one path: one wins (or the second is refused), never both lose."""
-    path = tmp_path / "c.sqlite"
+    path = tmp_path / "c.catalogue"
     cmd = [sys.executable, "-m", "knotplan.cli", "build", "--max-crossings", "4"]
     procs = [
         subprocess.Popen([*cmd, "--catalog", str(path)], stderr=subprocess.PIPE, text=True)
@@ -306,7 +316,7 @@ def test_two_builds_to_one_catalogue_path(tmp_path):
         if code != 0:
             assert len(err.strip().splitlines()) == 1, err
     stats = _cli("stats", "--catalog", path, "--json")
-    assert stats.returncode == 0 and json.loads(stats.stdout)["states"] > 0
+    assert stats.returncode == 0 and json.loads(stats.stdout)["total"] > 0
 
 
 @pytest.mark.slow
