@@ -216,7 +216,6 @@ def plan_from_straight(cat: Catalogue, code: str) -> list[tuple[str, str, float,
 
 def plan_to(cat: Catalogue, sid: int) -> list[tuple[str, str, float, str]]:
     """Cheapest plan from straight to state ``sid`` along the stored predecessors."""
-    code = f"#{sid}"
     costs = cat.settings.costs
     plan, seen = [], set()
     while True:
@@ -233,7 +232,9 @@ def plan_to(cat: Catalogue, sid: int) -> list[tuple[str, str, float, str]]:
         plan.append((move, cls, costs(cls), format_code(d, cat.settings.ends)))
         sid = pred
     if d.n and not plan:
-        raise CatalogueError(f"state {code} is not reachable from straight with these moves")
+        raise CatalogueError(
+            f"state {state_code(cat, sid)} is not reachable from straight with these moves"
+        )
     return plan[::-1]
 
 

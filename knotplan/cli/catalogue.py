@@ -170,10 +170,14 @@ def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit
     rows = catalogue_query(conn, crossings, knot, i_face, t_face, limit or None)
     if with_plan:
         for r in rows:
-            r["plan"] = [
-                {"move": m, "class": c, "cost": k, "code": s}
-                for m, c, k, s in plan_from_straight(conn, r["code"])
-            ]
+            r["plan"] = (
+                None  # unreachable with the catalogue's moves and costs
+                if r["cost"] is None
+                else [
+                    {"move": m, "class": c, "cost": k, "code": s}
+                    for m, c, k, s in plan_from_straight(conn, r["code"])
+                ]
+            )
     if as_json:
         emit_json({"states": rows, "count": len(rows)})
         return

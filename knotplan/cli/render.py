@@ -120,7 +120,7 @@ def render_query(rows: list[dict], limit: int | None, with_plan: bool) -> None:
         table.add_row(
             r["code"],
             str(r["crossings"]),
-            f"{r['cost']:g}",
+            "unreachable" if r["cost"] is None else f"{r['cost']:g}",
             f"F{r['i_face']}{'o' if r['i_outer'] else ''}",
             f"F{r['t_face']}{'o' if r['t_outer'] else ''}",
             r["knot"] or "",
@@ -129,7 +129,10 @@ def render_query(rows: list[dict], limit: int | None, with_plan: bool) -> None:
     console.print(table)
     if with_plan:
         for r in rows:
-            console.print(f"{r['code']}: " + " -> ".join(p["move"] for p in r["plan"]))
+            moves = (
+                "unreachable" if r["plan"] is None else " -> ".join(p["move"] for p in r["plan"])
+            )
+            console.print(f"{r['code']}: {moves}")
     console.print(
         f"{len(rows)} states" + (f" (limit {limit})" if limit and len(rows) == limit else "")
     )

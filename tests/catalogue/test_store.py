@@ -325,3 +325,24 @@ def test_any_state_round_trips(cat4, sid):
         state = apply_move(state, parse_move(move)).state
         total += cost
     assert state == d and total == rec["cost"]
+
+
+def test_forbidden_moves_leave_unreachable_states(tmp_path):
+    """A cost table that forbids a class: states only it reaches have no cost and no plan, and
+    query --plan still answers (the kernel and the generic builder agree)."""
+    costs = tmp_path / "c.toml"
+    costs.write_text('base = "paper-table1"\n[costs]\n"CR+(U,out)" = "forbidden"\n')
+    run = CliRunner().invoke
+    got = {}
+    for builder in ("fast", "generic"):
+        path = str(tmp_path / f"{builder}.catalogue")
+        args = ["--max-crossings", "2", "--costs", str(costs), "--builder", builder]
+        assert run(main, ["build", *args, "--catalog", path, "--json"]).exit_code == 0
+        r = run(main, ["query", "--catalog", path, "--limit", "0", "--plan", "--json"])
+        assert r.exit_code == 0, r.output
+        rows = json.loads(r.output)["states"]
+        got[builder] = {x["code"]: x["cost"] for x in rows}
+        assert all((x["plan"] is None) == (x["cost"] is None) for x in rows)
+        assert any(x["cost"] is None for x in rows)
+        assert run(main, ["query", "--catalog", path, "--plan"]).exit_code == 0
+    assert got["fast"] == got["generic"]
