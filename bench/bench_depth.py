@@ -36,6 +36,7 @@ from geom_states import levels  # noqa: E402
 from knotplan.core.diagram import Diagram  # noqa: E402
 from knotplan.core.moves import legal_steps  # noqa: E402
 from knotplan.geometry.depth import recognize_depth  # noqa: E402
+from knotplan.geometry.embed import EmbedError  # noqa: E402
 from knotplan.geometry.recognize import RecognitionError  # noqa: E402
 
 OFFSET = {"tune": 0, "held": 100_000}
@@ -78,7 +79,12 @@ def run(args) -> None:
     frames, wrong = [], []
     for k, (group, d) in enumerate(states(offset, args.limit)):
         rng = np.random.default_rng(offset + k)
-        frame = capture(scene, placed_chain(d, rng, args.scale), cam, rng)
+        try:
+            chain = placed_chain(d, rng, args.scale)
+        except EmbedError:
+            counts[group]["not embedded"] += 1
+            continue
+        frame = capture(scene, chain, cam, rng)
         if len(frames) < args.time_frames:
             frames.append(frame)
         try:
@@ -110,7 +116,7 @@ def report(args, counts, reasons, wrong) -> None:
 
 
 def line(name: str, c: collections.Counter) -> None:
-    n = sum(c.values())
+    n = c["recognised"] + c["WRONG"] + c["refused"]
     ok, bad = c["recognised"], c["WRONG"]
     lo, hi = wilson(ok, n)
     wlo, whi = wilson(bad, n)
@@ -118,6 +124,7 @@ def line(name: str, c: collections.Counter) -> None:
         f"{name:>14}: {ok}/{n} recognised {100 * ok / max(n, 1):.1f} % "
         f"[{100 * lo:.1f}, {100 * hi:.1f}], refused {c['refused']}, "
         f"wrong {bad} [{100 * wlo:.1f}, {100 * whi:.1f}] %"
+        + (f", not embedded {c['not embedded']}" if c["not embedded"] else "")
     )
 
 

@@ -27,6 +27,8 @@ from knotplan.cli.options import (
 )
 from knotplan.cli.render import console, render_query, render_stats
 from knotplan.core.moves import PAPER_MOVES, parse_kinds
+from knotplan.files import atomic_output, check_not_input
+from knotplan.limits import MAX_STATE_CROSSINGS
 from knotplan.planning.costs import load_costs
 
 
@@ -71,25 +73,44 @@ def _reporter(bar: Progress):
     help="Fast shadow builder where it applies, or plain BFS.",
 )
 @catalog_option
+@click.option("--scheduler", help="Run the build's tasks on this Dask scheduler (tcp://HOST:PORT).")
+@click.option("--workers", type=int, help="Run the build's tasks on a local Dask cluster of K.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @domain_errors
 def build(
-    max_crossings, surface, ends, moves_list, edges, costs_path, builder, catalog, as_json
-) -> None:
+    max_crossings, surface, ends, moves_list, edges, costs_path, builder, catalog, scheduler,
+    workers, as_json,
+) -> None:  # fmt: skip
     """Build the state catalogue up to --max-crossings (written atomically on success).
+
+    --scheduler/--workers need the cluster extra (pip install 'knotplan[cluster]') and a
+    catalogue path every worker can reach.
 
     \b
     Example:
-        knotplan build --max-crossings 4 --catalog states.sqlite
+        knotplan build --max-crossings 4 --catalog states.catalogue
+        knotplan build --max-crossings 7 --workers 2 --catalog /work/tmp/c7.catalogue
     """
-    from knotplan.catalogue.store import BuildSettings, build_catalogue, default_catalogue_path
+    from contextlib import nullcontext
+
+    from knotplan.catalogue.build import build_catalogue
+    from knotplan.catalogue.store import BuildSettings, default_catalogue_path
+    from knotplan.errors import KnotplanError
 
     kinds = parse_kinds(moves_list, default=PAPER_MOVES)
     settings = BuildSettings(max_crossings, surface, ends, kinds, edges, load_costs(costs_path))
     settings.check()
     path = catalog or default_catalogue_path()
-    with _progress_bar(disable=as_json) as bar:
-        summary = build_catalogue(settings, path, _reporter(bar), builder)
+    if scheduler is not None and workers is not None:
+        raise KnotplanError("give --scheduler or --workers, not both")
+    if scheduler is not None or workers is not None:
+        from knotplan.catalogue.cluster import dask_runner
+
+        cluster = dask_runner(scheduler, workers)
+    else:
+        cluster = nullcontext(None)
+    with cluster as runner, _progress_bar(disable=as_json) as bar:
+        summary = build_catalogue(settings, path, _reporter(bar), builder, runner)
     if as_json:
         emit_json(summary)
         return
@@ -108,10 +129,10 @@ def stats(catalog, as_json) -> None:
 
     \b
     Example:
-        knotplan stats --catalog states.sqlite --json
+        knotplan stats --catalog states.catalogue --json
     """
+    from knotplan.catalogue.read import stats as catalogue_stats
     from knotplan.catalogue.store import open_catalogue
-    from knotplan.catalogue.store import stats as catalogue_stats
 
     rec = catalogue_stats(open_catalogue(catalog))
     emit_json(rec) if as_json else render_stats(rec)
@@ -119,7 +140,11 @@ def stats(catalog, as_json) -> None:
 
 @click.command()
 @catalog_option
-@click.option("--crossings", type=int, help="Only states with this many crossings.")
+@click.option(
+    "--crossings",
+    type=click.IntRange(0, MAX_STATE_CROSSINGS),
+    help="Only states with this many crossings.",
+)
 @click.option("--knot", help="Only states whose closure is this knot (e.g. m3_1, 0_1).")
 @click.option("--ends-outer", is_flag=True, help="Both endpoints in the outer face.")
 @click.option("--I", "i_face", type=click.Choice(["inner", "outer"]), help="Face of I.")
@@ -135,8 +160,9 @@ def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit
     Example (left-handed trefoils with both ends outer, and how to tie them):
         knotplan query --knot m3_1 --ends-outer --plan --limit 5
     """
-    from knotplan.catalogue.store import open_catalogue, plan_from_straight
-    from knotplan.catalogue.store import query as catalogue_query
+    from knotplan.catalogue.read import plan_from_straight
+    from knotplan.catalogue.read import query as catalogue_query
+    from knotplan.catalogue.store import open_catalogue
 
     if ends_outer:
         i_face, t_face = i_face or "outer", t_face or "outer"
@@ -144,10 +170,14 @@ def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit
     rows = catalogue_query(conn, crossings, knot, i_face, t_face, limit or None)
     if with_plan:
         for r in rows:
-            r["plan"] = [
-                {"move": m, "class": c, "cost": k, "code": s}
-                for m, c, k, s in plan_from_straight(conn, r["code"])
-            ]
+            r["plan"] = (
+                None  # unreachable with the catalogue's moves and costs
+                if r["cost"] is None
+                else [
+                    {"move": m, "class": c, "cost": k, "code": s}
+                    for m, c, k, s in plan_from_straight(conn, r["code"])
+                ]
+            )
     if as_json:
         emit_json({"states": rows, "count": len(rows)})
         return
@@ -156,28 +186,40 @@ def query(catalog, crossings, knot, ends_outer, i_face, t_face, with_plan, limit
 
 @click.command()
 @catalog_option
-@click.option("--format", "fmt", type=click.Choice(["graphml", "json", "csv"]), required=True)
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="File (default: stdout).")
+@click.option(
+    "--format", "fmt", type=click.Choice(["graphml", "json", "csv", "sqlite"]), required=True
+)
+@click.option("-o", "--output", type=click.Path(), help="File (default: stdout).")
 @click.option("--no-edges", is_flag=True, help="States only.")
 @domain_errors
 def export(catalog, fmt, output, no_edges) -> None:
-    """Export the catalogue as GraphML (networkx), JSON lines or CSV.
+    """Export the catalogue as GraphML (networkx), JSON lines, CSV or SQLite (sqlite-utils,
+    datasette; needs -o).
 
     Edges are the stored ones (build --edges) or, without them, generated on demand (slow).
 
     \b
     Example:
         knotplan export --format graphml -o states.graphml
+        knotplan export --format sqlite --no-edges -o states.sqlite
     """
-    from knotplan.catalogue.store import export as catalogue_export
-    from knotplan.catalogue.store import open_catalogue
+    from knotplan.catalogue.export import export as catalogue_export
+    from knotplan.catalogue.store import default_catalogue_path, open_catalogue
+    from knotplan.errors import KnotplanError
 
-    conn = open_catalogue(catalog)
-    if output is None:
+    inputs = [catalog or default_catalogue_path()]
+    if output is not None:
+        check_not_input(output, inputs)
+    cat = open_catalogue(catalog)
+    if fmt == "sqlite":  # written beside and renamed into place by the exporter itself
+        if output is None:
+            raise KnotplanError("--format sqlite needs -o FILE")
+        counts = catalogue_export(cat, fmt, output, not no_edges)
+    elif output is None:
         out = sys.stdout.buffer if fmt == "graphml" else sys.stdout
-        catalogue_export(conn, fmt, out, not no_edges)
+        catalogue_export(cat, fmt, out, not no_edges)
         return
-    mode = "wb" if fmt == "graphml" else "w"
-    with open(output, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as out:
-        counts = catalogue_export(conn, fmt, out, not no_edges)
+    else:
+        with atomic_output(output, inputs, fmt == "graphml") as out:
+            counts = catalogue_export(cat, fmt, out, not no_edges)
     click.echo(f"wrote {counts['states']} states, {counts['edges']} edges to {output}", err=True)

@@ -31,12 +31,16 @@ def render_state(rec: dict, title: str | None = None) -> None:
     console.print(f"code: {rec['code']}")
 
 
-def render_moves(rows: list[dict]) -> None:
+def render_moves(rows: list[dict], total: int) -> None:
     table = Table("move", "class", "cost", "result Face List")
     for r in rows:
-        table.add_row(r["move"], r["class"], f"{r['cost']:g}", r["face_list"])
+        cost = r["cost"] if isinstance(r["cost"], str) else f"{r['cost']:g}"
+        table.add_row(r["move"], r["class"], cost, r["face_list"])
     console.print(table)
-    console.print(f"{len(rows)} legal moves")
+    if total > len(rows):
+        console.print(f"{total:,} legal moves; the first {len(rows):,} listed (--limit 0 for all)")
+    else:
+        console.print(f"{total:,} legal moves")
 
 
 def render_plan(rec: dict, title: str) -> None:
@@ -116,7 +120,7 @@ def render_query(rows: list[dict], limit: int | None, with_plan: bool) -> None:
         table.add_row(
             r["code"],
             str(r["crossings"]),
-            f"{r['cost']:g}",
+            "unreachable" if r["cost"] is None else f"{r['cost']:g}",
             f"F{r['i_face']}{'o' if r['i_outer'] else ''}",
             f"F{r['t_face']}{'o' if r['t_outer'] else ''}",
             r["knot"] or "",
@@ -125,7 +129,10 @@ def render_query(rows: list[dict], limit: int | None, with_plan: bool) -> None:
     console.print(table)
     if with_plan:
         for r in rows:
-            console.print(f"{r['code']}: " + " -> ".join(p["move"] for p in r["plan"]))
+            moves = (
+                "unreachable" if r["plan"] is None else " -> ".join(p["move"] for p in r["plan"])
+            )
+            console.print(f"{r['code']}: {moves}")
     console.print(
         f"{len(rows)} states" + (f" (limit {limit})" if limit and len(rows) == limit else "")
     )

@@ -47,6 +47,9 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.decoder import DecoderFactory
 
+from knotplan.errors import KnotplanError
+from knotplan.inputs import load_json_bounded
+
 __all__ = [
     "OUTCOME_RECORD",
     "LogReadResult",
@@ -448,6 +451,7 @@ def read_log(path: str | Path, *, validate_crcs: bool = True) -> LogReadResult:
             complete = True
         except (
             McapError,
+            LogShapeError,
             ValueError,
             KeyError,
             EOFError,
@@ -484,6 +488,10 @@ def _depth_frames(frames: list[tuple[str, dict[str, Any]]]) -> tuple:
     return tuple(out)
 
 
+class LogShapeError(KnotplanError):
+    """A log message that is not of the shape knotplan writes on its topic."""
+
+
 class _Decoder:
     """Message bytes -> dict of the fields the reader uses: JSON as is; the protobuf topics
     the reader needs (``/camera``, ``/log``) through ``mcap-protobuf-support`` with the
@@ -501,14 +509,19 @@ class _Decoder:
 
     def __call__(self, channel: Channel, schema: Schema | None, data: bytes) -> dict[str, Any]:
         if channel.message_encoding == "json":
-            return json.loads(data)
+            return load_json_bounded(data, f"message on {channel.topic}", LogShapeError)
         fields = self.NEEDED.get(channel.topic)
         if fields is None or channel.message_encoding != "protobuf" or schema is None:
             return {}
-        if channel.id not in self._decoders:
-            self._decoders[channel.id] = self._factory.decoder_for("protobuf", schema)
-        msg = self._decoders[channel.id](data)
-        return {f: getattr(msg, f) for f in fields}
+        try:
+            if channel.id not in self._decoders:
+                self._decoders[channel.id] = self._factory.decoder_for("protobuf", schema)
+            msg = self._decoders[channel.id](data)
+            return {f: getattr(msg, f) for f in fields}
+        except Exception as exc:  # protobuf's decoders raise their own types on bad bytes
+            raise LogShapeError(
+                f"unexpected {channel.topic} message ({type(exc).__name__}: {exc})"
+            ) from None
 
 
 def _collect(
@@ -520,27 +533,43 @@ def _collect(
     images: list[tuple[float, bytes]],
     logs: list[str],
 ) -> None:
-    t = log_time / 1e9
+    try:
+        _collect_one(topic, msg, log_time / 1e9, steps, points, images, logs)
+    except (KeyError, TypeError, AttributeError, ValueError, OverflowError, RecursionError) as exc:
+        raise LogShapeError(f"unexpected {topic} message ({type(exc).__name__}: {exc})") from None
+
+
+def _chain(raw: Any) -> np.ndarray:
+    """Logged link centres as an (N,3) array (N may be 0)."""
+    a = np.array(raw, dtype=float)
+    if a.size == 0:
+        return np.zeros((0, 3))
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"points of shape {a.shape}, not (N, 3)")
+    return a
+
+
+def _collect_one(topic, msg, t, steps, points, images, logs) -> None:
     if topic == "/steps":
         steps.append(
             LoggedStep(
                 step=int(msg["step"]),
                 attempt=int(msg.get("attempt", 0)),
-                move=msg["move"],
-                expected=msg["expected"],
-                recognized=msg["recognized"],
+                move=str(msg["move"]),
+                expected=str(msg["expected"]),
+                recognized=str(msg["recognized"]),
                 ok=bool(msg["ok"]),
                 time=t,
-                points=np.array(msg.get("points", []), dtype=float),
+                points=_chain(msg.get("points", [])),
                 error=str(msg.get("error", "")),
             )
         )
     elif topic == "/rope_points":
-        points.append((int(msg["step"]), np.array(msg["points"], dtype=float)))
+        points.append((int(msg["step"]), _chain(msg["points"])))
     elif topic == "/camera":
         images.append((t, bytes(msg["data"])))
     elif topic == "/log":
-        logs.append(msg["message"])
+        logs.append(str(msg["message"]))
 
 
 def summary_stats(path: str | Path) -> dict[str, Any]:
