@@ -192,7 +192,12 @@ def settled(args) -> None:
     reasons: collections.Counter = collections.Counter()
     for k, d in enumerate(pool[: args.settled]):
         nrng = np.random.default_rng(offset + k)
-        sim = create_world(client, place_chain(embed(d)), rng=nrng)
+        try:
+            start = place_chain(embed(d))
+        except EmbedError:
+            c["not embedded"] += 1
+            continue
+        sim = create_world(client, start, rng=nrng)
         q = Q_HOME.copy()
         q[0] += math.pi / 2
         for j, qj in zip(sim.arm.joints, q, strict=True):
