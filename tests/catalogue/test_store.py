@@ -151,7 +151,9 @@ def digest(p: Path) -> dict:
 
 
 @pytest.mark.xdist_group("subprocess-build")  # _producers_of looks at every build process
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+@pytest.mark.parametrize(
+    "sig", [pytest.param(signal.SIGKILL, marks=pytest.mark.slow), signal.SIGINT]
+)
 def test_interrupted_build_leaves_previous_catalogue(tmp_path, sig):
     path = tmp_path / "cat.catalogue"
     build_catalogue(BuildSettings(1), path)

@@ -104,6 +104,7 @@ def test_execute_bad_plan_files(tmp_path) -> None:
     assert len(res.output.strip().splitlines()) == 1
 
 
+@pytest.mark.slow  # over 10 s: the slow step
 def test_execute_warns_of_and_refuses_a_move_without_primitive(tmp_path) -> None:
     """A given plan's move that the arm has no motion for is named before the run, refused
     when reached (the rope untouched) and marked so in the table; the run then replans."""

@@ -102,6 +102,7 @@ CORNER_SHADOWS = (
 )
 
 
+@pytest.mark.slow  # over 10 s: the slow step
 def test_default_is_smooth():
     """The default path is a rope layout with a real bend radius, also where the plain layout
     has polyline corners (``relaxed-x``), on those shadows and a sample at 3 and 4 crossings."""

@@ -23,6 +23,7 @@ LEVELS = levels(4)
 SMOOTH_FLOOR = 0.004  # m: least bend radius and clearance of the default path (sweep: 4.4, 5.2)
 
 
+@pytest.mark.slow  # over 10 s: the slow step
 def test_rope_bounds_through_two_crossings():
     """Every shadow through 2 crossings meets the rope bounds (``rope=True`` is strict)."""
     for n in (1, 2):

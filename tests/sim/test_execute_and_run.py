@@ -30,6 +30,7 @@ def test_geometry_of_a_drawn_crossing() -> None:
     assert len(segment_bounds(corners)) == 3
 
 
+@pytest.mark.slow  # over 10 s: the slow step
 def test_execute_one_move_logs_steps(tmp_path) -> None:
     from knotplan.io.mcaplog import read_log
 
@@ -161,6 +162,7 @@ def test_run_plans_executable_figure_eight() -> None:
     assert p.moves == FIGURE_EIGHT_PLAN
 
 
+@pytest.mark.slow  # over 10 s: the slow step
 def test_a_knot_type_without_executable_plan_is_planned_to_its_shipped_target() -> None:
     from knotplan.core.diagram import Diagram
     from knotplan.planning.costs import load_costs
