@@ -163,3 +163,11 @@ def test_embed_max_length(tmp_path):
         assert len(result.output.strip().splitlines()[-1]) < 120
     result = run("embed", "overhand", "-o", out, "--plain", "--max-length", "1.5")
     assert result.exit_code != 0 and "--plain" in result.output
+
+
+def test_every_command_help_has_an_example() -> None:
+    """Each command's --help shows at least one runnable example line."""
+    for name in sorted(main.commands):
+        result = CliRunner().invoke(main, [name, "--help"])
+        assert result.exit_code == 0, name
+        assert "Example" in result.output and "knotplan " in result.output, name
