@@ -32,10 +32,11 @@ from knotplan.files import atomic_path, check_not_input
 )
 @click.option(
     "--perception",
-    type=click.Choice(["camera", "truth"]),
-    default="camera",
+    type=click.Choice(["truth", "camera"]),
+    default="truth",
     show_default=True,
-    help="Read each state from the simulated depth camera, or from the rope's link centres.",
+    help="Read each state from the rope's link centres, or from the simulated depth camera "
+    "(docs/perception.md; not yet the default: it refuses too many frames).",
 )
 @json_option
 @domain_errors
@@ -57,7 +58,7 @@ def execute_cmd(
     \b
     Example:
         knotplan execute --to overhand --seed 0 --log run.mcap
-        knotplan execute --to overhand --seed 0 --perception truth --log truth.mcap
+        knotplan execute --to overhand --seed 1 --perception camera --log camera.mcap
         knotplan plan --to overhand --json > p.json && knotplan execute --plan p.json --log p.mcap
     """
     from knotplan.planning.plan import read_plan

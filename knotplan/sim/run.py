@@ -400,7 +400,7 @@ def run(
     images: bool = True,
     replan_seconds: float = REPLAN_SECONDS,
     stop_after: int | None = None,
-    perception: str = "camera",
+    perception: str = "truth",
 ) -> ExecutionResult:
     """Tie the rope from ``start`` (default straight) to ``goal`` (state) or ``knot`` (type).
 
@@ -416,9 +416,10 @@ def run(
         replan_seconds: time limit of one replanning search.
         stop_after: end after this many executed moves (see
             :class:`knotplan.sim.execute.RunSettings`).
-        perception: ``"camera"`` (default): each state is read from the simulated overhead
-            depth camera with the arm parked out of view (``docs/perception.md``);
-            ``"truth"``: from the rope's link centres.
+        perception: ``"truth"`` (default): each state is recognised from the rope's link
+            centres; ``"camera"``: from the simulated overhead depth camera with the arm
+            parked out of view (``docs/perception.md``). Truth stays the default until the
+            camera path meets its recognition targets (``docs/performance.md``).
 
     Returns the :class:`~knotplan.sim.execute.ExecutionResult` (``success`` when the
     recognised final state is the goal).
