@@ -31,5 +31,10 @@ MAX_COST = 1e9
 PLAN_TIMEOUT_S = 60.0
 #: Default expansion budget of ``knotplan plan`` (``--max-expansions N``): about 2 GB of search.
 PLAN_MAX_EXPANSIONS = 1_000_000
+#: Crossing bound of a catalogue build on one machine with the kernel (plane or sphere,
+#: oriented, the paper's moves): 8 is about 13 GiB on disk and ~45 min on 2 cores.
+MAX_BUILD_CROSSINGS = 8
+#: Crossing bound of a build on the generic builder (unoriented ends, other move sets).
+MAX_GENERIC_BUILD_CROSSINGS = 5
 #: Moves listed by ``knotplan moves`` unless ``--limit`` says otherwise (all are counted).
 MOVES_LIST_DEFAULT = 100

@@ -24,6 +24,7 @@ from pathlib import Path
 from knotplan.core.canonical import ENDS, SURFACES
 from knotplan.core.moves import ALL_KINDS, PAPER_MOVES
 from knotplan.errors import CatalogueError
+from knotplan.limits import MAX_BUILD_CROSSINGS, MAX_GENERIC_BUILD_CROSSINGS
 from knotplan.planning.costs import CostModel, load_costs
 
 SCHEMA_VERSION = 2
@@ -48,6 +49,12 @@ class BuildSettings:
     def check(self) -> None:
         if self.max_crossings < 0:
             raise CatalogueError(f"--max-crossings must be >= 0, got {self.max_crossings}")
+        limit = MAX_BUILD_CROSSINGS if self.fast else MAX_GENERIC_BUILD_CROSSINGS
+        if self.max_crossings > limit:
+            raise CatalogueError(
+                f"--max-crossings {self.max_crossings} is above the limit of {limit} for "
+                f"{'kernel' if self.fast else 'generic'} builds (docs/limits.md)"
+            )
         if self.surface not in SURFACES:
             raise CatalogueError(f"surface must be plane or sphere, got {self.surface!r}")
         if self.ends not in ENDS:

@@ -348,3 +348,13 @@ def test_forbidden_moves_leave_unreachable_states(tmp_path):
         assert any(x["cost"] is None for x in rows)
         assert run(main, ["query", "--catalog", path, "--plan"]).exit_code == 0
     assert got["fast"] == got["generic"]
+
+
+def test_build_bounds_are_refused_in_one_line(tmp_path):
+    """Past MAX_BUILD_CROSSINGS (kernel) or MAX_GENERIC_BUILD_CROSSINGS the build is refused
+    before anything is written."""
+    path = tmp_path / "c.catalogue"
+    for args in (["--max-crossings", "9"], ["--max-crossings", "6", "--ends", "unoriented"]):
+        result = CliRunner().invoke(main, ["build", "--catalog", str(path), *args])
+        assert result.exit_code == 1 and "above the limit" in result.output
+        assert not path.exists()
