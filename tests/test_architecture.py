@@ -6,9 +6,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import knotplan
-
-ROOT = Path(knotplan.__file__).resolve().parent
+REPO = Path(__file__).resolve().parents[1]  # the checkout, also when knotplan is installed
+ROOT = REPO / "knotplan"
 #: Layer of each subpackage; a module may import only from its own layer or lower ones.
 RANK = {
     "errors": 0,
@@ -71,3 +70,13 @@ def test_no_private_names_across_modules() -> None:
             if module.startswith("knotplan") and module != name:
                 bad += [f"{name} imports {module}.{n}" for n in names if n.startswith("_")]
     assert not bad, bad
+
+
+def test_every_package_is_installed() -> None:
+    """``pip install .`` ships every subpackage: pyproject's explicit package list is complete."""
+    import tomllib
+
+    pyproject = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
+    listed = set(pyproject["tool"]["setuptools"]["packages"])
+    found = {".".join(p.relative_to(ROOT.parent).parent.parts) for p in ROOT.rglob("__init__.py")}
+    assert found <= listed, sorted(found - listed)
