@@ -145,60 +145,53 @@ def test_rope_sweep_sample():
     shadows at 3, 30 at 4 crossings), every over/under mask, the default (rope) layout:
     recognize(embed(S)) == S; prints how many shadows meet the rope bounds and the worst
     clearance and bend radius. The sweep over every shadow through 4 crossings is
-    ``python bench/bench_embed.py --all-four`` (docs/performance.md). Shadows are spread over
-    the machine's cores (forked workers); ``KNOTPLAN_SWEEP_WORKERS`` overrides their number.
+    ``python bench/bench_embed.py --all-four`` (docs/performance.md). It runs in the test's own
+    process: a forked pool deadlocked here after earlier tests in the same worker had started
+    library threads (pyarrow, DuckDB), so parallelism is left to pytest-xdist.
 
     The smoothness floor holds for rope layouts. A shadow where neither the rope candidates
     nor their spline fallbacks read back gets the plain layout, which is printed and left
     out of the minima."""
-    import multiprocessing as mp
-    import os
-
     t0 = time.perf_counter()
     # regression guard on the shadows meeting both bounds (bench_embed.py: 56/60 and 13/30)
     floor = {1: 4, 2: 30, 3: 50, 4: 10}
     keep = {3: {s.word + s.eps + (s.outer,) for s in sample(shadows(LEVELS[3]), 60, seed=11)}}
     keep[4] = {s.word + s.eps + (s.outer,) for s in sample(shadows(LEVELS[4]), 30, seed=11)}
-    workers = int(os.environ.get("KNOTPLAN_SWEEP_WORKERS", 0)) or max(
-        1, min(4, os.cpu_count() or 1)
-    )
     short: list[str] = []  # levels below a floor
-    with mp.get_context("fork").Pool(workers) as pool:
-        for n in range(5):
-            by: dict[tuple, list] = {}
-            for d in LEVELS[n]:
-                if n < 3 or d.word + d.eps + (d.outer,) in keep[n]:
-                    by.setdefault((d.word, d.eps, d.outer), []).append(d)
-            groups = list(by.values())
-            chunks = [groups[i::workers] for i in range(workers)]
-            results = [r for part in pool.map(_sweep_shadows, chunks) for r in part]
-            bad = [s for _, _, b, _, _ in results for s in b]
-            assert not bad, bad[:5]
-            met = sum(r[0].rope_like for r in results)
-            took = [r[1] for r in results]
-            plain = [r for r in results if not r[4]]  # no rope candidate read back
-            roped = [r for r in results if r[4]]
-            clear = [r[0].clearance * 1e3 for r in roped] or [np.inf]
-            bend = [r[0].bend_radius * 1e3 for r in roped] or [np.inf]
-            print(
-                f"{n} crossings: {met}/{len(groups)} shadows meet both bounds "
-                f"(clearance >= 12 mm: {sum(c >= 12 for c in clear)}, bend >= 15 mm: "
-                f"{sum(b >= 15 for b in bend)}); clearance min/median {min(clear):.1f}/"
-                f"{np.median(clear):.1f} mm, bend radius min/median {min(bend):.1f}/"
-                f"{np.median(bend):.1f} mm; s/shadow median {np.median(took):.2f}, "
-                f"max {max(took):.2f}, total {sum(took):.0f}; the plain layout (no rope layout "
-                f"read back, not in the minima) for {len(plain)}: "
-                f"{[(r[3], str(r[0])) for r in plain]}"
+    for n in range(5):
+        by: dict[tuple, list] = {}
+        for d in LEVELS[n]:
+            if n < 3 or d.word + d.eps + (d.outer,) in keep[n]:
+                by.setdefault((d.word, d.eps, d.outer), []).append(d)
+        groups = list(by.values())
+        results = _sweep_shadows(groups)
+        bad = [s for _, _, b, _, _ in results for s in b]
+        assert not bad, bad[:5]
+        met = sum(r[0].rope_like for r in results)
+        took = [r[1] for r in results]
+        plain = [r for r in results if not r[4]]  # no rope candidate read back
+        roped = [r for r in results if r[4]]
+        clear = [r[0].clearance * 1e3 for r in roped] or [np.inf]
+        bend = [r[0].bend_radius * 1e3 for r in roped] or [np.inf]
+        print(
+            f"{n} crossings: {met}/{len(groups)} shadows meet both bounds "
+            f"(clearance >= 12 mm: {sum(c >= 12 for c in clear)}, bend >= 15 mm: "
+            f"{sum(b >= 15 for b in bend)}); clearance min/median {min(clear):.1f}/"
+            f"{np.median(clear):.1f} mm, bend radius min/median {min(bend):.1f}/"
+            f"{np.median(bend):.1f} mm; s/shadow median {np.median(took):.2f}, "
+            f"max {max(took):.2f}, total {sum(took):.0f}; the plain layout (no rope layout "
+            f"read back, not in the minima) for {len(plain)}: "
+            f"{[(r[3], str(r[0])) for r in plain]}"
+        )
+        # Checked after the whole sweep, so that every level is measured.
+        if n and met < floor[n]:
+            short.append(f"{n} crossings: {met} meet the bounds, floor {floor[n]}")
+        if n and min(bend + clear) < SMOOTH_FLOOR * 1e3:
+            worst = min(roped, key=lambda r: min(r[0].bend_radius, r[0].clearance))
+            short.append(
+                f"{n} crossings: bend {min(bend):.1f}, clearance {min(clear):.1f} mm"
+                f" (worst: {worst[3]}, {worst[0]})"
             )
-            # Checked after the whole sweep, so that every level is measured.
-            if n and met < floor[n]:
-                short.append(f"{n} crossings: {met} meet the bounds, floor {floor[n]}")
-            if n and min(bend + clear) < SMOOTH_FLOOR * 1e3:
-                worst = min(roped, key=lambda r: min(r[0].bend_radius, r[0].clearance))
-                short.append(
-                    f"{n} crossings: bend {min(bend):.1f}, clearance {min(clear):.1f} mm"
-                    f" (worst: {worst[3]}, {worst[0]})"
-                )
     print(f"sweep: {sum(map(len, LEVELS))} states, {time.perf_counter() - t0:.0f} s")
     assert not short, short
 
