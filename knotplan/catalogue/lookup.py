@@ -77,9 +77,12 @@ def plan_with_catalogue(
     moves=None,
     max_crossings: int | None = None,
     k: int = 1,
+    deadline: float | None = None,
+    max_expansions: int | None = None,
 ) -> list[Plan]:
     """:func:`knotplan.planning.search.plan`, answered from ``catalogue`` (a path) when it can
-    be; the answer's cost is the same either way."""
+    be; the answer's cost is the same either way. ``deadline`` and ``max_expansions`` bound
+    the search when the catalogue cannot answer."""
     kinds = choose_moves(start, goal, moves)
     if k == 1 and isinstance(goal, Diagram):
         bound_ok = max_crossings is None or max(start.n, goal.n) <= max_crossings
@@ -91,4 +94,7 @@ def plan_with_catalogue(
         hit = stored_knot_plan(catalogue, start, goal, kinds, cost, bound)
         if hit is not None:
             return [hit]
-    return plan(start, goal, cost=cost, moves=moves, max_crossings=max_crossings, k=k)
+    return plan(
+        start, goal, cost=cost, moves=moves, max_crossings=max_crossings, k=k,
+        deadline=deadline, max_expansions=max_expansions,
+    )  # fmt: skip

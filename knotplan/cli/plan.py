@@ -15,24 +15,23 @@ from knotplan.cli.options import (
     surface_option,
 )
 from knotplan.cli.render import render_plan, render_tree
-from knotplan.core.diagram import Diagram
 from knotplan.errors import KnotplanError, SearchLimitError
 from knotplan.files import check_not_input
 from knotplan.limits import PLAN_MAX_EXPANSIONS, PLAN_TIMEOUT_S
 from knotplan.planning.costs import load_costs
-from knotplan.planning.search import choose_moves, knot_goal, plan, search_tree
+from knotplan.planning.search import knot_goal, plan, search_tree
 from knotplan.planning.targets import resolve_state
 
 
 def _plans(s, goal, cost, move_set, max_crossings, k, catalog_path, budget):
-    if catalog_path is not None and isinstance(goal, Diagram) and k == 1:
-        from knotplan.catalogue.lookup import stored_plan
+    if catalog_path is None:
+        return plan(s, goal, cost=cost, moves=move_set, max_crossings=max_crossings, k=k, **budget)
+    from knotplan.catalogue.lookup import plan_with_catalogue
 
-        bound_ok = max_crossings is None or max(s.n, goal.n) <= max_crossings
-        hit = stored_plan(catalog_path, s, goal, choose_moves(s, goal, move_set), cost)
-        if hit is not None and bound_ok:
-            return [hit]
-    return plan(s, goal, cost=cost, moves=move_set, max_crossings=max_crossings, k=k, **budget)
+    return plan_with_catalogue(
+        catalog_path, s, goal, cost=cost, moves=move_set, max_crossings=max_crossings, k=k,
+        **budget,
+    )  # fmt: skip
 
 
 def _draw(best, path: str, inputs) -> None:
