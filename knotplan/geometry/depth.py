@@ -46,7 +46,7 @@ class DepthParams:
     merge: float = 2.5  # junctions joined by a path shorter than merge x diameter: one cluster
     spur: float = 1.0  # end paths shorter than spur x diameter at a junction are pruned
     max_halfwidth: float = 1.3  # a strand wider than 2 x max_halfwidth x radius: two strands
-    stacked: float = 1.5  # surface higher than this x diameter away from crossings: stacked
+    stacked: float = 1.5  # surface higher than this x diameter, not hanging from a crossing: stacked
     min_cell: float = 0.001  # grid cell bounds
     max_cell: float = 0.003
     hint_radius: float = 0.05  # an initial-end hint must be within this of a rope end
@@ -481,17 +481,6 @@ def _check_widths(g: _Graph, crossings: dict[int, _Crossing], params: DepthParam
         keep = np.ones(len(path), dtype=bool)
         for c in centres:
             keep &= np.hypot(*(path - c).T) > 3 * r
-        far = keep.copy()
-        for c in centres:
-            far &= np.hypot(*(path - c).T) > 6 * r  # beyond an over strand's slope
-        keep_stacked = far
-        stacked = keep_stacked & (_z_path(g.hm, path) > params.stacked * 2 * params.radius)
-        if stacked.sum() >= 3:
-            q = path[np.flatnonzero(stacked)[0]]
-            raise RecognitionError(
-                f"a strand lies on another along its length at {g.hm.where(q)}: stacked strands "
-                "cannot be told apart from above"
-            )
         bad = keep & (w > limit)
         if bad.any():
             q = path[np.flatnonzero(bad)[len(np.flatnonzero(bad)) // 2]]
@@ -500,6 +489,67 @@ def _check_widths(g: _Graph, crossings: dict[int, _Crossing], params: DepthParam
                 "side by side (touching), or a loop too tight to resolve"
             )
 
+
+def _runs(flag: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) index ranges where ``flag`` is true."""
+    d = np.diff(np.r_[0, flag.astype(np.int8), 0])
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
+
+
+def _hangs(z: np.ndarray, tol: float) -> bool:
+    """True if heights ``z`` (from the crossing outwards) never rise by more than ``tol``."""
+    return bool(np.all(z <= np.minimum.accumulate(z) + tol))
+
+
+def _check_stacked(g: _Graph, crossings: dict[int, _Crossing], params: DepthParams) -> None:
+    """Refuse a strand higher than ``stacked`` diameters that is not an over strand hanging from
+    its crossing: such a strand lies on another one, which it hides.
+
+    An over strand is held up only at the crossing, so its raised stretch starts there and
+    descends (never rises by more than ``height_tol``) away from it; a strand lying on another is
+    supported along its length, so its raised stretch is anywhere, flat or rising.
+    """
+    top = params.stacked * 2 * params.radius
+    for k, e in enumerate(g.edges):
+        if e is None or k in g.internal:
+            continue
+        path = np.asarray(e.path)
+        z = _z_path(g.hm, path)
+        inside = [_exit_at(g, crossings, k, end) for end in (True, False)]
+        raised = z > top
+        raised[: inside[0][0]] = False  # within a crossing the over strand is what is seen
+        raised[len(path) - inside[1][0] :] = False
+        for a, b in _runs(raised):
+            if b - a < 3:
+                continue
+            at_a = inside[0][1] and a <= inside[0][0] + 2
+            at_b = inside[1][1] and b >= len(path) - inside[1][0] - 2
+            seg = z[a:b]
+            if at_a and at_b:
+                m = int(np.argmin(seg))
+                ok = _hangs(seg[: m + 1], params.height_tol) and _hangs(
+                    seg[m:][::-1], params.height_tol
+                )
+            elif at_a or at_b:
+                ok = _hangs(seg if at_a else seg[::-1], params.height_tol)
+            else:
+                ok = False
+            if not ok:
+                raise RecognitionError(
+                    f"a strand lies on another along its length at {g.hm.where(path[a])}: "
+                    "stacked strands cannot be told apart from above"
+                )
+
+
+def _exit_at(g: _Graph, crossings: dict[int, _Crossing], k: int, is_a: bool) -> tuple[int, bool]:
+    """(exit index, over?) of edge ``k`` at its ``a`` (or ``b``) end: (0, False) if that end is
+    not at a crossing."""
+    e = g.edges[k]
+    node = e.a if is_a else e.b
+    if node not in g.cluster:
+        return 0, False
+    x = crossings[g.cluster[node]]
+    return x.exit_index[(k, is_a)], (k, is_a) in x.over
 
 def _z_path(hm: HeightMap, path: np.ndarray) -> np.ndarray:
     return hm.z[path[:, 0], path[:, 1]]
@@ -646,6 +696,7 @@ def recognize_depth(
     crossings = {cid: _crossing(g, cid, params) for cid in sorted(g.branches)}
     start, rule = _choose_end(hm, g, initial_end, params)
     _check_widths(g, crossings, params)
+    _check_stacked(g, crossings, params)
     cells, z = _walk(g, crossings, start, params)
     tips = (_tip(g, cells, params), _tip(g, cells[::-1], params))
     cells = np.vstack([tips[0], cells, tips[1]])
