@@ -22,7 +22,7 @@ Steps (rules, tolerances and the reasons in ``docs/perception.md``):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
@@ -46,7 +46,9 @@ class DepthParams:
     merge: float = 2.5  # junctions joined by a path shorter than merge x diameter: one cluster
     spur: float = 1.0  # end paths shorter than spur x diameter at a junction are pruned
     max_halfwidth: float = 1.3  # a strand wider than 2 x max_halfwidth x radius: two strands
-    stacked: float = 1.5  # surface higher than this x diameter, not hanging from a crossing: stacked
+    stacked: float = (
+        1.5  # surface higher than this x diameter, not hanging from a crossing: stacked
+    )
     min_cell: float = 0.001  # grid cell bounds
     max_cell: float = 0.003
     hint_radius: float = 0.05  # an initial-end hint must be within this of a rope end
@@ -298,6 +300,7 @@ class _Graph:
     cluster: dict[int, int]  # junction node id -> cluster id
     internal: set[int]  # edges inside a cluster
     branches: dict[int, list[tuple[int, bool]]]  # cluster -> (edge, True if the edge's a end)
+    touching: set = field(default_factory=set)  # end nodes of rope ends lying against a strand
 
 
 def _degrees(nodes, edges, alive) -> np.ndarray:
@@ -363,6 +366,67 @@ def _build_graph(hm: HeightMap, mask: np.ndarray, params: DepthParams) -> _Graph
     return _Graph(hm, mask, nodes, kept, ends, cluster, internal, branches)
 
 
+def _detach_ends(g: _Graph, params: DepthParams) -> None:
+    """An odd number of strands meeting: a rope end lying against a strand's side.
+
+    A reading takes one stub as the rope end and pairs the others into strands that each turn by
+    less than 60 degrees; exactly one reading must exist. Its end is cut off where it leaves the
+    junction (one rope diameter from the strand it touches) if nothing is raised where its tip
+    lies (a raised strand there might hide the tip under it, or the end lies on the strand).
+    Otherwise the junction is left as it is, to be refused.
+    """
+    r = params.radius / g.hm.cell
+    for cid, br in sorted(g.branches.items()):
+        if len(br) % 2 == 0:
+            continue
+        pix = np.asarray([q for n, c in g.cluster.items() if c == cid for q in g.nodes[n]], float)
+        c = pix.mean(axis=0)
+        r_exit = max(2 * r, float(np.hypot(*(pix - c).T).max()) + r)
+        try:
+            paths, exits, pos, dirs = _stubs(g, c, br, r_exit, r)
+        except RecognitionError:
+            continue
+        readings = [
+            e
+            for e in br
+            for m in _matchings([b for b in br if b != e])
+            if all(_turn(pos, dirs, a, b) < 60 for a, b in m)
+        ]
+        if len(readings) != 1:
+            continue
+        end = readings[0]
+        tip = pos[end] - np.linspace(0, 3 * r, 7)[:, None] * dirs[end]
+        if _raised_near(g, tip, r, params):
+            continue
+        g.branches[cid] = [b for b in br if b != end]
+        _cut_end(g, end, exits[end])
+
+
+def _raised_near(g: _Graph, pts: np.ndarray, radius: float, params: DepthParams) -> bool:
+    """True if any cell within ``radius`` of the cells ``pts`` is higher than ``stacked``
+    diameters (a strand lying on another)."""
+    top = params.stacked * 2 * params.radius
+    for c in np.atleast_2d(pts):
+        lo = np.maximum(np.floor(c - radius).astype(int), 0)
+        hi = np.minimum(np.ceil(c + radius).astype(int) + 1, g.hm.z.shape)
+        if (g.hm.z[lo[0] : hi[0], lo[1] : hi[1]] > top).any():
+            return True
+    return False
+
+
+def _cut_end(g: _Graph, branch: tuple[int, bool], exit_index: int) -> None:
+    """Edge ``branch`` starts at a new end node ``exit_index`` cells out of its junction."""
+    k, is_a = branch
+    e = g.edges[k]
+    path = e.path if is_a else e.path[::-1]
+    node = len(g.nodes)
+    g.nodes.append([path[exit_index]])
+    rest = path[exit_index:]
+    g.edges[k] = _Edge(node, e.b, rest) if is_a else _Edge(e.a, node, rest[::-1])
+    g.ends.append(node)
+    g.touching.add(node)
+
+
 def _refuse_loop(hm: HeightMap, ij) -> None:
     raise RecognitionError(
         f"a loop too small to resolve (a tight kink, or a hole in the rope) at {hm.where(ij)}"
@@ -390,6 +454,10 @@ class _Crossing:
     partner: dict[tuple[int, bool], tuple[int, bool]]
     over: frozenset  # the two branches of the over strand
     z_over: float  # surface height at the centre
+    # several crossings in one cluster: entry branch -> (cells, centre heights) to its partner's
+    # exit, and the crossing points (cell, surface height)
+    inner: dict = field(default_factory=dict)
+    points: tuple = ()
 
 
 def _outward(e: _Edge, is_a: bool) -> np.ndarray:
@@ -408,6 +476,8 @@ def _crossing(g: _Graph, cid: int, params: DepthParams) -> _Crossing:
     br = g.branches[cid]
     if len(br) == 2:
         return _Crossing(c, {b: 0 for b in br}, {br[0]: br[1], br[1]: br[0]}, frozenset(), 0.0)
+    if len(br) in (6, 8):
+        return _multi_crossing(g, pix, c, br, params)
     if len(br) != 4:
         raise RecognitionError(
             f"{len(br)} strands meet at {hm.where(c)}: strands touching, an end against a strand "
@@ -438,7 +508,151 @@ def _crossing(g: _Graph, cid: int, params: DepthParams) -> _Crossing:
     over = frozenset(pairs[0] if h[0] > h[1] else pairs[1])
     partner = {a: b for a, b in pairs} | {b: a for a, b in pairs}
     z_c = float(hm.z[int(round(c[0])), int(round(c[1]))])
-    return _Crossing(c, exits, partner, over, z_c)
+    return _Crossing(c, exits, partner, over, z_c, points=((c, z_c),))
+
+
+def _stubs(g: _Graph, c, br, r_exit: float, r: float):
+    """Outward paths, exit indices, exit cells and outward unit directions of branches ``br``."""
+    paths = {b: _outward(g.edges[b[0]], b[1]) for b in br}
+    exits, pos, dirs = {}, {}, {}
+    for b, path in paths.items():
+        k = _exit(path, c, r_exit)
+        far = _exit(path, c, r_exit + 2 * r)
+        if far is None and k is not None and np.hypot(*(path[-1] - path[k])) >= r:
+            far = len(path) - 1
+        if k is None or far is None:
+            raise RecognitionError(f"crossings or ends too close together at {g.hm.where(c)}")
+        exits[b], pos[b] = k, path[k]
+        seg = path[k : far + 1] - path[k]
+        d = np.linalg.svd(seg - seg.mean(axis=0), full_matrices=False)[2][0]  # fitted line
+        dirs[b] = d if d @ (path[far] - path[k]) > 0 else -d
+    return paths, exits, pos, dirs
+
+
+def _turn(pos, dirs, a, b) -> float:
+    """Degrees a strand turns entering at stub ``a``, running straight to ``b`` and leaving."""
+    v = pos[b] - pos[a]
+    v = v / (np.linalg.norm(v) or 1.0)
+    ang = [
+        math.degrees(math.acos(float(np.clip(np.dot(u, w), -1, 1))))
+        for u, w in ((-dirs[a], v), (v, dirs[b]))
+    ]
+    return ang[0] + ang[1]
+
+
+def _matchings(items: list) -> list[list[tuple]]:
+    if not items:
+        return [[]]
+    a, rest = items[0], items[1:]
+    return [[(a, b)] + m for i, b in enumerate(rest) for m in _matchings(rest[:i] + rest[i + 1 :])]
+
+
+def _multi_crossing(g: _Graph, pix, c, br, params: DepthParams) -> _Crossing:
+    """Two or three crossings merged in one cluster: stubs paired by straight continuation.
+
+    Every pairing of the stubs in which each strand turns by less than 60 degrees is a reading;
+    exactly one must exist (else refused: two readings). The pairs' chords that intersect are the
+    crossings, over/under from the strand heights just outside the other strand's footprint.
+    """
+    hm, r = g.hm, params.radius / g.hm.cell
+    r_exit = max(2 * r, float(np.hypot(*(pix - c).T).max()) + r)
+    paths, exits, pos, dirs = _stubs(g, c, br, r_exit, r)
+    ok = [m for m in _matchings(sorted(br)) if all(_turn(pos, dirs, a, b) < 60 for a, b in m)]
+    if len(ok) != 1:
+        raise RecognitionError(
+            f"{len(br)} strands meet at {hm.where(c)}: "
+            + ("no" if not ok else f"{len(ok)}")
+            + " ways to pair them into straight strands (crossings too close together)"
+        )
+    pairs = ok[0]
+    points, over_at = [], {i: [] for i in range(len(pairs))}
+    for i in range(len(pairs)):
+        for j in range(i + 1, len(pairs)):
+            x = _seg_cross(pos[pairs[i][0]], pos[pairs[i][1]], pos[pairs[j][0]], pos[pairs[j][1]])
+            if x is None:
+                continue
+            hi = _chord_height(g, paths, exits, pos, pairs, i, j, x, r)
+            hj = _chord_height(g, paths, exits, pos, pairs, j, i, x, r)
+            if abs(hi - hj) < params.height_tol:
+                raise RecognitionError(
+                    f"crossing at {hm.where(x)}: strand heights differ by "
+                    f"{abs(hi - hj) * 1e3:.1f} mm < {params.height_tol * 1e3:.1f} mm, "
+                    "over/under unknown"
+                )
+            z_x = float(_z_at(hm, x[None])[0])
+            over_at[i].append((x, z_x, hi > hj))
+            over_at[j].append((x, z_x, hj > hi))
+            points.append((x, z_x))
+    if not points:
+        raise RecognitionError(f"{len(br)} strands meet at {hm.where(c)} without crossing")
+    partner = {a: b for a, b in pairs} | {b: a for a, b in pairs}
+    inner = {}
+    for i, (a, b) in enumerate(pairs):
+        for u, v in ((a, b), (b, a)):
+            inner[u] = _multi_chord(hm, pos[u], pos[v], over_at[i], params)
+    over = frozenset(b for i, pr in enumerate(pairs) if any(o for *_, o in over_at[i]) for b in pr)
+    z_c = max(z for _, z in points)
+    return _Crossing(c, exits, partner, over, z_c, inner, tuple(points))
+
+
+def _seg_cross(a0, a1, b0, b1):
+    """The intersection point of segments a0-a1 and b0-b1 (cells), or None."""
+    d1, d2 = a1 - a0, b1 - b0
+    den = d1[0] * d2[1] - d1[1] * d2[0]
+    if abs(den) < 1e-9:
+        return None
+    w = b0 - a0
+    t = (w[0] * d2[1] - w[1] * d2[0]) / den
+    u = (w[0] * d1[1] - w[1] * d1[0]) / den
+    return a0 + t * d1 if 0 < t < 1 and 0 < u < 1 else None
+
+
+def _chord_height(g, paths, exits, pos, pairs, i, j, x, r) -> float:
+    """Median surface height of strand ``pairs[i]`` near crossing point ``x``, just outside the
+    footprint of strand ``pairs[j]`` and clear of every other strand of the cluster."""
+    a, b = pairs[i]
+    reach = 0.015 / g.hm.cell
+    line = np.vstack(
+        [paths[a][: exits[a]][::-1], _line_cells(pos[a], pos[b]), paths[b][: exits[b]]]
+    )
+    ext = [paths[q][exits[q] : exits[q] + int(reach)] for q in (a, b)]
+    pts = np.vstack([line, *ext])
+    pts = pts[np.hypot(*(pts - x).T) < np.hypot(*(pos[a] - x)) + reach]
+    off = _seg_dist(pts, pos[pairs[j][0]], pos[pairs[j][1]])
+    sel = (off >= r + 1.5e-3 / g.hm.cell) & (off <= r + 5e-3 / g.hm.cell)
+    for k, (p, q) in enumerate(pairs):
+        if k not in (i, j):
+            sel &= _seg_dist(pts, pos[p], pos[q]) > r + 1.5e-3 / g.hm.cell
+    if sel.sum() < 2:
+        raise RecognitionError(f"crossing at {g.hm.where(x)} is too shallow to read over/under")
+    return float(np.median(_z_at(g.hm, pts[sel])))
+
+
+def _line_cells(a, b) -> np.ndarray:
+    n = max(2, int(np.ceil(np.hypot(*(b - a)))) + 1)
+    return a + np.linspace(0, 1, n)[:, None] * (b - a)
+
+
+def _seg_dist(pts: np.ndarray, a, b) -> np.ndarray:
+    d = b - a
+    t = np.clip(((pts - a) @ d) / max(float(d @ d), 1e-12), 0, 1)
+    return np.hypot(*(pts - (a + t[:, None] * d)).T)
+
+
+def _multi_chord(hm: HeightMap, a, b, marks, params: DepthParams):
+    """Cells strictly between exits ``a`` and ``b`` and centre heights: interpolated between the
+    exits, raised to the surface at a crossing where this strand is over, lowered below it where
+    it is under."""
+    pts = _line_cells(a, b)[1:-1]
+    za, zb = (float(v) - params.radius for v in _z_at(hm, np.vstack([a, b])))
+    t = np.linspace(0, 1, len(pts) + 2)[1:-1]
+    z = za + t * (zb - za)
+    near = 2.5 * params.radius / hm.cell
+    for x, z_x, is_over in marks:
+        w = np.hypot(*(pts - x).T) < near
+        top = z_x - params.radius
+        z[w] = np.maximum(z[w], top) if is_over else np.minimum(z[w], top - 2 * params.height_tol)
+    return pts, z
 
 
 def _strand_height(g, paths, exits, pair, other, c, r) -> float:
@@ -551,6 +765,7 @@ def _exit_at(g: _Graph, crossings: dict[int, _Crossing], k: int, is_a: bool) -> 
     x = crossings[g.cluster[node]]
     return x.exit_index[(k, is_a)], (k, is_a) in x.over
 
+
 def _z_path(hm: HeightMap, path: np.ndarray) -> np.ndarray:
     return hm.z[path[:, 0], path[:, 1]]
 
@@ -604,7 +819,10 @@ def _walk(g: _Graph, crossings: dict[int, _Crossing], start: int, params: DepthP
         nxt_path = _outward(g.edges[nxt[0]], nxt[1])
         b = nxt_path[trim0]
         zb = float(_z_at(hm, b[None])[0] - r)
-        pts, z = _chord(piece[-1], b, float(zs[-1][-1]), zb, x, nxt in x.over, params)
+        if x.inner:
+            pts, z = x.inner[(k, not from_a)]
+        else:
+            pts, z = _chord(piece[-1], b, float(zs[-1][-1]), zb, x, nxt in x.over, params)
         cells.append(pts)
         zs.append(z)
         k, from_a = nxt
@@ -693,17 +911,22 @@ def recognize_depth(
     """
     hm = height_map(depth, K, pose, params)
     g = _build_graph(hm, _rope_mask(hm, params), params)
+    _detach_ends(g, params)
     crossings = {cid: _crossing(g, cid, params) for cid in sorted(g.branches)}
     start, rule = _choose_end(hm, g, initial_end, params)
     _check_widths(g, crossings, params)
     _check_stacked(g, crossings, params)
     cells, z = _walk(g, crossings, start, params)
-    tips = (_tip(g, cells, params), _tip(g, cells[::-1], params))
+    other = next(n for n in g.ends if n != start)
+    tips = tuple(
+        ends[0] if node in g.touching else _tip(g, ends, params)
+        for node, ends in ((start, cells), (other, cells[::-1]))
+    )
     cells = np.vstack([tips[0], cells, tips[1]])
     z = np.r_[z[0], z, z[-1]]
     chain = _smooth(np.c_[hm.xy(cells), np.maximum(z, 0.0)], 1.5 * hm.cell)
     state = recognize(chain, surface=surface)
-    px = tuple(hm.pixel(hm.xy(x.centre), x.z_over) for x in crossings.values() if x.over)
+    px = tuple(hm.pixel(hm.xy(q), zq) for x in crossings.values() for q, zq in x.points)
     return DepthResult(chain, state, (float(chain[0, 0]), float(chain[0, 1])), rule, px)
 
 
