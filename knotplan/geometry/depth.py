@@ -348,7 +348,11 @@ def _build_graph(hm: HeightMap, mask: np.ndarray, params: DepthParams) -> _Graph
     internal: set[int] = set()
     for k in sorted(alive):
         e = edges[k]
-        if e.a in parent and e.b in parent and e.length < params.merge * diam:
+        if (
+            e.a in parent
+            and e.b in parent
+            and (e.length < params.merge * diam or _overlap(hm, e, deg, params))
+        ):
             ra, rb = find(e.a), find(e.b)
             if ra == rb:
                 _refuse_loop(hm, nodes[e.a][0])
@@ -425,6 +429,15 @@ def _cut_end(g: _Graph, branch: tuple[int, bool], exit_index: int) -> None:
     g.edges[k] = _Edge(node, e.b, rest) if is_a else _Edge(e.a, node, rest[::-1])
     g.ends.append(node)
     g.touching.add(node)
+
+
+def _overlap(hm: HeightMap, e: _Edge, deg: np.ndarray, params: DepthParams) -> bool:
+    """Two junctions of three strands joined by a path raised along its length: one strand lies
+    on another there (a shallow crossing, whose skeleton splits into two forks)."""
+    if deg[e.a] % 2 == 0 or deg[e.b] % 2 == 0:
+        return False
+    z = _z_path(hm, np.asarray(e.path))
+    return bool(np.mean(z > params.stacked * 2 * params.radius) >= 0.9)
 
 
 def _refuse_loop(hm: HeightMap, ij) -> None:
@@ -505,7 +518,21 @@ def _crossing(g: _Graph, cid: int, params: DepthParams) -> _Crossing:
             f"crossing at {hm.where(c)}: strand heights differ by {abs(h[0] - h[1]) * 1e3:.1f} mm "
             f"< {params.height_tol * 1e3:.1f} mm, over/under unknown"
         )
-    over = frozenset(pairs[0] if h[0] > h[1] else pairs[1])
+    up, down = (pairs[0], pairs[1]) if h[0] > h[1] else (pairs[1], pairs[0])
+    each = [
+        _strand_height(g, paths, exits, (b,), q, c, r, strict=False)
+        for q, s in ((down, up), (up, down))
+        for b in s
+    ]
+    # the over strand must be raised on both sides: its lower side above the under strand's
+    # lower side (a strand lying along another and leaving on the side it came from is not)
+    sides = [[v for v in each[:2] if v is not None], [v for v in each[2:] if v is not None]]
+    if all(sides) and min(sides[0]) - min(sides[1]) < params.height_tol:
+        raise RecognitionError(
+            f"crossing at {hm.where(c)}: one strand is not higher on both sides (a strand lying "
+            "along another, or two crossings), over/under unknown"
+        )
+    over = frozenset(up)
     partner = {a: b for a, b in pairs} | {b: a for a, b in pairs}
     z_c = float(hm.z[int(round(c[0])), int(round(c[1]))])
     return _Crossing(c, exits, partner, over, z_c, points=((c, z_c),))
@@ -655,7 +682,7 @@ def _multi_chord(hm: HeightMap, a, b, marks, params: DepthParams):
     return pts, z
 
 
-def _strand_height(g, paths, exits, pair, other, c, r) -> float:
+def _strand_height(g, paths, exits, pair, other, c, r, strict: bool = True):
     """Median surface height of strand ``pair`` just outside the footprint of strand ``other``.
 
     Only the first part of each branch (up to ``r_exit`` + 15 mm from the centre) is used, so a
@@ -675,6 +702,8 @@ def _strand_height(g, paths, exits, pair, other, c, r) -> float:
     off = np.abs((pts - a0) @ n)
     sel = pts[(off >= band_lo) & (off <= band_hi)]
     if len(sel) < 2:
+        if not strict:
+            return None  # too few cells to tell (only the pooled reading is required)
         raise RecognitionError(f"crossing at {g.hm.where(c)} is too shallow to read over/under")
     ij = np.clip(np.rint(sel).astype(int), 0, np.array(g.hm.z.shape) - 1)
     return float(np.median(g.hm.z[ij[:, 0], ij[:, 1]]))
