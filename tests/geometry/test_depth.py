@@ -169,3 +169,102 @@ def test_capture_files_and_cli(scene, tmp_path) -> None:
         np.savez(tmp_path / "k.npz", depth=frame.depth)
         load_capture(tmp_path / "k.npz")
     assert "Example:" in runner.invoke(main, ["recognize", "--help"]).output
+
+
+# -- merged junctions, ends against strands, raised over strands ----------------------------------
+def _poly(*parts, step=0.002) -> np.ndarray:
+    """Waypoints and (N,2) pieces joined and resampled every ``step`` (table xy)."""
+    xy = np.vstack([np.atleast_2d(np.asarray(q, float)) for q in parts])
+    xy = xy[np.r_[True, np.hypot(*np.diff(xy, axis=0).T) > 1e-9]]
+    arc = np.r_[0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    s = np.linspace(0, arc[-1], int(arc[-1] / step) + 1)
+    return np.c_[np.interp(s, arc, xy[:, 0]), np.interp(s, arc, xy[:, 1])]
+
+
+def _arc(c, rad, a0, a1, n=40) -> np.ndarray:
+    a = np.linspace(a0, a1, n)
+    return np.c_[c[0] + rad * np.cos(a), c[1] + rad * np.sin(a)]
+
+
+def _raise(xy, at, half=0.02, lo=0, hi=None) -> np.ndarray:
+    """Centre heights: on the table, raised one diameter (cosine, +-``half`` along the rope)
+    around the point of ``xy[lo:hi]`` nearest each of ``at``."""
+    arc = np.r_[0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    z = np.full(len(xy), 0.006)
+    for c, a, b in at:
+        i = a + int(np.argmin(np.hypot(*(xy[a:b] - c).T)))
+        t = np.clip(np.abs(arc - arc[i]) / half, 0, 1)
+        z = np.maximum(z, 0.006 + 0.012 * 0.5 * (1 + np.cos(np.pi * t)))
+    return z
+
+
+def _hook(tip_y: float) -> np.ndarray:
+    """A strand along x, a loop, and the rope's end coming back down towards it (y = tip_y)."""
+    return _poly(
+        (0.40, 0.0),
+        (0.70, 0.0),
+        _arc((0.70, 0.07), 0.07, -math.pi / 2, math.pi / 2),
+        (0.55, 0.14),
+        (0.55, tip_y),
+    )
+
+
+@pytest.mark.parametrize("over", [(True, True), (True, False), (False, True)])
+def test_two_crossings_closer_than_their_junctions(scene, over) -> None:
+    # the rope comes back over/under a strand twice, 25 mm apart, around a tight U: the two
+    # skeleton junctions are one cluster of six strands, resolved by straight continuation
+    x1, x2 = 0.55, 0.575
+    xy = _poly(
+        (0.40, 0.0),
+        (0.70, 0.0),
+        _arc((0.70, 0.06), 0.06, -math.pi / 2, math.pi / 2),
+        (x1, 0.12),
+        (x1, -0.03),
+        _arc(((x1 + x2) / 2, -0.03), (x2 - x1) / 2, math.pi, 2 * math.pi),
+        (x2, 0.08),
+    )
+    first = int(np.argmin(np.hypot(*(xy - (0.64, 0.0)).T)))  # points before this: the strand
+    at = [
+        ((x, 0.0), first + 10, len(xy)) if o else ((x, 0.0), 0, first)
+        for x, o in zip((x1, x2), over, strict=True)
+    ]
+    chain = np.c_[xy, _raise(xy, at)]
+    frame = capture(scene, chain, CAM, np.random.default_rng(3))
+    res = _read(frame, initial_end=tuple(chain[0, :2]))
+    assert res.state == recognize(chain) and res.state.n == 2
+    assert len(res.crossings_px) == 2
+
+
+def test_rope_end_pressed_against_a_strand(scene) -> None:
+    # the end 3 mm into the strand's side (the two merge in the mask: a junction of three)
+    chain = np.c_[_hook(0.009), np.full(len(_hook(0.009)), 0.006)]
+    frame = capture(scene, chain, CAM, np.random.default_rng(4))
+    res = _read(frame, initial_end=tuple(chain[0, :2]))
+    assert res.state == recognize(chain) and res.state.n == 0
+    # the end climbing onto the strand and stopping on it: the tip may or may not pass the
+    # strand's centre line (a crossing or none): refused
+    xy = _hook(-0.003)
+    z = np.full(len(xy), 0.006)
+    tip = (np.arange(len(xy)) > len(xy) // 2) & (xy[:, 1] < 0.03)
+    z[tip] = 0.006 + 0.012 * np.clip((0.03 - xy[tip, 1]) / 0.018, 0, 1)
+    frame = capture(scene, np.c_[xy, z], CAM, np.random.default_rng(4))
+    with pytest.raises(RecognitionError, match=r"pixel \(\d+, \d+\)"):
+        _read(frame)
+
+
+def test_raised_over_strand_and_stacked_end(scene) -> None:
+    # an over strand held up 90 mm either side of its crossing (more than a diameter for 45
+    # mm) hangs from it: read
+    xy = _poly(
+        (0.40, 0.0), (0.62, 0.0), _arc((0.62, 0.06), 0.06, -math.pi / 2, math.pi), (0.56, -0.06)
+    )
+    chain = np.c_[xy, _raise(xy, [((0.56, 0.0), 150, len(xy))], half=0.09)]
+    frame = capture(scene, chain, CAM, np.random.default_rng(5))
+    assert _read(frame, initial_end=tuple(chain[0, :2])).state == recognize(chain)
+    # an end folded back to lie on its own strand for 60 mm: hidden, refused
+    a = _poly((0.40, 0.0), (0.70, 0.0))
+    b = _poly((0.70, 0.0), (0.64, 0.0))[1:]
+    folded = np.vstack([np.c_[a, np.full(len(a), 0.006)], np.c_[b, np.full(len(b), 0.018)]])
+    frame = capture(scene, folded, CAM, np.random.default_rng(5))
+    with pytest.raises(RecognitionError, match="stacked"):
+        _read(frame)
