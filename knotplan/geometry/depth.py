@@ -508,10 +508,33 @@ def _crossing(g: _Graph, cid: int, params: DepthParams) -> _Crossing:
         dirs[b] = path[far if far is not None else -1] - c
     order = sorted(br, key=lambda b: math.atan2(dirs[b][1], dirs[b][0]))
     pairs = ((order[0], order[2]), (order[1], order[3]))
-    for a, b in pairs:
-        cosang = np.dot(dirs[a], dirs[b]) / (np.linalg.norm(dirs[a]) * np.linalg.norm(dirs[b]))
-        if cosang > -0.5:  # the strand would turn by more than 60 degrees at the crossing
-            raise RecognitionError(f"strands do not pass straight through at {hm.where(c)}")
+    up, down = _over_under(g, paths, exits, pairs, c, r, params)
+    cos = {
+        s: np.dot(dirs[s[0]], dirs[s[1]])
+        / (np.linalg.norm(dirs[s[0]]) * np.linalg.norm(dirs[s[1]]))
+        for s in pairs
+    }
+    # the hidden under strand must pass straight through (it is drawn as a chord); the over
+    # strand is seen: it may bend (up to 120 degrees) if its raised ridge runs through the centre
+    ridge = np.vstack(
+        [_line_cells(paths[up[0]][exits[up[0]]], c), _line_cells(c, paths[up[1]][exits[up[1]]])]
+    )
+    bent_ok = (
+        cos[up] <= 0.5 and np.mean(_z_at(hm, ridge) > params.stacked * 2 * params.radius) >= 0.9
+    )
+    if cos[down] > -0.5 or (cos[up] > -0.5 and not bent_ok):
+        raise RecognitionError(f"strands do not pass straight through at {hm.where(c)}")
+    over = frozenset(up)
+    partner = {a: b for a, b in pairs} | {b: a for a, b in pairs}
+    z_c = float(hm.z[int(round(c[0])), int(round(c[1]))])
+    return _Crossing(c, exits, partner, over, z_c, points=((c, z_c),))
+
+
+def _over_under(g: _Graph, paths, exits, pairs, c, r, params: DepthParams):
+    """(over pair, under pair) of a four-strand crossing from the heights just outside each
+    other's footprint; refused if they differ by less than ``height_tol`` or the over strand is
+    not raised on both sides."""
+    hm = g.hm
     h = [_strand_height(g, paths, exits, p, q, c, r) for p, q in (pairs, pairs[::-1])]
     if abs(h[0] - h[1]) < params.height_tol:
         raise RecognitionError(
@@ -532,10 +555,7 @@ def _crossing(g: _Graph, cid: int, params: DepthParams) -> _Crossing:
             f"crossing at {hm.where(c)}: one strand is not higher on both sides (a strand lying "
             "along another, or two crossings), over/under unknown"
         )
-    over = frozenset(up)
-    partner = {a: b for a, b in pairs} | {b: a for a, b in pairs}
-    z_c = float(hm.z[int(round(c[0])), int(round(c[1]))])
-    return _Crossing(c, exits, partner, over, z_c, points=((c, z_c),))
+    return up, down
 
 
 def _stubs(g: _Graph, c, br, r_exit: float, r: float):
