@@ -9,11 +9,15 @@ Steps (rules, tolerances and the reasons in ``docs/perception.md``):
 2. **Rope mask**: cells higher than ``level`` times the rope diameter; anything taller than
    ``max_height`` is not rope (arm, gripper): refused if it comes near the rope, ignored if not.
 3. **Skeleton** (scikit-image) -> a pixel graph -> ends, junctions and the paths between them;
-   short spurs are pruned, junctions joined by short paths merged into one cluster.
-4. **Crossings**: a cluster with four branches is a crossing; the branches are paired straight
-   across (opposite in cyclic order), over/under from the heights of each strand just outside the
-   other's footprint. Anything else (three or six branches, strands side by side, a height
-   difference below ``height_tol``) raises :class:`RecognitionError` naming the pixel.
+   short spurs are pruned; junctions joined by short paths, and forks joined by a raised path
+   (one strand lying on another: a shallow crossing), merged into one cluster.
+4. **Crossings**: four stubs are a crossing, paired straight across (opposite in cyclic order),
+   over/under from the heights of each strand just outside the other's footprint (the over
+   strand raised on both sides). Six or eight stubs are two or three crossings, paired by
+   straight continuation (exactly one pairing must exist). An odd count is a rope end lying
+   against a strand (exactly one straight reading, nothing raised at the tip). Anything else
+   (no or several readings, strands side by side, a height difference below ``height_tol``)
+   raises :class:`RecognitionError` naming the pixel.
 5. **Chain**: walked from the initial end (the hint's nearest end, else the end nearer the table
    origin), straight chords through crossings, centre heights = surface height - radius, the
    hidden under strand interpolated; then :func:`knotplan.geometry.recognize.recognize`.
