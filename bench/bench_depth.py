@@ -40,6 +40,7 @@ from knotplan.geometry.embed import EmbedError  # noqa: E402
 from knotplan.geometry.recognize import RecognitionError  # noqa: E402
 
 OFFSET = {"tune": 0, "held": 100_000}
+RENEW = 100  # states per pybullet client (its visual meshes are never freed: ~9 MB a state)
 
 
 def random_state(n: int, rng: random.Random) -> Diagram:
@@ -84,6 +85,9 @@ def run(args) -> None:
         except EmbedError:
             counts[group]["not embedded"] += 1
             continue
+        if k and k % RENEW == 0:  # a fresh client: pybullet keeps every mesh ever created
+            scene.close()
+            scene = Scene.open()
         frame = capture(scene, chain, cam, rng)
         if len(frames) < args.time_frames:
             frames.append(frame)

@@ -757,24 +757,20 @@ def _check_widths(g: _Graph, crossings: dict[int, _Crossing], params: DepthParam
             )
 
 
-def _runs(flag: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) index ranges where ``flag`` is true."""
-    d = np.diff(np.r_[0, flag.astype(np.int8), 0])
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
-
-
-def _hangs(z: np.ndarray, tol: float) -> bool:
-    """True if heights ``z`` (from the crossing outwards) never rise by more than ``tol``."""
-    return bool(np.all(z <= np.minimum.accumulate(z) + tol))
+def _hanging(z: np.ndarray, tol: float) -> int:
+    """How many of heights ``z`` (from a crossing outwards) descend from it: none rises more
+    than ``tol`` above the lowest before it."""
+    bad = np.flatnonzero(z > np.minimum.accumulate(z) + tol)
+    return int(bad[0]) if len(bad) else len(z)
 
 
 def _check_stacked(g: _Graph, crossings: dict[int, _Crossing], params: DepthParams) -> None:
     """Refuse a strand higher than ``stacked`` diameters that is not an over strand hanging from
     its crossing: such a strand lies on another one, which it hides.
 
-    An over strand is held up only at the crossing, so its raised stretch starts there and
-    descends (never rises by more than ``height_tol``) away from it; a strand lying on another is
-    supported along its length, so its raised stretch is anywhere, flat or rising.
+    An over strand is held up only at the crossing, so from the crossing's exit it descends
+    (never rises by more than ``height_tol``) as far as it is raised; a strand lying on another
+    is supported along its length, so it is raised anywhere, flat or rising.
     """
     top = params.stacked * 2 * params.radius
     for k, e in enumerate(g.edges):
@@ -782,30 +778,21 @@ def _check_stacked(g: _Graph, crossings: dict[int, _Crossing], params: DepthPara
             continue
         path = np.asarray(e.path)
         z = _z_path(g.hm, path)
-        inside = [_exit_at(g, crossings, k, end) for end in (True, False)]
-        raised = z > top
-        raised[: inside[0][0]] = False  # within a crossing the over strand is what is seen
-        raised[len(path) - inside[1][0] :] = False
-        for a, b in _runs(raised):
-            if b - a < 3:
-                continue
-            at_a = inside[0][1] and a <= inside[0][0] + 2
-            at_b = inside[1][1] and b >= len(path) - inside[1][0] - 2
-            seg = z[a:b]
-            if at_a and at_b:
-                m = int(np.argmin(seg))
-                ok = _hangs(seg[: m + 1], params.height_tol) and _hangs(
-                    seg[m:][::-1], params.height_tol
-                )
-            elif at_a or at_b:
-                ok = _hangs(seg if at_a else seg[::-1], params.height_tol)
-            else:
-                ok = False
-            if not ok:
-                raise RecognitionError(
-                    f"a strand lies on another along its length at {g.hm.where(path[a])}: "
-                    "stacked strands cannot be told apart from above"
-                )
+        (ea, over_a), (eb, over_b) = (_exit_at(g, crossings, k, end) for end in (True, False))
+        lo = ea + (_hanging(z[ea:], params.height_tol) if over_a else 0)
+        hi = (
+            len(path)
+            - eb
+            - (_hanging(z[: len(path) - eb][::-1], params.height_tol) if over_b else 0)
+        )
+        # within a crossing the over strand is what is seen; beyond the hanging stretches, a
+        # raised cell is a strand lying on another
+        stacked = np.flatnonzero(z[lo:hi] > top) + lo if hi > lo else np.array([], dtype=int)
+        if len(stacked) >= 3:
+            raise RecognitionError(
+                f"a strand lies on another along its length at {g.hm.where(path[stacked[0]])}: "
+                "stacked strands cannot be told apart from above"
+            )
 
 
 def _exit_at(g: _Graph, crossings: dict[int, _Crossing], k: int, is_a: bool) -> tuple[int, bool]:
