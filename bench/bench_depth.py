@@ -20,10 +20,12 @@ from __future__ import annotations
 import argparse
 import collections
 import math
+import multiprocessing
 import random
 import statistics
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +42,7 @@ from knotplan.geometry.embed import EmbedError  # noqa: E402
 from knotplan.geometry.recognize import RecognitionError  # noqa: E402
 
 OFFSET = {"tune": 0, "held": 100_000}
-RENEW = 100  # states per pybullet client (its visual meshes are never freed: ~9 MB a state)
+CHUNK = 200  # states per worker process (pybullet never frees a mesh: ~8 MB a state)
 
 
 def random_state(n: int, rng: random.Random) -> Diagram:
@@ -72,24 +74,44 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def run(args) -> None:
+    """The range in chunks of ``CHUNK`` states, each in a fresh process: pybullet never frees a
+    visual mesh (removing the body or disconnecting does not), ~8 MB per rendered rope."""
     offset = OFFSET[args.range]
-    cam = camera_for_noise(args.noise_mm)
+    items = list(enumerate(states(offset, args.limit)))
+    counts: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
+    reasons: collections.Counter = collections.Counter()
+    frames, wrong = [], []
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(1, mp_context=ctx, max_tasks_per_child=1) as pool:
+        chunks = [items[i : i + CHUNK] for i in range(0, len(items), CHUNK)]
+        for c, r, f, w in pool.map(
+            _chunk, chunks, *zip(*[(offset, args.scale, args.noise_mm)] * len(chunks), strict=True)
+        ):
+            for group, counter in c.items():
+                counts[group].update(counter)
+            reasons.update(r)
+            frames += f[: max(0, args.time_frames - len(frames))]
+            wrong += w
+    report(args, counts, reasons, wrong)
+    timing(frames)
+
+
+def _chunk(items, offset: int, scale: float, noise_mm: float):
+    """Render and recognise ``items`` ((k, (group, state)) pairs) in one pybullet client."""
+    cam = camera_for_noise(noise_mm)
     scene = Scene.open()
     counts: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
     reasons: collections.Counter = collections.Counter()
     frames, wrong = [], []
-    for k, (group, d) in enumerate(states(offset, args.limit)):
+    for k, (group, d) in items:
         rng = np.random.default_rng(offset + k)
         try:
-            chain = placed_chain(d, rng, args.scale)
+            chain = placed_chain(d, rng, scale)
         except EmbedError:
             counts[group]["not embedded"] += 1
             continue
-        if k and k % RENEW == 0:  # a fresh client: pybullet keeps every mesh ever created
-            scene.close()
-            scene = Scene.open()
         frame = capture(scene, chain, cam, rng)
-        if len(frames) < args.time_frames:
+        if len(frames) < 20:
             frames.append(frame)
         try:
             got = recognize_depth(frame.depth, frame.K, frame.pose).state
@@ -102,8 +124,7 @@ def run(args) -> None:
         if not ok:
             wrong.append((k, d))
     scene.close()
-    report(args, counts, reasons, wrong)
-    timing(frames)
+    return dict(counts), reasons, frames, wrong
 
 
 def report(args, counts, reasons, wrong) -> None:
