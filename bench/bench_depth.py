@@ -13,6 +13,9 @@ of ``recognize_depth`` on the 640x480 frames (``--time-frames`` of them, repeate
 
     python bench/bench_depth.py --range tune
     python bench/bench_depth.py --range held
+    python bench/bench_depth.py --range tune --settled 100   # settled simulated ropes
+
+A range runs in chunks of 200 states, each in a fresh process (pybullet never frees a mesh).
 """
 
 from __future__ import annotations
