@@ -79,6 +79,10 @@ class LevelTask:
     keep_cost: bool
     sphere: bool = False
     edges: bool = False  # also write every edge into the states of these shadows
+    unoriented: bool = False  # keep one state of each reversal pair (knotplan.catalogue.reverse)
+    out_state: int = -1  # id written for the first kept state (unoriented; else first_state)
+    out_shadow: int = -1  # id written for the first shadow holding one (else first_shadow)
+    mirror: int = 0  # added to a move id whose predecessor is stored reversed
 
 
 def _work(directory: str | Path) -> Path:
@@ -124,19 +128,21 @@ def _binary(rows: np.ndarray):
     )
 
 
-def _shadow_columns(t: LevelTask, w, e, o, i_out, t_out) -> dict:
-    s_count, size = len(w), 1 << t.n
+def _shadow_columns(t: LevelTask, w, e, o, i_out, t_out, count) -> dict:
+    held = count > 0
+    first = t.out_state + np.concatenate(([0], np.cumsum(count)[:-1]))
+    w, e = w[held], e[held]
     return {
-        "id": t.first_shadow + np.arange(s_count),
-        "crossings": np.full(s_count, t.n, np.int8),
+        "id": t.out_shadow + np.arange(len(w)),
+        "crossings": np.full(len(w), t.n, np.int8),
         "word": _binary(w.astype(np.uint8)),
         "eps": _binary((e > 0).astype(np.uint8)),
-        "outer": o,
-        "i_outer": i_out,
-        "t_outer": t_out,
+        "outer": o[held],
+        "i_outer": i_out[held],
+        "t_outer": t_out[held],
         "kinks": (w[:, 1:] == w[:, :-1]).sum(axis=1).astype(np.int8),
-        "first_state": t.first_state + np.arange(s_count, dtype=np.int64) * size,
-        "states": np.full(s_count, size, np.int32),
+        "first_state": first[held],
+        "states": count[held].astype(np.int32),
     }
 
 
@@ -154,6 +160,66 @@ def _knots(w, e, closable, tally: Tally) -> np.ndarray:
     return out.ravel()
 
 
+@dataclass(frozen=True)
+class _Kept:
+    """Which of a task's oriented states it writes: all of them, or (unoriented) one of each
+    reversal pair, with predecessors as written ids and mirrored moves offset."""
+
+    keep: np.ndarray  # flat (shadow, mask) bools
+    count: np.ndarray  # kept states per shadow
+    pred: np.ndarray
+    move: np.ndarray
+
+
+def _kept(t: LevelTask, size: int, pred: np.ndarray, move: np.ndarray) -> _Kept:
+    shadows = t.stop - t.start
+    if not t.unoriented:
+        return _Kept(np.ones(len(pred), np.bool_), np.full(shadows, size), pred, move)
+    keep = _load(t.directory, f"keep-{t.n}", slice(t.start * size, t.stop * size))
+    prev_keep = np.load(_work(t.directory) / f"keep-{t.n - 1}.npy", mmap_mode="r")
+    prev_cid = np.load(_work(t.directory) / f"cid-{t.n - 1}.npy", mmap_mode="r")
+    pred, move = pred[keep], move[keep]
+    has = pred >= 0
+    local = np.where(has, pred - t.prev_base, 0)
+    mirrored = has & ~np.asarray(prev_keep[local])
+    return _Kept(
+        keep,
+        keep.reshape(shadows, size).sum(axis=1),
+        np.where(has, np.asarray(prev_cid[local]), -1),
+        np.where(mirrored, move + t.mirror, move).astype(np.int32),
+    )
+
+
+def _kept_edges(t: LevelTask, e, edges, pred_index) -> dict:
+    """The edge columns of this task's states (unoriented: from kept states, between pairs)."""
+    ed = K.all_edges(e, edges, pred_index, t.prev_base, t.first_state)
+    src, dst = ed["src"], ed["dst"]
+    ids = ed["dst"] * 16 + ed["rank"]
+    if t.unoriented:
+        work = _work(t.directory)
+        prev_keep = np.load(work / f"keep-{t.n - 1}.npy", mmap_mode="r")
+        prev_cid = np.load(work / f"cid-{t.n - 1}.npy", mmap_mode="r")
+        size = 1 << t.n
+        cid = _load(t.directory, f"cid-{t.n}", slice(t.start * size, t.stop * size))
+        sel = np.asarray(prev_keep[src - t.prev_base])
+        src = np.asarray(prev_cid[src[sel] - t.prev_base])
+        dst, ids = cid[dst[sel] - t.first_state], ids[sel]
+        ed = {"move": ed["move"][sel]}
+    return {"id": ids, "src": src, "dst": dst, "move": ed["move"]}
+
+
+def _count(tally: Tally, t: LevelTask, w, i_out, t_out, kept: _Kept, knots, cost, ids) -> None:
+    """Add the task's written states to ``tally`` (whose knot ids ``knots`` are)."""
+    tally.shadow(t.n, int(np.count_nonzero(kept.count)))
+    for a, b in ((False, False), (False, True), (True, False), (True, True)):
+        hits = int(kept.count[(i_out == a) & (t_out == b)].sum())
+        if hits:
+            tally.states(t.n, hits, a, b)
+    tally.knots_seen(knots.astype(np.int64))
+    kink_free = np.repeat((w[:, 1:] != w[:, :-1]).all(axis=1), kept.count)
+    tally.cheapest_seen(t.n, np.where(kink_free, knots, -1), cost, ids)
+
+
 def run_task(t: LevelTask) -> dict:
     """Do one task (see the module docstring); its part files' entries and its counts."""
     sl = slice(t.start, t.stop)
@@ -165,43 +231,36 @@ def run_task(t: LevelTask) -> dict:
     cross, kink = np.array(t.cross), np.array(t.kink)
     pred_index = _pred_index(t, edges)
     best = K.cheapest(e, edges, pred_index, cross, kink, np.asarray(prev_cost), t.prev_base)
-    i_out, t_out, same = K.endpoints(w, e, o)
-    tally = Tally()
-    knots = _knots(w, e, same if t.sphere else i_out & t_out, tally)
-    states = {
-        "id": t.first_state + np.arange(len(w) * size, dtype=np.int64),
-        "shadow": t.first_shadow + np.repeat(np.arange(len(w)), size),
-        "mask": np.tile(np.arange(size, dtype=np.int32), len(w)),
-        "cost": best["cost"],
-        "pred": best["pred"],
-        "move": K.move_ids(edges, best, t.n),
-        "knot": knots,
-    }
     if t.keep_cost:
         cost = np.load(_work(t.directory) / f"cost-{t.n}.npy", mmap_mode="r+")
         cost[t.start * size : t.stop * size] = best["cost"]
         cost.flush()
-    tally.shadow(t.n, len(w))
-    for a, b in ((False, False), (False, True), (True, False), (True, True)):
-        hits = int(np.count_nonzero((i_out == a) & (t_out == b)))
-        if hits:
-            tally.states(t.n, hits * size, a, b)
-    tally.knots_seen(knots.astype(np.int64))
-    kink_free = np.repeat((w[:, 1:] != w[:, :-1]).all(axis=1), size)
-    tally.cheapest_seen(t.n, np.where(kink_free, knots, -1), best["cost"], states["id"])
+    kept = _kept(t, size, best["pred"], K.move_ids(edges, best, t.n))
+    i_out, t_out, same = K.endpoints(w, e, o)
+    tally = Tally()
+    knots = _knots(w, e, same if t.sphere else i_out & t_out, tally)[kept.keep]
+    ids = t.out_state + np.arange(int(kept.count.sum()), dtype=np.int64)
+    states = {
+        "id": ids,
+        "shadow": t.out_shadow + np.repeat(np.arange(np.count_nonzero(kept.count)),
+                                           kept.count[kept.count > 0]),
+        "mask": np.tile(np.arange(size, dtype=np.int32), len(w))[kept.keep],
+        "cost": best["cost"][kept.keep],
+        "pred": kept.pred,
+        "move": kept.move,
+        "knot": knots,
+    }  # fmt: skip
+    _count(tally, t, w, i_out, t_out, kept, knots, states["cost"], ids)
     sh_name, st_name = part_name("shadows", t.n, t.part), part_name("states", t.n, t.part)
     files = {
         sh_name: write_part(
-            t.directory, sh_name, "shadows", _shadow_columns(t, w, e, o, i_out, t_out)
+            t.directory, sh_name, "shadows", _shadow_columns(t, w, e, o, i_out, t_out, kept.count)
         ),
         st_name: write_part(t.directory, st_name, "states", states),
     }
     if t.edges:
-        ed = K.all_edges(e, edges, pred_index, t.prev_base, t.first_state)
-        columns = {"id": ed["dst"] * 16 + ed["rank"], "src": ed["src"], "dst": ed["dst"],
-                   "move": ed["move"]}  # fmt: skip
         name = part_name("edges", t.n, t.part)
-        files[name] = write_part(t.directory, name, "edges", columns)
+        files[name] = write_part(t.directory, name, "edges", _kept_edges(t, e, edges, pred_index))
     return {"files": files, "tally": tally}
 
 
@@ -217,6 +276,7 @@ def local_runner(tasks: list[LevelTask]) -> Iterator[dict]:
 
 
 def _straight(writer: CatalogueWriter, tally: Tally, sphere: bool) -> None:
+    """The straight string: state and shadow 0 (its own reversal)."""
     unknot = tally.knot_index("0_1")
     shadow = {"id": [0], "crossings": [0], "word": [b""], "eps": [b""],
               "outer": [-1 if sphere else 0], "i_outer": [not sphere], "t_outer": [not sphere],
@@ -231,30 +291,73 @@ def _straight(writer: CatalogueWriter, tally: Tally, sphere: bool) -> None:
     tally.cheapest_seen(0, np.array([unknot]), np.zeros(1), np.zeros(1, np.int64))
 
 
-def _tasks(directory, n, s_count, states, shadows, prev_base, settings, chunk) -> list[LevelTask]:
+@dataclass
+class _Level:
+    """Where a level's ids start, oriented (the cost arrays' numbering) and written."""
+
+    states: int = 1  # oriented id of the level's first state
+    shadows: int = 1
+    prev_base: int = 0  # oriented id of the previous level's first state
+    out_states: int = 1  # written id of the level's first state
+    out_shadows: int = 1
+
+
+def _tasks(directory, n, s_count, at: _Level, count, settings, chunk) -> list[LevelTask]:
+    """The level's tasks; ``count`` is the number of written states per shadow."""
     cross, kink = cost_tables(settings)
     step = max(1, chunk >> n)
-    keep = n < settings.max_crossings
     c = tuple(tuple(float(x) for x in row) for row in cross)
     k = tuple(float(x) for x in kink)
+    states_before = np.concatenate(([0], np.cumsum(count)))
+    shadows_before = np.concatenate(([0], np.cumsum(count > 0)))
+    unoriented = settings.ends == "unoriented"
     return [
         LevelTask(
-            str(directory),
-            n,
-            i,
-            a,
-            min(a + step, s_count),
-            states + (a << n),
-            shadows + a,
-            prev_base,
-            c,
-            k,
-            keep,
-            settings.surface == "sphere",
-            settings.edges,
+            str(directory), n, i, a, min(a + step, s_count), at.states + (a << n),
+            at.shadows + a, at.prev_base, c, k, n < settings.max_crossings,
+            settings.surface == "sphere", settings.edges, unoriented,
+            at.out_states + int(states_before[a]), at.out_shadows + int(shadows_before[a]),
+            len(kernel_moves(settings.max_crossings)) if unoriented else 0,
         )
         for i, a in enumerate(range(0, s_count, step))
-    ]
+    ]  # fmt: skip
+
+
+def _pairs(work: Path, n: int, word, eps, outer, keys, base: int) -> np.ndarray:
+    """Save ``keep-n`` and ``cid-n`` (see :mod:`knotplan.catalogue.reverse`) for an unoriented
+    build; return the kept states per shadow."""
+    from knotplan.catalogue.reverse import class_ids, reversed_shadows
+
+    rw, re, ro, perm = reversed_shadows(word, eps, outer)
+    order = np.argsort(keys, kind="stable")
+    rkeys = K.shadow_keys(rw, re, ro)
+    pos = np.searchsorted(keys[order], rkeys).clip(0, len(keys) - 1)
+    if not np.array_equal(keys[order][pos], rkeys):
+        raise CatalogueError("kernel build failed: a reversed shadow is missing")
+    total = len(word) << n
+    keep = np.lib.format.open_memmap(work / f"keep-{n}.npy", "w+", np.bool_, (total,))
+    cid = np.lib.format.open_memmap(work / f"cid-{n}.npy", "w+", np.int64, (total,))
+    count = class_ids(word, eps, outer, order[pos], perm, base, keep, cid)
+    keep.flush()
+    cid.flush()
+    return count
+
+
+def _start(work: Path, writer: CatalogueWriter, tally: Tally, settings: BuildSettings):
+    """Level 0 (the straight string) and the first level's inputs."""
+    sphere = settings.surface == "sphere"
+    _straight(writer, tally, sphere)
+    work.mkdir(exist_ok=True)
+    np.save(work / "cost-0.npy", np.zeros(1))
+    np.save(work / "keep-0.npy", np.ones(1, np.bool_))
+    np.save(work / "cid-0.npy", np.zeros(1, np.int64))
+    word, eps = np.zeros((1, 0), np.int8), np.zeros((1, 0), np.int8)
+    return word, eps, np.full(1, -1 if sphere else 0, np.int16)
+
+
+def _drop(work: Path, n: int) -> None:
+    for name in ("cost", "keys", "order", "word", "eps", "outer", "keep", "cid"):
+        (work / f"{name}-{n}.npy").unlink(missing_ok=True)
 
 
 def build_fast(
@@ -264,65 +367,59 @@ def build_fast(
     runner: Runner = local_runner,
     chunk_states: int = CHUNK_STATES,
 ) -> dict:
-    """Build an oriented catalogue (plane or sphere) over the paper's moves with the kernel
-    (see the module docstring); ``runner`` executes each level's tasks (here, or on Dask)."""
+    """Build a catalogue over the paper's moves with the kernel (see the module docstring);
+    ``runner`` executes each level's tasks (here, or on Dask)."""
     if settings.max_crossings > K.KEY_MAX_CROSSINGS:
         raise CatalogueError(f"the kernel builder goes to {K.KEY_MAX_CROSSINGS} crossings")
     tally = Tally()
-    sphere = settings.surface == "sphere"
-    _straight(writer, tally, sphere)
-    word, eps = np.zeros((1, 0), np.int8), np.zeros((1, 0), np.int8)
-    outer = np.full(1, -1 if sphere else 0, np.int16)
     work = _work(writer.tmp)
-    work.mkdir(exist_ok=True)
-    np.save(work / "cost-0.npy", np.zeros(1))
-    states, shadows, prev_base = 1, 1, 0
+    word, eps, outer = _start(work, writer, tally, settings)
+    unoriented = settings.ends == "unoriented"
+    at = _Level()
     levels = {0: {"shadows": 1, "states": 1, "seconds": 0.0}}
+    keys = K.shadow_keys(word, eps, outer)
     for n in range(1, settings.max_crossings + 1):
         t0 = time.perf_counter()
-        keys = K.shadow_keys(word, eps, outer)
         order = np.argsort(keys, kind="stable")
         parents = len(word)
         word, eps, outer, parent = K.children(word, eps, outer)
         _save_level(writer.tmp, n, word, eps, outer, keys[order], order)
-        first_child = shadows + np.searchsorted(parent, np.arange(parents))
-        tree = {"id": shadows - parents + np.arange(parents), "first_child": first_child}
-        writer.add(part_name("tree", n - 1), "tree", tree)
+        keys = K.shadow_keys(word, eps, outer)
+        if not unoriented:  # the tree numbers oriented shadows (find_state's fast path)
+            first_child = at.shadows + np.searchsorted(parent, np.arange(parents))
+            tree = {"id": at.shadows - parents + np.arange(parents), "first_child": first_child}
+            writer.add(part_name("tree", n - 1), "tree", tree)
         s_count, size = len(word), 1 << n
+        count = np.full(s_count, size, np.int64)
+        if unoriented:
+            count = _pairs(work, n, word, eps, outer, keys, at.out_states)
         if n < settings.max_crossings:
             np.lib.format.open_memmap(work / f"cost-{n}.npy", "w+", np.float64, (s_count * size,))
-        tasks = _tasks(writer.tmp, n, s_count, states, shadows, prev_base, settings, chunk_states)
-        done = 0
-        for result in runner(tasks):
+        tasks = _tasks(writer.tmp, n, s_count, at, count, settings, chunk_states)
+        for done, result in enumerate(runner(tasks), 1):
             for name, info in result["files"].items():
                 writer.register(name, info)
             tally.merge(result["tally"])
-            done += 1
             if progress:
-                progress(f"{n} crossings", done, len(tasks), states + tally.by_crossings.get(n, 0))
-        for old in (
-            f"cost-{n - 1}",
-            f"keys-{n - 1}",
-            f"order-{n - 1}",
-            f"word-{n - 1}",
-            f"eps-{n - 1}",
-            f"outer-{n - 1}",
-        ):
-            (work / f"{old}.npy").unlink(missing_ok=True)
-        prev_base = states
-        states += s_count * size
-        shadows += s_count
+                progress(f"{n} crossings", done, len(tasks),
+                         at.out_states + tally.by_crossings.get(n, 0))  # fmt: skip
+        _drop(work, n - 1)
+        written, held = int(count.sum()), int(np.count_nonzero(count))
+        at = _Level(at.states + s_count * size, at.shadows + s_count, at.states,
+                    at.out_states + written, at.out_shadows + held)  # fmt: skip
         levels[n] = {
-            "shadows": s_count,
-            "states": s_count * size,
+            "shadows": held,
+            "states": written,
             "seconds": round(time.perf_counter() - t0, 3),
         }
     remove_path(work)
+    moves = kernel_moves(settings.max_crossings)
     return {
-        "states": states,
-        "shadows": shadows,
+        "states": at.out_states,
+        "shadows": at.out_shadows,
         "levels": levels,
-        "moves": kernel_moves(settings.max_crossings),
+        "moves": moves + moves if unoriented else moves,
+        **({"mirror_offset": len(moves)} if unoriented else {}),
         **tally.as_json(),
     }
 
@@ -347,9 +444,9 @@ def build_catalogue(
     target = Path(path) if path is not None else default_catalogue_path()
     use_fast = settings.fast if builder == "auto" else builder == "fast"
     if use_fast and not settings.fast:
-        raise CatalogueError("the fast builder needs --ends oriented and exactly the paper's moves")
+        raise CatalogueError("the fast builder needs exactly the paper's moves")
     if runner is not None and not use_fast:
-        raise CatalogueError("only the kernel builder runs on a cluster (oriented, paper moves)")
+        raise CatalogueError("only the kernel builder runs on a cluster (the paper's moves)")
     writer = CatalogueWriter(target, settings)
     t0 = time.perf_counter()
     try:
@@ -360,12 +457,14 @@ def build_catalogue(
 
             out = build_generic(settings, writer, progress)
         name = "fast" if use_fast else "generic"
-        summary = {k: v for k, v in out.items() if k not in ("moves", "knots", "stats")}
+        manifest_only = ("moves", "knots", "stats", "mirror_offset")
+        summary = {k: v for k, v in out.items() if k not in manifest_only}
         summary["builder"] = name
         writer.commit(
             {
                 "builder": name,
                 "moves": out["moves"],
+                **({"mirror_offset": out["mirror_offset"]} if "mirror_offset" in out else {}),
                 "knots": out["knots"],
                 "stats": out["stats"],
                 "summary": summary,

@@ -84,7 +84,7 @@ def _faces(nxt, m, fid, fmin):
 
 
 @njit(cache=True, nogil=True)
-def _face_min_of(word, eps, n, dart):
+def face_min_of(word, eps, n, dart):
     """Smallest dart of the face of ``dart`` in the shadow (``word``, ``eps``)."""
     m = 2 * (2 * n + 1)
     nxt = np.empty(m, np.int64)
@@ -149,7 +149,7 @@ def _fill_children(word, eps, outer, n, starts, cw, ce, co, cp):
                         o = outer[p]
                         seg = o // 2 + 1
                         od = 2 * (seg + 1 + (1 if k < seg else 0) - 1) + o % 2
-                    co[j] = _face_min_of(cw[j], ce[j], n + 1, od) if outer[p] >= 0 else -1
+                    co[j] = face_min_of(cw[j], ce[j], n + 1, od) if outer[p] >= 0 else -1
                     cp[j] = p
                     j += 1
 
@@ -246,7 +246,7 @@ def _removed_key(word, eps, n, nxt, fid, outer, a, b, lost1, lost2, pw, pe):
     seg = found // 2 + 1
     new = seg - (1 if seg - 1 > a else 0) - (1 if seg - 1 > b else 0)
     od = 2 * (new - 1) + found % 2
-    pout = _face_min_of(pw, pe, n - 1, od)
+    pout = face_min_of(pw, pe, n - 1, od)
     return _key_of(pw, pe, n - 1, pout)
 
 

@@ -24,8 +24,8 @@ from knotplan.catalogue.store import (
 )
 from knotplan.core.canonical import canonical
 from knotplan.core.diagram import Diagram
-from knotplan.core.moves import Move, apply_move, candidate_moves
-from knotplan.core.notation import format_code, parse_code, pdata_text
+from knotplan.core.moves import Move, apply_move, candidate_moves, mirror_move
+from knotplan.core.notation import format_code, parse_code, parse_move, pdata_text
 from knotplan.errors import CatalogueError
 
 STATE_COLS = (
@@ -95,6 +95,19 @@ def _move(cat: Catalogue, index: int) -> tuple[str | None, str | None]:
     return cat.moves[index]
 
 
+def _pred_move(cat: Catalogue, index: int, pred: Diagram) -> tuple[str | None, str | None]:
+    """Text and class of the stored move that leads from ``pred`` (a stored state) to a state.
+
+    In an unoriented kernel catalogue a move id past ``mirror_offset`` was made on ``pred``
+    traced from its other end; it is given here as the same motion on ``pred`` as stored."""
+    if index < cat.mirror_offset:
+        return _move(cat, index)
+    text, cls = _move(cat, index - cat.mirror_offset)
+    if text is None:  # pragma: no cover - _move only returns None for index < 0
+        return None, None
+    return str(mirror_move(pred.reversed(), parse_move(text))), cls
+
+
 def _knot(cat: Catalogue, index: int) -> str | None:
     if index < 0:
         return None
@@ -108,6 +121,8 @@ def state_record(cat: Catalogue, state_id: int) -> dict:
     d, st = state_diagram(cat, state_id)
     pred = int(st["pred"])
     move, cls = _move(cat, int(st["move"]))
+    if pred >= 0 and int(st["move"]) >= cat.mirror_offset:
+        move, cls = _pred_move(cat, int(st["move"]), state_diagram(cat, pred)[0])
     cost = float(st["cost"])
     return {
         "code": format_code(d, cat.settings.ends),
@@ -216,25 +231,26 @@ def plan_from_straight(cat: Catalogue, code: str) -> list[tuple[str, str, float,
 
 def plan_to(cat: Catalogue, sid: int) -> list[tuple[str, str, float, str]]:
     """Cheapest plan from straight to state ``sid`` along the stored predecessors."""
-    costs = cat.settings.costs
-    plan, seen = [], set()
+    chain, seen = [], set()
     while True:
         if sid in seen or len(seen) > cat.total:
             raise CatalogueError(f"catalogue {cat.path} is damaged (a predecessor chain loops)")
         seen.add(sid)
         d, st = state_diagram(cat, sid)
-        pred = int(st["pred"])
-        if pred < 0:
+        chain.append((d, int(st["move"])))
+        if int(st["pred"]) < 0:
             break
-        move, cls = _move(cat, int(st["move"]))
-        if move is None:
-            raise CatalogueError(f"catalogue {cat.path} is damaged (a link without its move)")
-        plan.append((move, cls, costs(cls), format_code(d, cat.settings.ends)))
-        sid = pred
-    if d.n and not plan:
+        sid = int(st["pred"])
+    if d.n and len(chain) == 1:
         raise CatalogueError(
             f"state {state_code(cat, sid)} is not reachable from straight with these moves"
         )
+    plan = []
+    for (d, index), (pred, _i) in zip(chain, chain[1:], strict=False):
+        move, cls = _pred_move(cat, index, pred)
+        if move is None:
+            raise CatalogueError(f"catalogue {cat.path} is damaged (a link without its move)")
+        plan.append((move, cls, cat.settings.costs(cls), format_code(d, cat.settings.ends)))
     return plan[::-1]
 
 

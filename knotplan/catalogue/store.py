@@ -24,7 +24,11 @@ from pathlib import Path
 from knotplan.core.canonical import ENDS, SURFACES
 from knotplan.core.moves import ALL_KINDS, PAPER_MOVES
 from knotplan.errors import CatalogueError
-from knotplan.limits import MAX_BUILD_CROSSINGS, MAX_GENERIC_BUILD_CROSSINGS
+from knotplan.limits import (
+    MAX_BUILD_CROSSINGS,
+    MAX_GENERIC_BUILD_CROSSINGS,
+    MAX_LEVEL_ARRAY_BUILD_CROSSINGS,
+)
 from knotplan.planning.costs import CostModel, load_costs
 
 SCHEMA_VERSION = 2
@@ -49,11 +53,15 @@ class BuildSettings:
     def check(self) -> None:
         if self.max_crossings < 0:
             raise CatalogueError(f"--max-crossings must be >= 0, got {self.max_crossings}")
-        limit = MAX_BUILD_CROSSINGS if self.fast else MAX_GENERIC_BUILD_CROSSINGS
+        limit, what = MAX_GENERIC_BUILD_CROSSINGS, "generic"
+        if self.fast:
+            limit, what = MAX_BUILD_CROSSINGS, "kernel"
+            if self.ends == "unoriented":
+                limit, what = MAX_LEVEL_ARRAY_BUILD_CROSSINGS, "unoriented kernel"
         if self.max_crossings > limit:
             raise CatalogueError(
                 f"--max-crossings {self.max_crossings} is above the limit of {limit} for "
-                f"{'kernel' if self.fast else 'generic'} builds (docs/limits.md)"
+                f"{what} builds (docs/limits.md)"
             )
         if self.surface not in SURFACES:
             raise CatalogueError(f"surface must be plane or sphere, got {self.surface!r}")
@@ -69,9 +77,9 @@ class BuildSettings:
 
     @property
     def fast(self) -> bool:
-        """True if the kernel builder applies (oriented ends, exactly the paper's moves, plane
-        or sphere)."""
-        return self.ends == "oriented" and set(self.moves) == set(PAPER_MOVES)
+        """True if the kernel builder applies (exactly the paper's moves; plane or sphere,
+        oriented or unoriented)."""
+        return set(self.moves) == set(PAPER_MOVES)
 
     def as_json(self) -> dict:
         return {
@@ -223,6 +231,8 @@ class Catalogue:
             self.settings = settings_from_json(manifest["settings"])
             self.moves: list[tuple[str, str]] = [(str(m), str(c)) for m, c in manifest["moves"]]
             self.knots: list[str] = [str(k) for k in manifest["knots"]]
+            #: move ids from here on name the move on the predecessor traced from its other end
+            self.mirror_offset = int(manifest.get("mirror_offset", len(self.moves)))
             self.row_group = int(manifest["row_group"])
             self.files = {
                 str(k): (int(v["rows"]), int(v["first_id"]), int(v["bytes"]))

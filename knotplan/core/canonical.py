@@ -1,7 +1,8 @@
 """Canonical forms: one representative and one code per state for each surface/ends setting.
 
 Oriented states need no search: tracing from the initial endpoint labels everything. The
-unoriented form is the smaller code of the two tracings; the sphere form forgets the outer face.
+unoriented form is the tracing with the smaller :func:`tracing_key`; the sphere form forgets the
+outer face.
 
 >>> from knotplan.core.diagram import Diagram
 >>> canonical_code(Diagram.straight())
@@ -18,6 +19,15 @@ SURFACES = ("plane", "sphere")
 ENDS = ("oriented", "unoriented")
 
 
+def tracing_key(d: Diagram) -> tuple:
+    """What orders the two tracings of a string: the passages as (crossing, over) pairs, then
+    the crossing signs (``+`` first), then the outer dart. Up to 9 crossings this is the order of
+    the codes' text, with the outer face compared by its dart; the catalogue kernel computes the
+    same order on arrays."""
+    outer = -1 if d.outer is None else d.outer
+    return tuple(zip(d.word, d.over, strict=True)), tuple(s < 0 for s in d.signs), outer
+
+
 def canonical(d: Diagram, surface: str = "plane", ends: str = "oriented") -> Diagram:
     """The representative of ``d`` under the given surface and ends setting."""
     if surface not in SURFACES:
@@ -30,7 +40,7 @@ def canonical(d: Diagram, surface: str = "plane", ends: str = "oriented") -> Dia
         raise NotationError("a sphere state has no outer face to put it in the plane")
     if ends == "unoriented":
         r = d.reversed()
-        if format_code(r) < format_code(d):
+        if tracing_key(r) < tracing_key(d):
             return r
     return d
 

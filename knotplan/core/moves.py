@@ -535,6 +535,19 @@ def legal_steps(d: Diagram, kinds: Iterable[str] = ALL_KINDS) -> list[Step]:
     return [apply_move(d, m) for m in candidate_moves(d, kinds)]
 
 
+def mirror_move(d: Diagram, m: Move) -> Move:
+    """The move on ``d.reversed()`` that does what ``m`` does on ``d`` (the same motion, with
+    the string traced from its other end): ``apply_move(d.reversed(), mirror_move(d, m))`` is
+    ``apply_move(d, m)`` reversed. Found among the candidate moves of the mirrored kind."""
+    want = apply_move(d, m).state.reversed()
+    kind = {"C_I+": "C_T+", "C_T+": "C_I+", "C_I-": "C_T-", "C_T-": "C_I-"}.get(m.kind, m.kind)
+    r = d.reversed()
+    for cand in candidate_moves(r, (kind,)):
+        if apply_move(r, cand).state == want:
+            return cand
+    raise MoveError(f"no mirror of {m} on the reversed string")  # pragma: no cover
+
+
 def inverse_kind(kind: str) -> str:
     """The kind that undoes ``kind`` (``R_III`` undoes itself)."""
     pairs = {"R_I+": "R_I-", "C_I+": "C_I-", "C_T+": "C_T-", "R_II+": "R_II-", "R_III": "R_III"}

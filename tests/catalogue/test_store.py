@@ -351,10 +351,42 @@ def test_forbidden_moves_leave_unreachable_states(tmp_path):
 
 
 def test_build_bounds_are_refused_in_one_line(tmp_path):
-    """Past MAX_BUILD_CROSSINGS (kernel) or MAX_GENERIC_BUILD_CROSSINGS the build is refused
-    before anything is written."""
+    """Past MAX_BUILD_CROSSINGS (kernel), MAX_LEVEL_ARRAY_BUILD_CROSSINGS (unoriented kernel)
+    or MAX_GENERIC_BUILD_CROSSINGS the build is refused before anything is written."""
     path = tmp_path / "c.catalogue"
-    for args in (["--max-crossings", "9"], ["--max-crossings", "6", "--ends", "unoriented"]):
+    for args in (
+        ["--max-crossings", "9"],
+        ["--max-crossings", "8", "--ends", "unoriented"],
+        ["--max-crossings", "6", "--moves", "R_I+,C_I+,C_T+,R_II+"],
+    ):
         result = CliRunner().invoke(main, ["build", "--catalog", str(path), *args])
         assert result.exit_code == 1 and "above the limit" in result.output
         assert not path.exists()
+
+
+@pytest.mark.parametrize("surface", ["plane", "sphere"])
+def test_kernel_unoriented_matches_reference(tmp_path, surface):
+    """The kernel's unoriented quotient equals the generic builder through 3 crossings: the
+    same representatives, records, costs, knot types and edges; every stored plan (mirrored
+    moves included) replays to its state at its cost."""
+    from knotplan.core.canonical import canonical
+
+    fast, slow = tmp_path / "fast.catalogue", tmp_path / "slow.catalogue"
+    for path, builder in ((fast, "fast"), (slow, "generic")):
+        build_catalogue(BuildSettings(3, surface, "unoriented", edges=True), path, builder=builder)
+    a, b = records(fast), records(slow)
+    assert len(a) == {"plane": 1125, "sphere": 291}[surface] and a == b
+    cat = open_catalogue(fast)
+    assert stats(cat)["builder"] == "fast" and cat.mirror_offset < len(cat.moves)
+    assert set(stored_edges(cat)) == set(stored_edges(open_catalogue(slow)))
+    mirrored = 0
+    for code, rec in a.items():
+        d, total = Diagram.straight(surface), 0.0
+        for move, cls, cost, step_code in plan_from_straight(cat, code):
+            step = apply_move(d, parse_move(move))
+            assert step.cost_class == cls
+            d, total = canonical(step.state, surface, "unoriented"), total + cost
+            mirrored += d != step.state
+            assert d == parse_code(step_code)[0]
+        assert total == rec[KEYS.index("cost")]
+    assert mirrored  # some plans pass through a reversed tracing

@@ -151,3 +151,16 @@ def test_child_kinks_agrees_with_apply(d):
 def test_count_moves_agrees_with_listing_them(d, kinds):
     chosen = tuple(kinds) or ALL_KINDS
     assert count_moves(d, chosen) == sum(1 for _ in candidate_moves(d, chosen))
+
+
+@settings(max_examples=120, deadline=None)
+@given(states(kinds=("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-"), max_steps=4))
+def test_mirror_move_is_the_same_motion_from_the_other_end(d):
+    """Every legal move of a state, mirrored onto its reversal, gives the reversed result with
+    the same cost class."""
+    from knotplan.core.moves import mirror_move
+
+    for m in candidate_moves(d, ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")):
+        mm = mirror_move(d, m)
+        a, b = apply_move(d, m), apply_move(d.reversed(), mm)
+        assert b.state == a.state.reversed() and b.cost_class == a.cost_class

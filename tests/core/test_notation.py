@@ -157,3 +157,20 @@ def test_sphere_code_forgets_outer_face(d):
 def test_malformed_codes(code, why):
     with pytest.raises(NotationError, match=why):
         parse_code(code)
+
+
+@settings(max_examples=150, deadline=None)
+@given(states())
+def test_unoriented_representative_is_the_smaller_tracing(d):
+    """The representative is the tracing with the smaller key, and up to 9 crossings the key
+    orders the codes' passages and signs as their text does."""
+    from knotplan.core.canonical import canonical, tracing_key
+    from knotplan.core.notation import format_code
+
+    r = d.reversed()
+    rep = canonical(d, d.surface, "unoriented")
+    assert tracing_key(rep) == min(tracing_key(d), tracing_key(r))
+    head = [format_code(x).rsplit(":", 1)[0] if x.outer is not None else format_code(x)
+            for x in (d, r)]  # fmt: skip
+    if head[0] != head[1]:
+        assert (head[0] < head[1]) == (tracing_key(d) < tracing_key(r))
