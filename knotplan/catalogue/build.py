@@ -13,6 +13,7 @@ A task depends only on files, so the same tasks run in this process or on a Dask
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -83,6 +84,9 @@ class LevelTask:
     out_state: int = -1  # id written for the first kept state (unoriented; else first_state)
     out_shadow: int = -1  # id written for the first shadow holding one (else first_shadow)
     mirror: int = 0  # added to a move id whose predecessor is stored reversed
+    settled: bool = False  # costs come from knotplan.catalogue.inverse.settle, not computed
+    moves: tuple[str, ...] = ()  # the build's move kinds (which inverse edges exist)
+    down_first: int = 0  # id of the first inverse move in the manifest's moves
 
 
 def _work(directory: str | Path) -> Path:
@@ -171,41 +175,85 @@ class _Kept:
     move: np.ndarray
 
 
+def _pairs_of(t: LevelTask, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Written id of each (oriented, valid) predecessor's pair, and whether the predecessor is
+    stored reversed. Predecessors are one level down, or (inverse moves) one level up."""
+    work = _work(t.directory)
+    base = t.first_state - (t.start << t.n)  # oriented id of this level's first state
+    above = base + (np.load(work / f"word-{t.n}.npy", mmap_mode="r").shape[0] << t.n)
+    cid, mirrored = np.empty(len(pred), np.int64), np.empty(len(pred), np.bool_)
+    for m, first, sel in ((t.n - 1, t.prev_base, pred < base), (t.n + 1, above, pred >= base)):
+        if not sel.any():
+            continue
+        local = pred[sel] - first
+        cid[sel] = np.load(work / f"cid-{m}.npy", mmap_mode="r")[local]
+        mirrored[sel] = ~np.load(work / f"keep-{m}.npy", mmap_mode="r")[local]
+    return cid, mirrored
+
+
 def _kept(t: LevelTask, size: int, pred: np.ndarray, move: np.ndarray) -> _Kept:
     shadows = t.stop - t.start
     if not t.unoriented:
         return _Kept(np.ones(len(pred), np.bool_), np.full(shadows, size), pred, move)
     keep = _load(t.directory, f"keep-{t.n}", slice(t.start * size, t.stop * size))
-    prev_keep = np.load(_work(t.directory) / f"keep-{t.n - 1}.npy", mmap_mode="r")
-    prev_cid = np.load(_work(t.directory) / f"cid-{t.n - 1}.npy", mmap_mode="r")
     pred, move = pred[keep], move[keep]
     has = pred >= 0
-    local = np.where(has, pred - t.prev_base, 0)
-    mirrored = has & ~np.asarray(prev_keep[local])
-    return _Kept(
-        keep,
-        keep.reshape(shadows, size).sum(axis=1),
-        np.where(has, np.asarray(prev_cid[local]), -1),
-        np.where(mirrored, move + t.mirror, move).astype(np.int32),
-    )
+    cid, mirrored = _pairs_of(t, pred[has])
+    out_pred, out_move = np.full(len(pred), -1, np.int64), move.astype(np.int32)
+    out_pred[has] = cid
+    out_move[has] = np.where(mirrored, move[has] + t.mirror, move[has])
+    return _Kept(keep, keep.reshape(shadows, size).sum(axis=1), out_pred, out_move)
 
 
-def _kept_edges(t: LevelTask, e, edges, pred_index) -> dict:
-    """The edge columns of this task's states (unoriented: from kept states, between pairs)."""
+def _down_moves(move: np.ndarray, settings_moves: tuple[str, ...], first: int):
+    """Inverse move id of each forward packed move id, and whether its kind is allowed."""
+    from knotplan.catalogue.inverse import INVERSE
+
+    kind, rest = move % 3, move // 3
+    mk, rest = (rest // 2) % 2, rest // 4
+    io, k = (rest // 3) % 2, rest // 6
+    allowed = np.isin(kind, [c for c, name in INVERSE.items() if name in settings_moves])
+    return first + kind + 3 * (mk + 2 * (io + 2 * k)), allowed
+
+
+def _kept_edges(t: LevelTask, e, edges, pred_index, moves: tuple[str, ...]) -> dict:
+    """The edge columns of this task's states: every forward edge into them and (inverse
+    moves) every inverse edge out of them; unoriented, only those leaving a kept state, between
+    pairs."""
     ed = K.all_edges(e, edges, pred_index, t.prev_base, t.first_state)
-    src, dst = ed["src"], ed["dst"]
-    ids = ed["dst"] * 16 + ed["rank"]
+    fwd = {"id": ed["dst"] * 16 + ed["rank"], "src": ed["src"], "dst": ed["dst"],
+           "move": ed["move"]}  # fmt: skip
+    parts = [fwd]
+    if t.settled:
+        down, ok = _down_moves(ed["move"], moves, t.down_first)
+        fwd["id"] = fwd["id"] * 2
+        parts.append({"id": fwd["id"][ok] + 1, "src": ed["dst"][ok], "dst": ed["src"][ok],
+                      "move": down[ok].astype(np.int32)})  # fmt: skip
     if t.unoriented:
-        work = _work(t.directory)
-        prev_keep = np.load(work / f"keep-{t.n - 1}.npy", mmap_mode="r")
-        prev_cid = np.load(work / f"cid-{t.n - 1}.npy", mmap_mode="r")
-        size = 1 << t.n
-        cid = _load(t.directory, f"cid-{t.n}", slice(t.start * size, t.stop * size))
-        sel = np.asarray(prev_keep[src - t.prev_base])
-        src = np.asarray(prev_cid[src[sel] - t.prev_base])
-        dst, ids = cid[dst[sel] - t.first_state], ids[sel]
-        ed = {"move": ed["move"][sel]}
-    return {"id": ids, "src": src, "dst": dst, "move": ed["move"]}
+        parts = [_pair_edges(t, part) for part in parts]
+    return {c: np.concatenate([part[c] for part in parts]) for c in fwd}
+
+
+def _pair_edges(t: LevelTask, part: dict) -> dict:
+    """Oriented edges as edges between pairs, kept where they leave a kept state."""
+    size = 1 << t.n
+    flat = slice(t.start * size, t.stop * size)
+    here = {"cid": _load(t.directory, f"cid-{t.n}", flat),
+            "keep": _load(t.directory, f"keep-{t.n}", flat)}  # fmt: skip
+    cols = {}
+    for end in ("src", "dst"):
+        ids = part[end]
+        mine = ids >= t.first_state
+        cid = np.empty(len(ids), np.int64)
+        keep = np.empty(len(ids), np.bool_)
+        cid[mine] = here["cid"][ids[mine] - t.first_state]
+        keep[mine] = here["keep"][ids[mine] - t.first_state]
+        prev_cid, mirrored = _pairs_of(t, ids[~mine])
+        cid[~mine], keep[~mine] = prev_cid, ~mirrored
+        cols[end] = (cid, keep)
+    sel = cols["src"][1]
+    return {"id": part["id"][sel], "src": cols["src"][0][sel], "dst": cols["dst"][0][sel],
+            "move": part["move"][sel]}  # fmt: skip
 
 
 def _count(tally: Tally, t: LevelTask, w, i_out, t_out, kept: _Kept, knots, cost, ids) -> None:
@@ -227,15 +275,20 @@ def run_task(t: LevelTask) -> dict:
     o = _load(t.directory, f"outer-{t.n}", sl)
     size = 1 << t.n
     edges = K.pred_edges(w, e, o)
-    prev_cost = np.load(_work(t.directory) / f"cost-{t.n - 1}.npy", mmap_mode="r")
     cross, kink = np.array(t.cross), np.array(t.kink)
     pred_index = _pred_index(t, edges)
-    best = K.cheapest(e, edges, pred_index, cross, kink, np.asarray(prev_cost), t.prev_base)
+    if t.settled:
+        flat = slice(t.start * size, t.stop * size)
+        best = {x: _load(t.directory, f"final-{x}-{t.n}", flat) for x in ("cost", "pred", "move")}
+    else:
+        prev_cost = np.load(_work(t.directory) / f"cost-{t.n - 1}.npy", mmap_mode="r")
+        best = K.cheapest(e, edges, pred_index, cross, kink, np.asarray(prev_cost), t.prev_base)
+        best["move"] = K.move_ids(edges, best, t.n)
     if t.keep_cost:
         cost = np.load(_work(t.directory) / f"cost-{t.n}.npy", mmap_mode="r+")
         cost[t.start * size : t.stop * size] = best["cost"]
         cost.flush()
-    kept = _kept(t, size, best["pred"], K.move_ids(edges, best, t.n))
+    kept = _kept(t, size, best["pred"], best["move"])
     i_out, t_out, same = K.endpoints(w, e, o)
     tally = Tally()
     knots = _knots(w, e, same if t.sphere else i_out & t_out, tally)[kept.keep]
@@ -260,7 +313,8 @@ def run_task(t: LevelTask) -> dict:
     }
     if t.edges:
         name = part_name("edges", t.n, t.part)
-        files[name] = write_part(t.directory, name, "edges", _kept_edges(t, e, edges, pred_index))
+        columns = _kept_edges(t, e, edges, pred_index, t.moves)
+        files[name] = write_part(t.directory, name, "edges", columns)
     return {"files": files, "tally": tally}
 
 
@@ -314,10 +368,11 @@ def _tasks(directory, n, s_count, at: _Level, count, settings, chunk) -> list[Le
     return [
         LevelTask(
             str(directory), n, i, a, min(a + step, s_count), at.states + (a << n),
-            at.shadows + a, at.prev_base, c, k, n < settings.max_crossings,
+            at.shadows + a, at.prev_base, c, k, n < settings.max_crossings and not settings.inverse,
             settings.surface == "sphere", settings.edges, unoriented,
             at.out_states + int(states_before[a]), at.out_shadows + int(shadows_before[a]),
-            len(kernel_moves(settings.max_crossings)) if unoriented else 0,
+            _move_table(settings).get("mirror_offset", 0),
+            settings.inverse, tuple(settings.moves), len(kernel_moves(settings.max_crossings)),
         )
         for i, a in enumerate(range(0, s_count, step))
     ]  # fmt: skip
@@ -360,6 +415,89 @@ def _drop(work: Path, n: int) -> None:
         (work / f"{name}-{n}.npy").unlink(missing_ok=True)
 
 
+@dataclass
+class _Made:
+    """A level as made by the client: its shadows and how many states each writes."""
+
+    word: np.ndarray
+    eps: np.ndarray
+    outer: np.ndarray
+    keys: np.ndarray
+    count: np.ndarray
+    at: _Level
+
+
+def _make_level(writer: CatalogueWriter, n: int, prev: _Made, settings) -> _Made:
+    """Level ``n``'s shadows from level ``n - 1``'s, saved for the tasks (with the pairing of
+    reversed states when unoriented) and the construction tree's entries of level ``n - 1``."""
+    work, at = _work(writer.tmp), prev.at
+    order = np.argsort(prev.keys, kind="stable")
+    word, eps, outer, parent = K.children(prev.word, prev.eps, prev.outer)
+    _save_level(writer.tmp, n, word, eps, outer, prev.keys[order], order)
+    keys = K.shadow_keys(word, eps, outer)
+    parents, size = len(prev.word), 1 << n
+    if settings.ends == "oriented":  # the tree numbers oriented shadows (find_state's fast path)
+        first_child = at.shadows + np.searchsorted(parent, np.arange(parents))
+        tree = {"id": at.shadows - parents + np.arange(parents), "first_child": first_child}
+        writer.add(part_name("tree", n - 1), "tree", tree)
+    count = np.full(len(word), size, np.int64)
+    if settings.ends == "unoriented":
+        count = _pairs(work, n, word, eps, outer, keys, at.out_states)
+    if n < settings.max_crossings and not settings.inverse:
+        np.lib.format.open_memmap(work / f"cost-{n}.npy", "w+", np.float64, (len(word) * size,))
+    return _Made(word, eps, outer, keys, count, at)
+
+
+def _next_at(made: _Made, n: int) -> _Level:
+    at = made.at
+    return _Level(at.states + (len(made.word) << n), at.shadows + len(made.word), at.states,
+                  at.out_states + int(made.count.sum()),
+                  at.out_shadows + int(np.count_nonzero(made.count)))  # fmt: skip
+
+
+def _run_level(writer, tally, n, made: _Made, settings, runner, progress, chunk) -> dict:
+    """Run level ``n``'s tasks, register their files, merge their counts."""
+    t0 = time.perf_counter()
+    tasks = _tasks(writer.tmp, n, len(made.word), made.at, made.count, settings, chunk)
+    for done, result in enumerate(runner(tasks), 1):
+        for name, info in result["files"].items():
+            writer.register(name, info)
+        tally.merge(result["tally"])
+        if progress:
+            states = made.at.out_states + tally.by_crossings.get(n, 0)
+            progress(f"{n} crossings", done, len(tasks), states)
+    return {
+        "shadows": int(np.count_nonzero(made.count)),
+        "states": int(made.count.sum()),
+        "seconds": round(time.perf_counter() - t0, 3),
+    }
+
+
+def _settle(writer: CatalogueWriter, made: list[_Made], settings) -> int:
+    """Cheapest costs with the inverse moves over all levels, saved for the tasks."""
+    from knotplan.catalogue import inverse
+
+    work = _work(writer.tmp)
+    cross, kink = cost_tables(settings)
+    levels = [{"cost": np.zeros(1), "pred": np.full(1, -1, np.int64),
+               "move": np.full(1, -1, np.int32), "base": 0}]  # fmt: skip
+    for n, m in enumerate(made[1:], 1):
+        edges = K.pred_edges(m.word, m.eps, m.outer)
+        t = LevelTask(str(writer.tmp), n, 0, 0, len(m.word), m.at.states, m.at.shadows,
+                      m.at.prev_base, ((0, 0), (0, 0)), (0, 0), False)  # fmt: skip
+        pred_index = _pred_index(t, edges)
+        best = K.cheapest(m.eps, edges, pred_index, cross, kink, levels[-1]["cost"],
+                          m.at.prev_base)  # fmt: skip
+        best["move"] = K.move_ids(edges, best, n)
+        levels.append({**best, "eps": m.eps, "edges": edges, "pred_index": pred_index,
+                       "base": m.at.states})  # fmt: skip
+    first = len(kernel_moves(settings.max_crossings))
+    rounds = inverse.settle(levels, settings, first, cross, kink)
+    for n, level in enumerate(levels[1:], 1):
+        inverse.save_level(work, n, level)
+    return rounds
+
+
 def build_fast(
     settings: BuildSettings,
     writer: CatalogueWriter,
@@ -367,61 +505,51 @@ def build_fast(
     runner: Runner = local_runner,
     chunk_states: int = CHUNK_STATES,
 ) -> dict:
-    """Build a catalogue over the paper's moves with the kernel (see the module docstring);
-    ``runner`` executes each level's tasks (here, or on Dask)."""
+    """Build a catalogue over the paper's moves (and their inverses) with the kernel (see the
+    module docstring); ``runner`` executes each level's tasks (here, or on Dask)."""
     if settings.max_crossings > K.KEY_MAX_CROSSINGS:
         raise CatalogueError(f"the kernel builder goes to {K.KEY_MAX_CROSSINGS} crossings")
     tally = Tally()
     work = _work(writer.tmp)
     word, eps, outer = _start(work, writer, tally, settings)
-    unoriented = settings.ends == "unoriented"
-    at = _Level()
+    made = [_Made(word, eps, outer, K.shadow_keys(word, eps, outer), np.ones(1, np.int64),
+                  _Level(0, 0, 0, 0, 0))]  # fmt: skip
     levels = {0: {"shadows": 1, "states": 1, "seconds": 0.0}}
-    keys = K.shadow_keys(word, eps, outer)
+    run = (settings, runner, progress, chunk_states)
     for n in range(1, settings.max_crossings + 1):
-        t0 = time.perf_counter()
-        order = np.argsort(keys, kind="stable")
-        parents = len(word)
-        word, eps, outer, parent = K.children(word, eps, outer)
-        _save_level(writer.tmp, n, word, eps, outer, keys[order], order)
-        keys = K.shadow_keys(word, eps, outer)
-        if not unoriented:  # the tree numbers oriented shadows (find_state's fast path)
-            first_child = at.shadows + np.searchsorted(parent, np.arange(parents))
-            tree = {"id": at.shadows - parents + np.arange(parents), "first_child": first_child}
-            writer.add(part_name("tree", n - 1), "tree", tree)
-        s_count, size = len(word), 1 << n
-        count = np.full(s_count, size, np.int64)
-        if unoriented:
-            count = _pairs(work, n, word, eps, outer, keys, at.out_states)
-        if n < settings.max_crossings:
-            np.lib.format.open_memmap(work / f"cost-{n}.npy", "w+", np.float64, (s_count * size,))
-        tasks = _tasks(writer.tmp, n, s_count, at, count, settings, chunk_states)
-        for done, result in enumerate(runner(tasks), 1):
-            for name, info in result["files"].items():
-                writer.register(name, info)
-            tally.merge(result["tally"])
-            if progress:
-                progress(f"{n} crossings", done, len(tasks),
-                         at.out_states + tally.by_crossings.get(n, 0))  # fmt: skip
-        _drop(work, n - 1)
-        written, held = int(count.sum()), int(np.count_nonzero(count))
-        at = _Level(at.states + s_count * size, at.shadows + s_count, at.states,
-                    at.out_states + written, at.out_shadows + held)  # fmt: skip
-        levels[n] = {
-            "shadows": held,
-            "states": written,
-            "seconds": round(time.perf_counter() - t0, 3),
-        }
+        at = _next_at(made[-1], n - 1) if n > 1 else _Level()
+        made.append(_make_level(writer, n, dataclasses.replace(made[-1], at=at), settings))
+        if not settings.inverse:  # levels one at a time: each needs only the previous costs
+            levels[n] = _run_level(writer, tally, n, made[-1], *run)
+            _drop(work, n - 1)
+    extra = {}
+    if settings.inverse:
+        extra["settle_rounds"] = _settle(writer, made, settings)
+        for n in range(1, settings.max_crossings + 1):
+            levels[n] = _run_level(writer, tally, n, made[n], *run)
+    end = _next_at(made[-1], settings.max_crossings)
     remove_path(work)
-    moves = kernel_moves(settings.max_crossings)
     return {
-        "states": at.out_states,
-        "shadows": at.out_shadows,
+        "states": end.out_states,
+        "shadows": end.out_shadows,
         "levels": levels,
-        "moves": moves + moves if unoriented else moves,
-        **({"mirror_offset": len(moves)} if unoriented else {}),
+        **extra,
+        **_move_table(settings),
         **tally.as_json(),
     }
+
+
+def _move_table(settings: BuildSettings) -> dict:
+    """The manifest's moves: forward kernel moves, then (inverse builds) the inverse ones, and
+    (unoriented) the whole list again for predecessors stored reversed."""
+    from knotplan.catalogue.inverse import inverse_moves
+
+    moves = kernel_moves(settings.max_crossings)
+    if settings.inverse:
+        moves = moves + inverse_moves(settings.max_crossings)
+    if settings.ends == "unoriented":
+        return {"moves": moves + moves, "mirror_offset": len(moves)}
+    return {"moves": moves}
 
 
 def build_catalogue(

@@ -340,7 +340,7 @@ def pred_edges(word: np.ndarray, eps: np.ndarray, outer: np.ndarray) -> dict[str
 
 
 @njit(cache=True, nogil=True)
-def _mark(kind, eps_c, bit):
+def mark(kind, eps_c, bit):
     """Mark index of the forward move for bit ``bit`` of its crossing: 0 = ``U``/``+``,
     1 = ``L``/``-``."""
     if kind == C_I:
@@ -350,6 +350,14 @@ def _mark(kind, eps_c, bit):
     # R_I+: sign = eps if the first passage is over, else -eps
     sign = eps_c if bit == 1 else -eps_c
     return 0 if sign > 0 else 1
+
+
+@njit(cache=True, nogil=True)
+def edge_mask(kind, c, eps_c, msk):
+    """For state ``msk`` and an edge removing crossing ``c``: the predecessor's mask and the
+    forward move's mark index."""
+    bit = (msk >> c) & 1
+    return (msk & ((1 << c) - 1)) | ((msk >> (c + 1)) << c), mark(kind, eps_c, bit)
 
 
 @njit(cache=True, nogil=True)
@@ -378,9 +386,7 @@ def _cheapest(
             rb, pb, mb = 0, -1, 0
             for r in range(e_count[s]):
                 c = e_c[s, r]
-                bit = (msk >> c) & 1
-                pm = (msk & ((1 << c) - 1)) | ((msk >> (c + 1)) << c)
-                mk = _mark(e_kind[s, r], eps[s, c], bit)
+                pm, mk = edge_mask(e_kind[s, r], c, eps[s, c], msk)
                 if e_kind[s, r] == R_I:
                     step = kink_cost[e_io[s, r]]
                 else:
@@ -450,9 +456,7 @@ def _all_edges(eps, e_pred, e_c, e_kind, e_side, e_t, e_io, e_k, e_count, prev_b
         for msk in range(size):
             for r in range(e_count[s]):
                 c = e_c[s, r]
-                bit = (msk >> c) & 1
-                pm = (msk & ((1 << c) - 1)) | ((msk >> (c + 1)) << c)
-                mk = _mark(e_kind[s, r], eps[s, c], bit)
+                pm, mk = edge_mask(e_kind[s, r], c, eps[s, c], msk)
                 src[j] = prev_base + e_pred[s, r] * half + pm
                 dst[j] = first + s * size + msk
                 rest = np.int64(e_io[s, r]) + 2 * np.int64(e_k[s, r])

@@ -31,6 +31,9 @@ from knotplan.limits import (
 )
 from knotplan.planning.costs import CostModel, load_costs
 
+#: The inverses of the paper's moves (the kernel builds with any of them too).
+INVERSE_KINDS = ("R_I-", "C_I-", "C_T-")
+
 SCHEMA_VERSION = 2
 APPLICATION = "knotplan-catalogue"
 ENV_VAR = "KNOTPLAN_CATALOG"
@@ -56,8 +59,8 @@ class BuildSettings:
         limit, what = MAX_GENERIC_BUILD_CROSSINGS, "generic"
         if self.fast:
             limit, what = MAX_BUILD_CROSSINGS, "kernel"
-            if self.ends == "unoriented":
-                limit, what = MAX_LEVEL_ARRAY_BUILD_CROSSINGS, "unoriented kernel"
+            if self.ends == "unoriented" or self.inverse:
+                limit, what = MAX_LEVEL_ARRAY_BUILD_CROSSINGS, "unoriented or inverse-move kernel"
         if self.max_crossings > limit:
             raise CatalogueError(
                 f"--max-crossings {self.max_crossings} is above the limit of {limit} for "
@@ -77,9 +80,14 @@ class BuildSettings:
 
     @property
     def fast(self) -> bool:
-        """True if the kernel builder applies (exactly the paper's moves; plane or sphere,
-        oriented or unoriented)."""
-        return set(self.moves) == set(PAPER_MOVES)
+        """True if the kernel builder applies: the paper's moves, with or without their
+        inverses; plane or sphere, oriented or unoriented."""
+        return set(PAPER_MOVES) <= set(self.moves) <= set(PAPER_MOVES) | set(INVERSE_KINDS)
+
+    @property
+    def inverse(self) -> bool:
+        """True if some inverse move (``R_I-``, ``C_I-``, ``C_T-``) is in the move set."""
+        return bool(set(self.moves) & set(INVERSE_KINDS))
 
     def as_json(self) -> dict:
         return {

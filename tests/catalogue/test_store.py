@@ -364,6 +364,25 @@ def test_build_bounds_are_refused_in_one_line(tmp_path):
         assert not path.exists()
 
 
+def replay_all(cat, recs: dict, surface: str, ends: str) -> list:
+    """Replay every stored plan from straight on the model; each step's move must give the
+    next stored state (as its representative) with the stored class, and the plan the stored
+    cost. Returns every step taken."""
+    from knotplan.core.canonical import canonical
+
+    steps = []
+    for code, rec in recs.items():
+        d, total = Diagram.straight(surface), 0.0
+        for move, cls, cost, step_code in plan_from_straight(cat, code):
+            step = apply_move(d, parse_move(move))
+            assert step.cost_class == cls
+            d, total = canonical(step.state, surface, ends), total + cost
+            assert d == parse_code(step_code)[0]
+            steps.append(step)
+        assert total == pytest.approx(rec[KEYS.index("cost")])
+    return steps
+
+
 @pytest.mark.parametrize("surface", ["plane", "sphere"])
 def test_kernel_unoriented_matches_reference(tmp_path, surface):
     """The kernel's unoriented quotient equals the generic builder through 3 crossings: the
@@ -379,14 +398,50 @@ def test_kernel_unoriented_matches_reference(tmp_path, surface):
     cat = open_catalogue(fast)
     assert stats(cat)["builder"] == "fast" and cat.mirror_offset < len(cat.moves)
     assert set(stored_edges(cat)) == set(stored_edges(open_catalogue(slow)))
-    mirrored = 0
-    for code, rec in a.items():
-        d, total = Diagram.straight(surface), 0.0
-        for move, cls, cost, step_code in plan_from_straight(cat, code):
-            step = apply_move(d, parse_move(move))
-            assert step.cost_class == cls
-            d, total = canonical(step.state, surface, "unoriented"), total + cost
-            mirrored += d != step.state
-            assert d == parse_code(step_code)[0]
-        assert total == rec[KEYS.index("cost")]
-    assert mirrored  # some plans pass through a reversed tracing
+    steps = replay_all(cat, a, surface, "unoriented")
+    assert any(st.state != canonical(st.state, surface, "unoriented") for st in steps)
+
+
+SKEW = """name = "skew"
+base = "paper-table1"
+[costs]
+"CR+(L,in)" = 50
+"CR+(L,out)" = 60
+"RM_I+(out)" = 40
+"CR-(U,in)" = 0.5
+"CR-(L,in)" = 0.5
+"CR-(U,out)" = 0.5
+"CR-(L,out)" = 0.5
+"RM_I-(in)" = 0.25
+"RM_I-(out)" = 0.25
+"""
+
+
+@pytest.mark.parametrize(
+    "surface,ends,moves",
+    [
+        ("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
+        ("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_T-")),
+        ("sphere", "oriented", ("R_I+", "C_I+", "C_T+", "C_I-")),
+    ],
+)
+def test_kernel_inverse_moves_match_reference(tmp_path, surface, ends, moves):
+    """With inverse moves that are cheaper than going round (a table where a cheapest path may
+    go up and come down), the kernel equals the generic builder's Dijkstra through 3: records,
+    costs, edges; every stored plan replays to its state at its cost."""
+    from knotplan.catalogue.inverse import INVERSE
+    from knotplan.planning.costs import load_costs
+
+    (tmp_path / "skew.toml").write_text(SKEW)
+    costs = load_costs(str(tmp_path / "skew.toml"))
+    fast, slow = tmp_path / "fast.catalogue", tmp_path / "slow.catalogue"
+    for path, builder in ((fast, "fast"), (slow, "generic")):
+        settings_ = BuildSettings(3, surface, ends, moves, edges=True, costs=costs)
+        build_catalogue(settings_, path, builder=builder)
+    a, b = records(fast), records(slow)
+    assert a == b
+    cat = open_catalogue(fast)
+    assert set(stored_edges(cat)) == set(stored_edges(open_catalogue(slow)))
+    steps = replay_all(cat, a, surface, ends)
+    down = [st for st in steps if st.move.kind in INVERSE.values()]
+    assert down or surface == "sphere"  # in the plane some cheapest plans come back down

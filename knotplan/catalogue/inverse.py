@@ -1,0 +1,137 @@
+"""Cheapest costs when the inverse moves (``R_I-``, ``C_I-``, ``C_T-``) are allowed too.
+
+Every inverse move undoes one of the paper's moves, so the edges of the state graph are the
+levels' predecessor edges (:func:`knotplan.catalogue.kernel.pred_edges`) read both ways: up
+with the forward move's class ``CR+(m, io)`` / ``RM_I+(io)``, down with the inverse's
+``CR-(m, io)`` / ``RM_I-(io)`` (same mark and in/out, as :func:`knotplan.core.moves.preview`
+prices them). A cheapest path may go up and come down, so the layered programme is not enough:
+:func:`settle` starts from it and relaxes every edge down the levels, then up, until nothing
+changes (Bellman-Ford ordered by level; it ends because all costs are positive). A state whose
+cheapest move is an inverse one has the state one level up as its predecessor.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from knotplan.catalogue.kernel import C_I, C_T, R_I, edge_mask
+
+#: The inverse kinds, by the kernel's edge kind of the move they undo.
+INVERSE = {C_I: "C_I-", C_T: "C_T-", R_I: "R_I-"}
+
+
+@njit(cache=True, nogil=True)
+def down_code(kind, mk, io, k, first):
+    """Packed id of the inverse of a kernel edge (after the ``first`` forward ids)."""
+    return first + kind + 3 * (mk + 2 * (io + 2 * k))
+
+
+def inverse_moves(max_crossings: int) -> list[tuple[str, str]]:
+    """(text, class) of every packed inverse move id (unused ids included), from id 0."""
+    out = []
+    for code in range(down_code(0, 0, 0, 2 * max_crossings + 2, 0)):
+        rest, kind = divmod(code, 3)
+        rest, mark = divmod(rest, 2)
+        k, io = divmod(rest, 2)
+        where = ("in", "out")[io]
+        if kind == R_I:
+            out.append((f"R_I-({k + 1})", f"RM_I-({where})"))
+        else:
+            out.append((INVERSE[kind], f"CR-({'UL'[mark]},{where})"))
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _step(kind, mk, io, cross, kink):
+    return kink[io] if kind == R_I else cross[mk, io]
+
+
+@njit(cache=True, nogil=True)
+def _down(eps, e_pred, e_c, e_kind, e_io, e_k, e_count, allowed, cross, kink, first_move,
+          cost_x, base_x, cost_p, pred_p, move_p):  # fmt: skip
+    """Relax every inverse edge from level ``n`` (``cost_x``) down to ``n - 1``."""
+    s_count, n = eps.shape
+    size = 1 << n
+    half = size >> 1
+    changed = 0
+    for s in range(s_count):
+        for r in range(e_count[s]):
+            kind = e_kind[s, r]
+            if not allowed[kind]:
+                continue
+            c = e_c[s, r]
+            for msk in range(size):
+                pm, mk = edge_mask(kind, c, eps[s, c], msk)
+                v = cost_x[s * size + msk] + _step(kind, mk, e_io[s, r], cross, kink)
+                pi = e_pred[s, r] * half + pm
+                if v < cost_p[pi]:
+                    cost_p[pi] = v
+                    pred_p[pi] = base_x + s * size + msk
+                    move_p[pi] = down_code(kind, mk, e_io[s, r], e_k[s, r], first_move)
+                    changed += 1
+    return changed
+
+
+@njit(cache=True, nogil=True)
+def _up(eps, e_pred, e_c, e_kind, e_side, e_t, e_io, e_k, e_count, cross, kink, cost_p,
+        base_p, cost_x, pred_x, move_x):  # fmt: skip
+    """Relax every forward edge from level ``n - 1`` (``cost_p``) up to ``n``."""
+    s_count, n = eps.shape
+    size = 1 << n
+    half = size >> 1
+    changed = 0
+    for s in range(s_count):
+        for r in range(e_count[s]):
+            kind, c = e_kind[s, r], e_c[s, r]
+            for msk in range(size):
+                pm, mk = edge_mask(kind, c, eps[s, c], msk)
+                v = cost_p[e_pred[s, r] * half + pm] + _step(kind, mk, e_io[s, r], cross, kink)
+                i = s * size + msk
+                if v < cost_x[i]:
+                    cost_x[i] = v
+                    pred_x[i] = base_p + e_pred[s, r] * half + pm
+                    rest = np.int64(e_t[s, r]) + 3 * (e_io[s, r] + 2 * np.int64(e_k[s, r]))
+                    move_x[i] = kind + 3 * (e_side[s, r] + 2 * (mk + 2 * rest))
+                    changed += 1
+    return changed
+
+
+def settle(levels: list[dict], settings, first_move: int, up_cross, up_kink) -> int:
+    """Relax down and up over all levels until no cost changes; return the rounds taken.
+
+    ``levels[n]`` (n >= 1) holds the level's ``eps``, ``edges`` (predecessor edges),
+    ``pred_index`` and its ``cost``, ``pred`` and ``move`` arrays (flat, (shadow, mask) order;
+    changed in place; level 0 is the straight string) and ``base``, its first state's id;
+    ``up_cross``/``up_kink`` price the forward moves as in
+    :func:`knotplan.catalogue.kernel.cheapest`."""
+    c = settings.costs
+    down_cross = np.array([[c(f"CR-({v},{io})") for io in ("in", "out")] for v in "UL"])
+    down_kink = np.array([c(f"RM_I-({io})") for io in ("in", "out")])
+    allowed = np.array([INVERSE[k] in settings.moves for k in (C_I, C_T, R_I)])
+    rounds = 0
+    while True:
+        rounds += 1
+        changed = 0
+        for n in range(len(levels) - 1, 0, -1):
+            x, p = levels[n], levels[n - 1]
+            e = x["edges"]
+            changed += _down(x["eps"], x["pred_index"], e["c"], e["kind"], e["io"], e["k"],
+                             e["count"], allowed, down_cross, down_kink, first_move, x["cost"],
+                             x["base"], p["cost"], p["pred"], p["move"])  # fmt: skip
+        for n in range(1, len(levels)):
+            x, p = levels[n], levels[n - 1]
+            e = x["edges"]
+            changed += _up(x["eps"], x["pred_index"], e["c"], e["kind"], e["side"], e["t"],
+                           e["io"], e["k"], e["count"], up_cross, up_kink, p["cost"],
+                           p["base"], x["cost"], x["pred"], x["move"])  # fmt: skip
+        if not changed:
+            return rounds
+
+
+def save_level(work: Path, n: int, level: dict) -> None:
+    """Write a settled level's ``cost``, ``pred`` and ``move`` for the tasks to read."""
+    for name in ("cost", "pred", "move"):
+        np.save(work / f"final-{name}-{n}.npy", level[name])
