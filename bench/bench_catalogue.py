@@ -69,14 +69,20 @@ def bench_settings(root: Path, n: int, plane_wall: float) -> None:
         ("sphere", ["--surface", "sphere"]),
         ("unoriented", ["--ends", "unoriented"]),
         ("paper+inverse moves", ["--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-"]),
+        (
+            "unoriented, paper+inverse moves",
+            ["--ends", "unoriented", "--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-"],
+        ),
     ):
-        path = root / f"cat-{n}-{name.replace(' ', '_').replace('+', '')}.catalogue"
+        slug = name.replace(" ", "_").replace("+", "").replace(",", "")
+        path = root / f"cat-{n}-{slug}.catalogue"
         wall, rss, out = cli(["build", "--max-crossings", str(n), *extra, "--catalog", str(path),
                               "--json"])  # fmt: skip
         summary = json.loads(out)
         print(
             f"{name} through {n} ({summary['builder']}): {summary['states']:,} states, "
-            f"{wall:.2f} s, {wall / plane_wall:.1f}x the plane oriented build"
+            f"{wall:.2f} s, peak RSS {rss / 2**30:.2f} GiB, {disk(path) / 2**20:,.1f} MiB; "
+            f"{wall / plane_wall:.2f}x the plane oriented build"
         )
 
 

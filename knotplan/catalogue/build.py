@@ -84,9 +84,11 @@ class LevelTask:
     out_state: int = -1  # id written for the first kept state (unoriented; else first_state)
     out_shadow: int = -1  # id written for the first shadow holding one (else first_shadow)
     mirror: int = 0  # added to a move id whose predecessor is stored reversed
-    settled: bool = False  # costs come from knotplan.catalogue.inverse.settle, not computed
+    settled: bool = False  # costs come from knotplan.catalogue.settle, not computed
     moves: tuple[str, ...] = ()  # the build's move kinds (which inverse edges exist)
     down_first: int = 0  # id of the first inverse move in the manifest's moves
+    bases: tuple[int, ...] = ()  # settled builds: oriented id of each level's first state
+    row_first: tuple[int, ...] = ()  # settled builds: first move id of R_II+, R_II-, R_III
 
 
 def _work(directory: str | Path) -> Path:
@@ -177,17 +179,18 @@ class _Kept:
 
 def _pairs_of(t: LevelTask, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Written id of each (oriented, valid) predecessor's pair, and whether the predecessor is
-    stored reversed. Predecessors are one level down, or (inverse moves) one level up."""
+    stored reversed. Predecessors are one level down, or (settled builds, ``t.bases``) on any
+    level."""
     work = _work(t.directory)
-    base = t.first_state - (t.start << t.n)  # oriented id of this level's first state
-    above = base + (np.load(work / f"word-{t.n}.npy", mmap_mode="r").shape[0] << t.n)
+    bases = np.array(t.bases) if t.bases else np.array([t.prev_base, pred.max(initial=0) + 1])
+    level = np.searchsorted(bases, pred, side="right") - 1
     cid, mirrored = np.empty(len(pred), np.int64), np.empty(len(pred), np.bool_)
-    for m, first, sel in ((t.n - 1, t.prev_base, pred < base), (t.n + 1, above, pred >= base)):
-        if not sel.any():
-            continue
-        local = pred[sel] - first
-        cid[sel] = np.load(work / f"cid-{m}.npy", mmap_mode="r")[local]
-        mirrored[sel] = ~np.load(work / f"keep-{m}.npy", mmap_mode="r")[local]
+    for m in np.unique(level).tolist():
+        sel = level == m
+        m_n = m if t.bases else t.n - 1
+        local = pred[sel] - bases[m]
+        cid[sel] = np.load(work / f"cid-{m_n}.npy", mmap_mode="r")[local]
+        mirrored[sel] = ~np.load(work / f"keep-{m_n}.npy", mmap_mode="r")[local]
     return cid, mirrored
 
 
@@ -207,7 +210,7 @@ def _kept(t: LevelTask, size: int, pred: np.ndarray, move: np.ndarray) -> _Kept:
 
 def _down_moves(move: np.ndarray, settings_moves: tuple[str, ...], first: int):
     """Inverse move id of each forward packed move id, and whether its kind is allowed."""
-    from knotplan.catalogue.inverse import INVERSE
+    from knotplan.catalogue.settle import INVERSE
 
     kind, rest = move % 3, move // 3
     mk, rest = (rest // 2) % 2, rest // 4
@@ -229,9 +232,28 @@ def _kept_edges(t: LevelTask, e, edges, pred_index, moves: tuple[str, ...]) -> d
         fwd["id"] = fwd["id"] * 2
         parts.append({"id": fwd["id"][ok] + 1, "src": ed["dst"][ok], "dst": ed["src"][ok],
                       "move": down[ok].astype(np.int32)})  # fmt: skip
+    parts += _row_edge_parts(t, e)
     if t.unoriented:
         parts = [_pair_edges(t, part) for part in parts]
     return {c: np.concatenate([part[c] for part in parts]) for c in fwd}
+
+
+def _row_edge_parts(t: LevelTask, e) -> list[dict]:
+    """The Reidemeister edges leaving this task's states (settled builds)."""
+    from knotplan.catalogue import reidemeister as R
+
+    sl, work, out = slice(t.start, t.stop), _work(t.directory), []
+    w, o = _load(t.directory, f"word-{t.n}", sl), _load(t.directory, f"outer-{t.n}", sl)
+    for kind, delta in ((R.R2_ADD, 2), (R.R2_REMOVE, -2), (R.R3, 0)):
+        m = t.n + delta
+        if not t.row_first or t.row_first[kind] < 0 or not 0 <= m < len(t.bases) - 1:
+            continue
+        rows = R.shadow_rows(w, e, o, kind)
+        R.rows_targets(rows, np.load(work / f"keys-{m}.npy"), np.load(work / f"order-{m}.npy"))
+        R.move_ids(kind, rows, np.load(work / f"rmoves-{kind}.npy"), t.row_first[kind])
+        marks = 2 if kind == R.R2_ADD else 1
+        out.append(R.row_edges(rows, t.n, marks, t.first_state, t.bases[m], 1 << 50))
+    return out
 
 
 def _pair_edges(t: LevelTask, part: dict) -> dict:
@@ -243,7 +265,7 @@ def _pair_edges(t: LevelTask, part: dict) -> dict:
     cols = {}
     for end in ("src", "dst"):
         ids = part[end]
-        mine = ids >= t.first_state
+        mine = (ids >= t.first_state) & (ids < t.first_state + ((t.stop - t.start) << t.n))
         cid = np.empty(len(ids), np.int64)
         keep = np.empty(len(ids), np.bool_)
         cid[mine] = here["cid"][ids[mine] - t.first_state]
@@ -356,8 +378,9 @@ class _Level:
     out_shadows: int = 1
 
 
-def _tasks(directory, n, s_count, at: _Level, count, settings, chunk) -> list[LevelTask]:
-    """The level's tasks; ``count`` is the number of written states per shadow."""
+def _tasks(directory, n, s_count, at: _Level, count, settings, chunk, extra) -> list[LevelTask]:
+    """The level's tasks; ``count`` is the number of written states per shadow; ``extra``
+    holds the fields that depend on the whole build (mirror offset, bases, move ids)."""
     cross, kink = cost_tables(settings)
     step = max(1, chunk >> n)
     c = tuple(tuple(float(x) for x in row) for row in cross)
@@ -368,11 +391,11 @@ def _tasks(directory, n, s_count, at: _Level, count, settings, chunk) -> list[Le
     return [
         LevelTask(
             str(directory), n, i, a, min(a + step, s_count), at.states + (a << n),
-            at.shadows + a, at.prev_base, c, k, n < settings.max_crossings and not settings.inverse,
+            at.shadows + a, at.prev_base, c, k, n < settings.max_crossings and not settings.settled,
             settings.surface == "sphere", settings.edges, unoriented,
             at.out_states + int(states_before[a]), at.out_shadows + int(shadows_before[a]),
-            _move_table(settings).get("mirror_offset", 0),
-            settings.inverse, tuple(settings.moves), len(kernel_moves(settings.max_crossings)),
+            settled=settings.settled, moves=tuple(settings.moves),
+            down_first=len(kernel_moves(settings.max_crossings)), **extra,
         )
         for i, a in enumerate(range(0, s_count, step))
     ]  # fmt: skip
@@ -443,7 +466,7 @@ def _make_level(writer: CatalogueWriter, n: int, prev: _Made, settings) -> _Made
     count = np.full(len(word), size, np.int64)
     if settings.ends == "unoriented":
         count = _pairs(work, n, word, eps, outer, keys, at.out_states)
-    if n < settings.max_crossings and not settings.inverse:
+    if n < settings.max_crossings and not settings.settled:
         np.lib.format.open_memmap(work / f"cost-{n}.npy", "w+", np.float64, (len(word) * size,))
     return _Made(word, eps, outer, keys, count, at)
 
@@ -455,10 +478,10 @@ def _next_at(made: _Made, n: int) -> _Level:
                   at.out_shadows + int(np.count_nonzero(made.count)))  # fmt: skip
 
 
-def _run_level(writer, tally, n, made: _Made, settings, runner, progress, chunk) -> dict:
+def _run_level(writer, tally, n, made: _Made, settings, runner, progress, chunk, extra) -> dict:
     """Run level ``n``'s tasks, register their files, merge their counts."""
     t0 = time.perf_counter()
-    tasks = _tasks(writer.tmp, n, len(made.word), made.at, made.count, settings, chunk)
+    tasks = _tasks(writer.tmp, n, len(made.word), made.at, made.count, settings, chunk, extra)
     for done, result in enumerate(runner(tasks), 1):
         for name, info in result["files"].items():
             writer.register(name, info)
@@ -473,9 +496,11 @@ def _run_level(writer, tally, n, made: _Made, settings, runner, progress, chunk)
     }
 
 
-def _settle(writer: CatalogueWriter, made: list[_Made], settings) -> int:
-    """Cheapest costs with the inverse moves over all levels, saved for the tasks."""
-    from knotplan.catalogue import inverse
+def _settle(writer: CatalogueWriter, made: list[_Made], settings) -> dict:
+    """Cheapest costs over all levels with every move of the build (see
+    :mod:`knotplan.catalogue.settle`), saved for the tasks; the rounds taken, the Reidemeister
+    moves' (text, class) list and the first id of each of their kinds."""
+    from knotplan.catalogue import settle
 
     work = _work(writer.tmp)
     cross, kink = cost_tables(settings)
@@ -491,11 +516,44 @@ def _settle(writer: CatalogueWriter, made: list[_Made], settings) -> int:
         best["move"] = K.move_ids(edges, best, n)
         levels.append({**best, "eps": m.eps, "edges": edges, "pred_index": pred_index,
                        "base": m.at.states})  # fmt: skip
-    first = len(kernel_moves(settings.max_crossings))
-    rounds = inverse.settle(levels, settings, first, cross, kink)
+    first = len(_base_moves(settings))
+    tables, moves, row_first = _row_tables(work, made, settings, first)
+    rounds = settle.settle(levels, settings, len(kernel_moves(settings.max_crossings)), cross,
+                           kink, tables)  # fmt: skip
     for n, level in enumerate(levels[1:], 1):
-        inverse.save_level(work, n, level)
-    return rounds
+        settle.save_level(work, n, level)
+    return {"rounds": rounds, "moves": moves, "row_first": row_first}
+
+
+def _row_tables(work: Path, made: list[_Made], settings, first: int):
+    """The Reidemeister rows of every level (:mod:`knotplan.catalogue.reidemeister`) with
+    their targets and move ids; the moves' (text, class) list and each kind's first id. Each
+    kind's distinct moves are saved as ``rmoves-KIND`` for the tasks."""
+    from knotplan.catalogue import reidemeister as R
+    from knotplan.catalogue.settle import row_table
+
+    top = settings.max_crossings
+    tables, moves, row_first = [], [], [-1, -1, -1]
+    kinds = ((R.R2_ADD, "R_II+", 2), (R.R2_REMOVE, "R_II-", -2), (R.R3, "R_III", 0))
+    for kind, name, delta in kinds:
+        if name not in settings.moves:
+            continue
+        found = []
+        for n in range(len(made)):
+            if 0 <= n + delta <= top and n >= {R.R2_ADD: 0, R.R2_REMOVE: 2, R.R3: 3}[kind]:
+                rows = R.shadow_rows(made[n].word, made[n].eps, made[n].outer, kind)
+                order = np.argsort(made[n + delta].keys, kind="stable")
+                R.rows_targets(rows, made[n + delta].keys[order], order)
+                found.append((n, rows))
+        keys = np.unique(np.concatenate([R.move_keys(kind, r) for _n, r in found] or [[]]))
+        keys = keys.astype(np.int64)
+        np.save(work / f"rmoves-{kind}.npy", keys)
+        row_first[kind] = first + len(moves)
+        for n, rows in found:
+            R.move_ids(kind, rows, keys, row_first[kind])
+            tables.append(row_table(kind, rows, n, n + delta, settings))
+        moves += R.move_list(kind, keys)
+    return tables, moves, tuple(row_first)
 
 
 def build_fast(
@@ -519,34 +577,47 @@ def build_fast(
     for n in range(1, settings.max_crossings + 1):
         at = _next_at(made[-1], n - 1) if n > 1 else _Level()
         made.append(_make_level(writer, n, dataclasses.replace(made[-1], at=at), settings))
-        if not settings.inverse:  # levels one at a time: each needs only the previous costs
-            levels[n] = _run_level(writer, tally, n, made[-1], *run)
+        if not settings.settled:  # levels one at a time: each needs only the previous costs
+            extra = {"mirror": _move_table(settings).get("mirror_offset", 0)}
+            levels[n] = _run_level(writer, tally, n, made[-1], *run, extra)
             _drop(work, n - 1)
-    extra = {}
-    if settings.inverse:
-        extra["settle_rounds"] = _settle(writer, made, settings)
+    settled = {}
+    if settings.settled:
+        top_order = np.argsort(made[-1].keys, kind="stable")
+        np.save(work / f"keys-{settings.max_crossings}.npy", made[-1].keys[top_order])
+        np.save(work / f"order-{settings.max_crossings}.npy", top_order)
+        settled = _settle(writer, made, settings)
+        table = _move_table(settings, settled["moves"])
+        bases = tuple(m.at.states for m in made[1:])
+        extra = {"mirror": table.get("mirror_offset", 0), "bases": (0, *bases,
+                 _next_at(made[-1], settings.max_crossings).states),
+                 "row_first": settled["row_first"]}  # fmt: skip
         for n in range(1, settings.max_crossings + 1):
-            levels[n] = _run_level(writer, tally, n, made[n], *run)
+            levels[n] = _run_level(writer, tally, n, made[n], *run, extra)
     end = _next_at(made[-1], settings.max_crossings)
     remove_path(work)
     return {
         "states": end.out_states,
         "shadows": end.out_shadows,
         "levels": levels,
-        **extra,
-        **_move_table(settings),
+        **({"settle_rounds": settled["rounds"]} if settled else {}),
+        **_move_table(settings, settled.get("moves", [])),
         **tally.as_json(),
     }
 
 
-def _move_table(settings: BuildSettings) -> dict:
-    """The manifest's moves: forward kernel moves, then (inverse builds) the inverse ones, and
-    (unoriented) the whole list again for predecessors stored reversed."""
-    from knotplan.catalogue.inverse import inverse_moves
+def _base_moves(settings: BuildSettings) -> list[tuple[str, str]]:
+    """Forward kernel moves, then (builds with inverse moves) the inverse ones."""
+    from knotplan.catalogue.settle import inverse_moves
 
     moves = kernel_moves(settings.max_crossings)
-    if settings.inverse:
-        moves = moves + inverse_moves(settings.max_crossings)
+    return moves + inverse_moves(settings.max_crossings) if settings.inverse else moves
+
+
+def _move_table(settings: BuildSettings, rows_moves=()) -> dict:
+    """The manifest's moves: :func:`_base_moves`, the Reidemeister moves, and (unoriented) the
+    whole list again for predecessors stored reversed."""
+    moves = _base_moves(settings) + list(rows_moves)
     if settings.ends == "unoriented":
         return {"moves": moves + moves, "mirror_offset": len(moves)}
     return {"moves": moves}
@@ -572,9 +643,12 @@ def build_catalogue(
     target = Path(path) if path is not None else default_catalogue_path()
     use_fast = settings.fast if builder == "auto" else builder == "fast"
     if use_fast and not settings.fast:
-        raise CatalogueError("the fast builder needs exactly the paper's moves")
+        raise CatalogueError(
+            "the fast builder needs the paper's three moves, and with --ends unoriented C_I- "
+            "and C_T- together or neither"
+        )
     if runner is not None and not use_fast:
-        raise CatalogueError("only the kernel builder runs on a cluster (the paper's moves)")
+        raise CatalogueError("only the kernel builder runs on a cluster (see docs/catalogue.md)")
     writer = CatalogueWriter(target, settings)
     t0 = time.perf_counter()
     try:

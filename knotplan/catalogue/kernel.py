@@ -36,7 +36,7 @@ KEY_MAX_CROSSINGS = 8  # a shadow key packs word, eps and outer dart into 62 bit
 
 
 @njit(cache=True, nogil=True)
-def _next_darts(word, eps, n, nxt):
+def next_darts(word, eps, n, nxt):
     """Face-walk permutation of one shadow into ``nxt`` (length ``2*(2n+1)``)."""
     nseg = 2 * n + 1
     first = np.empty(n, np.int64)
@@ -66,7 +66,7 @@ def _next_darts(word, eps, n, nxt):
 
 
 @njit(cache=True, nogil=True)
-def _faces(nxt, m, fid, fmin):
+def faces(nxt, m, fid, fmin):
     """Face id of each dart (faces numbered by smallest dart) and each face's smallest dart."""
     for d in range(m):
         fid[d] = -1
@@ -88,7 +88,7 @@ def face_min_of(word, eps, n, dart):
     """Smallest dart of the face of ``dart`` in the shadow (``word``, ``eps``)."""
     m = 2 * (2 * n + 1)
     nxt = np.empty(m, np.int64)
-    _next_darts(word, eps, n, nxt)
+    next_darts(word, eps, n, nxt)
     best = dart
     d = nxt[dart]
     while d != dart:
@@ -105,8 +105,8 @@ def _count_children(word, eps, outer, n):
     fid = np.empty(m, np.int64)
     fmin = np.empty(m, np.int64)
     for p in range(word.shape[0]):
-        _next_darts(word[p], eps[p], n, nxt)
-        _faces(nxt, m, fid, fmin)
+        next_darts(word[p], eps[p], n, nxt)
+        faces(nxt, m, fid, fmin)
         face = fid[0]
         nts = 2 if outer[p] >= 0 and fid[outer[p]] == face else 1
         for k in range(1, 2 * n + 2):
@@ -123,8 +123,8 @@ def _fill_children(word, eps, outer, n, starts, cw, ce, co, cp):
     fid = np.empty(m, np.int64)
     fmin = np.empty(m, np.int64)
     for p in range(word.shape[0]):
-        _next_darts(word[p], eps[p], n, nxt)
-        _faces(nxt, m, fid, fmin)
+        next_darts(word[p], eps[p], n, nxt)
+        faces(nxt, m, fid, fmin)
         face = fid[0]
         split = outer[p] >= 0 and fid[outer[p]] == face
         j = starts[p]
@@ -169,7 +169,7 @@ def children(word: np.ndarray, eps: np.ndarray, outer: np.ndarray):
 
 
 @njit(cache=True, nogil=True)
-def _key_of(word, eps, n, outer):
+def key_of(word, eps, n, outer):
     key = np.int64(0)
     for q in range(2 * n):
         key |= np.int64(word[q]) << np.int64(3 * q)
@@ -182,7 +182,7 @@ def _key_of(word, eps, n, outer):
 @njit(cache=True, nogil=True)
 def _keys(word, eps, outer, n, out):
     for s in range(word.shape[0]):
-        out[s] = _key_of(word[s], eps[s], n, outer[s])
+        out[s] = key_of(word[s], eps[s], n, outer[s])
 
 
 def shadow_keys(word: np.ndarray, eps: np.ndarray, outer: np.ndarray) -> np.ndarray:
@@ -190,6 +190,50 @@ def shadow_keys(word: np.ndarray, eps: np.ndarray, outer: np.ndarray) -> np.ndar
     out = np.empty(word.shape[0], np.int64)
     _keys(word, eps, outer, eps.shape[1], out)
     return out
+
+
+@njit(cache=True, nogil=True)
+def outer_survivor(nxt, outer, lost, nlost, m):
+    """A dart of the outer region whose segment is not one of ``lost[:nlost]``: the outer face
+    itself if it has one, else a face reached across lost segments (faces only merge when
+    passages are deleted). -1 if there is none."""
+    seen = np.zeros(m, np.bool_)
+    stack = np.empty(m + 1, np.int64)
+    stack[0], top = outer, 1
+    while top > 0:
+        top -= 1
+        start = stack[top]
+        d = start
+        while True:
+            seg = d // 2 + 1
+            gone = False
+            for i in range(nlost):
+                gone = gone or seg == lost[i]
+            if not gone:
+                return d
+            d = nxt[d]
+            if d == start:
+                break
+        d = start
+        while True:
+            if not seen[d ^ 1]:
+                seen[d ^ 1] = True
+                stack[top] = d ^ 1
+                top += 1
+            d = nxt[d]
+            if d == start:
+                break
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def second_flags(word, n, out):
+    """``out[q]``: passage ``q`` is the second passage of its crossing."""
+    seen = 0
+    for q in range(2 * n):
+        c = word[q]
+        out[q] = ((seen >> c) & 1) == 1
+        seen |= 1 << c
 
 
 @njit(cache=True, nogil=True)
@@ -212,42 +256,15 @@ def _removed_key(word, eps, n, nxt, fid, outer, a, b, lost1, lost2, pw, pe):
             pe[j] = eps[x]
             j += 1
     if outer < 0:  # the sphere: no outer face to follow
-        return _key_of(pw, pe, n - 1, -1)
-    m = 2 * (2 * n + 1)
-    seen = np.zeros(m, np.bool_)
-    stack = np.empty(m + 1, np.int64)
-    top = 0
-    stack[0] = outer
-    top = 1
-    found = -1
-    while top > 0 and found < 0:
-        top -= 1
-        start = stack[top]
-        d = start
-        while True:  # one face walk: look for a surviving dart
-            seg = d // 2 + 1
-            if seg != lost1 and seg != lost2:
-                found = d
-                break
-            d = nxt[d]
-            if d == start:
-                break
-        if found >= 0:
-            break
-        d = start
-        while True:
-            if not seen[d ^ 1]:
-                seen[d ^ 1] = True
-                stack[top] = d ^ 1
-                top += 1
-            d = nxt[d]
-            if d == start:
-                break
+        return key_of(pw, pe, n - 1, -1)
+    lost = np.empty(2, np.int64)
+    lost[0], lost[1] = lost1, lost2
+    found = outer_survivor(nxt, outer, lost, 2, 2 * (2 * n + 1))
     seg = found // 2 + 1
     new = seg - (1 if seg - 1 > a else 0) - (1 if seg - 1 > b else 0)
     od = 2 * (new - 1) + found % 2
     pout = face_min_of(pw, pe, n - 1, od)
-    return _key_of(pw, pe, n - 1, pout)
+    return key_of(pw, pe, n - 1, pout)
 
 
 @njit(cache=True, nogil=True)
@@ -270,8 +287,8 @@ def _edges(word, eps, outer, n, e_key, e_c, e_kind, e_k, e_side, e_t, e_io, e_co
     last = 2 * n
     for s in range(word.shape[0]):
         w, ep = word[s], eps[s]
-        _next_darts(w, ep, n, nxt)
-        _faces(nxt, m, fid, fmin)
+        next_darts(w, ep, n, nxt)
+        faces(nxt, m, fid, fmin)
         of = fid[outer[s]] if outer[s] >= 0 else -1  # -1: the sphere, no outer face
         # C_I+: crossing 0, its second passage b is the segment the endpoint crossed
         b = 1
@@ -515,8 +532,8 @@ def _endpoints(word, eps, outer, n, i_out, t_out, same):
     fid = np.empty(m, np.int64)
     fmin = np.empty(m, np.int64)
     for s in range(word.shape[0]):
-        _next_darts(word[s], eps[s], n, nxt)
-        _faces(nxt, m, fid, fmin)
+        next_darts(word[s], eps[s], n, nxt)
+        faces(nxt, m, fid, fmin)
         of = fid[outer[s]] if outer[s] >= 0 else -1
         i_out[s] = fid[0] == of
         t_out[s] = fid[m - 2] == of

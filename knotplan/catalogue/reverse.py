@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from knotplan.catalogue.kernel import face_min_of
+from knotplan.catalogue.kernel import face_min_of, second_flags
 
 
 @njit(cache=True, nogil=True)
@@ -65,18 +65,9 @@ def reversed_shadows(word: np.ndarray, eps: np.ndarray, outer: np.ndarray):
 
 
 @njit(cache=True, nogil=True)
-def _over(word, q, first, msk):
+def _over(word, q, second, msk):
     bit = (msk >> word[q]) & 1
-    return bit if first[q] else 1 - bit
-
-
-@njit(cache=True, nogil=True)
-def _first_flags(word, n, out):
-    seen = 0
-    for q in range(2 * n):
-        c = word[q]
-        out[q] = ((seen >> c) & 1) == 0
-        seen |= 1 << c
+    return 1 - bit if second[q] else bit
 
 
 @njit(cache=True, nogil=True)
@@ -108,8 +99,8 @@ def _classes(word, eps, outer, rev, perm, base, keep, cid, count):
     nxt = base
     for s in range(s_count):
         s2 = rev[s]
-        _first_flags(word[s], n, fx)
-        _first_flags(word[s2], n, fy)
+        second_flags(word[s], n, fx)
+        second_flags(word[s2], n, fy)
         kept = 0
         for m in range(size):
             m2 = 0

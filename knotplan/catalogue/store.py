@@ -59,8 +59,8 @@ class BuildSettings:
         limit, what = MAX_GENERIC_BUILD_CROSSINGS, "generic"
         if self.fast:
             limit, what = MAX_BUILD_CROSSINGS, "kernel"
-            if self.ends == "unoriented" or self.inverse:
-                limit, what = MAX_LEVEL_ARRAY_BUILD_CROSSINGS, "unoriented or inverse-move kernel"
+            if self.ends == "unoriented" or self.settled:
+                limit, what = MAX_LEVEL_ARRAY_BUILD_CROSSINGS, "kernel (level-array)"
         if self.max_crossings > limit:
             raise CatalogueError(
                 f"--max-crossings {self.max_crossings} is above the limit of {limit} for "
@@ -80,9 +80,18 @@ class BuildSettings:
 
     @property
     def fast(self) -> bool:
-        """True if the kernel builder applies: the paper's moves, with or without their
-        inverses; plane or sphere, oriented or unoriented."""
-        return set(PAPER_MOVES) <= set(self.moves) <= set(PAPER_MOVES) | set(INVERSE_KINDS)
+        """True if the kernel builder applies: the paper's moves and any others; plane or
+        sphere; oriented, or unoriented with a move set that reversal maps to itself (``C_I-``
+        with ``C_T-``), so that a state and its reversal cost the same."""
+        moves = set(self.moves)
+        symmetric = ("C_I-" in moves) == ("C_T-" in moves)
+        return set(PAPER_MOVES) <= moves and (self.ends == "oriented" or symmetric)
+
+    @property
+    def settled(self) -> bool:
+        """True if the move set goes beyond the paper's three (costs need
+        :mod:`knotplan.catalogue.settle`, not the layered programme alone)."""
+        return bool(set(self.moves) - set(PAPER_MOVES))
 
     @property
     def inverse(self) -> bool:

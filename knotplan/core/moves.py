@@ -539,11 +539,13 @@ def mirror_move(d: Diagram, m: Move) -> Move:
     """The move on ``d.reversed()`` that does what ``m`` does on ``d`` (the same motion, with
     the string traced from its other end): ``apply_move(d.reversed(), mirror_move(d, m))`` is
     ``apply_move(d, m)`` reversed. Found among the candidate moves of the mirrored kind."""
-    want = apply_move(d, m).state.reversed()
+    step = apply_move(d, m)
+    want = step.state.reversed()
     kind = {"C_I+": "C_T+", "C_T+": "C_I+", "C_I-": "C_T-", "C_T-": "C_I-"}.get(m.kind, m.kind)
     r = d.reversed()
     for cand in candidate_moves(r, (kind,)):
-        if apply_move(r, cand).state == want:
+        got = apply_move(r, cand)
+        if got.state == want and got.cost_class == step.cost_class:
             return cand
     raise MoveError(f"no mirror of {m} on the reversed string")  # pragma: no cover
 

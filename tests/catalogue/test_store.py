@@ -34,7 +34,7 @@ from knotplan.catalogue.store import BuildSettings, lock_path, open_catalogue, p
 from knotplan.catalogue.writer import CatalogueWriter
 from knotplan.cli import main
 from knotplan.core.diagram import Diagram
-from knotplan.core.moves import apply_move
+from knotplan.core.moves import ALL_KINDS, apply_move
 from knotplan.core.notation import parse_code, parse_move
 from knotplan.errors import CatalogueError
 
@@ -357,11 +357,26 @@ def test_build_bounds_are_refused_in_one_line(tmp_path):
     for args in (
         ["--max-crossings", "9"],
         ["--max-crossings", "8", "--ends", "unoriented"],
-        ["--max-crossings", "6", "--moves", "R_I+,C_I+,C_T+,R_II+"],
+        ["--max-crossings", "8", "--moves", "R_I+,C_I+,C_T+,R_II+"],
+        ["--max-crossings", "6", "--moves", "C_I+,C_T+,R_II+"],
     ):
         result = CliRunner().invoke(main, ["build", "--catalog", str(path), *args])
         assert result.exit_code == 1 and "above the limit" in result.output
         assert not path.exists()
+
+
+def test_asymmetric_unoriented_move_sets_use_the_generic_builder(tmp_path):
+    """Unoriented with C_I- but not C_T-: a state and its reversal cost differently, which the
+    kernel's pairing cannot express, so the build runs on the generic builder."""
+    path = tmp_path / "c.catalogue"
+    out = build_catalogue(BuildSettings(2, ends="unoriented", moves=PAPER + ("C_I-",)), path)
+    assert out["builder"] == "generic"
+    with pytest.raises(CatalogueError, match="C_T-"):
+        build_catalogue(BuildSettings(2, ends="unoriented", moves=PAPER + ("C_I-",)), path,
+                        builder="fast")  # fmt: skip
+
+
+PAPER = ("R_I+", "C_I+", "C_T+")
 
 
 def replay_all(cat, recs: dict, surface: str, ends: str) -> list:
@@ -414,6 +429,12 @@ base = "paper-table1"
 "CR-(L,out)" = 0.5
 "RM_I-(in)" = 0.25
 "RM_I-(out)" = 0.25
+"RM_II+(U,in)" = 1
+"RM_II+(L,in)" = 1.5
+"RM_II+(U,out)" = 2
+"RM_II+(L,out)" = 2.5
+"RM_II-" = 0.5
+"RM_III" = 0.75
 """
 
 
@@ -421,15 +442,17 @@ base = "paper-table1"
     "surface,ends,moves",
     [
         ("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
-        ("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_T-")),
+        ("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
         ("sphere", "oriented", ("R_I+", "C_I+", "C_T+", "C_I-")),
+        ("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_II-", "R_III")),
+        ("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_III", "C_I-", "C_T-")),
+        ("sphere", "unoriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_II-", "R_III")),
     ],
 )
-def test_kernel_inverse_moves_match_reference(tmp_path, surface, ends, moves):
-    """With inverse moves that are cheaper than going round (a table where a cheapest path may
-    go up and come down), the kernel equals the generic builder's Dijkstra through 3: records,
-    costs, edges; every stored plan replays to its state at its cost."""
-    from knotplan.catalogue.inverse import INVERSE
+def test_kernel_other_move_sets_match_reference(tmp_path, surface, ends, moves):
+    """With inverse and Reidemeister II/III moves cheaper than the paper's (a table where a
+    cheapest path may go up and come down), the kernel equals the generic builder's Dijkstra
+    through 3: records, costs, edges; every stored plan replays to its state at its cost."""
     from knotplan.planning.costs import load_costs
 
     (tmp_path / "skew.toml").write_text(SKEW)
@@ -442,6 +465,26 @@ def test_kernel_inverse_moves_match_reference(tmp_path, surface, ends, moves):
     assert a == b
     cat = open_catalogue(fast)
     assert set(stored_edges(cat)) == set(stored_edges(open_catalogue(slow)))
-    steps = replay_all(cat, a, surface, ends)
-    down = [st for st in steps if st.move.kind in INVERSE.values()]
-    assert down or surface == "sphere"  # in the plane some cheapest plans come back down
+    assert stats(cat)["builder"] == "fast"
+    kinds = {st.move.kind for st in replay_all(cat, a, surface, ends)}
+    extra = set(moves) - {"R_I+", "C_I+", "C_T+"}
+    if surface == "plane":  # cheapest plans use the other moves (on the sphere, fewer)
+        assert kinds & extra
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("ends", ["oriented", "unoriented"])
+def test_kernel_every_move_matches_reference_through_4(tmp_path, ends):
+    """Every move kind at once, through 4 crossings: kernel and generic builder agree state by
+    state (21,105 / 42,081 states; the generic builder takes about 25 s)."""
+    from knotplan.planning.costs import load_costs
+
+    (tmp_path / "skew.toml").write_text(SKEW)
+    costs = load_costs(str(tmp_path / "skew.toml"))
+    fast, slow = tmp_path / "fast.catalogue", tmp_path / "slow.catalogue"
+    for path, builder in ((fast, "fast"), (slow, "generic")):
+        build_catalogue(BuildSettings(4, "plane", ends, ALL_KINDS, costs=costs), path,
+                        builder=builder)  # fmt: skip
+    a = records(fast)
+    assert a == records(slow) and len(a) == {"oriented": 42081, "unoriented": 21105}[ends]
+    replay_all(open_catalogue(fast), dict(list(a.items())[::50]), "plane", ends)
