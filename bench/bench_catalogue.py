@@ -8,8 +8,9 @@ labelling alone (every shadow from its ``C_I+`` parent, the outer face named, ``
 counted; no costs, knots or storage). On the largest catalogue it times ``stats``,
 ``query --knot 6_1 --limit 10``, ``query --plan`` and ``plan --knot K --catalog`` for every
 knot type the catalogue holds, each a whole process (``--repeat`` runs, median and max), and
-``plan_from_straight`` in process. ``--settings-at N`` also builds the sphere, unoriented and
-paper+inverse-moves catalogues through N and prints each time as a ratio to the plane build.
+``plan_from_straight`` in process. ``--settings-at N`` also builds the sphere, unoriented,
+inverse-move, Reidemeister II/III and every-move catalogues through N (all on the kernel) and
+prints each time as a ratio to the plane build.
 """
 
 from __future__ import annotations
@@ -73,6 +74,8 @@ def bench_settings(root: Path, n: int, plane_wall: float) -> None:
             "unoriented, paper+inverse moves",
             ["--ends", "unoriented", "--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-"],
         ),
+        ("paper+R_II+R_III moves", ["--moves", "R_I+,C_I+,C_T+,R_II+,R_II-,R_III"]),
+        ("every move kind", ["--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-,R_II+,R_II-,R_III"]),
     ):
         slug = name.replace(" ", "_").replace("+", "").replace(",", "")
         path = root / f"cat-{n}-{slug}.catalogue"

@@ -34,10 +34,11 @@ PLAN_MAX_EXPANSIONS = 1_000_000
 #: Crossing bound of a catalogue build on one machine with the kernel (plane or sphere,
 #: oriented, the paper's moves): 8 is about 13 GiB on disk and ~45 min on 2 cores.
 MAX_BUILD_CROSSINGS = 8
-#: Crossing bound of a kernel build that holds whole-level arrays on disk (unoriented ends:
-#: 9 bytes per oriented state of a level; level 8 would need ~60 GB).
+#: Crossing bound of a kernel build that holds whole-level arrays: unoriented ends (9 bytes per
+#: oriented state of a level, on disk) or moves beyond the paper's (every level's costs,
+#: predecessors and moves in memory); level 8 would need 60-130 GB.
 MAX_LEVEL_ARRAY_BUILD_CROSSINGS = 7
-#: Crossing bound of a build on the generic builder (R_II, R_III, other move sets).
+#: Crossing bound of a build on the generic builder (move sets the kernel does not run).
 MAX_GENERIC_BUILD_CROSSINGS = 5
 #: Moves listed by ``knotplan moves`` unless ``--limit`` says otherwise (all are counted).
 MOVES_LIST_DEFAULT = 100

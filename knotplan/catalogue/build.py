@@ -1,13 +1,16 @@
-"""Building a catalogue: the kernel builder (plane, oriented, the paper's moves) and the entry
-point :func:`build_catalogue` that picks a builder, holds the lock and commits atomically.
+"""Building a catalogue: the kernel builder and the entry point :func:`build_catalogue` that
+picks a builder, holds the lock and commits atomically.
 
 The kernel builder works a crossing level at a time. The client makes the level's shadows from
 the previous level (:func:`knotplan.catalogue.kernel.children`) and saves both levels as
-``.npy`` files in ``PATH.partial/work/``; the level is then cut into :class:`LevelTask` s of
-about ``chunk_states`` states each. A task (:func:`run_task`) computes its shadows'
+``.npy`` files in ``PATH.partial/work/`` (unoriented: with the pairing of each state and its
+reversal, :mod:`knotplan.catalogue.reverse`); the level is then cut into :class:`LevelTask` s
+of about ``chunk_states`` states each. A task (:func:`run_task`) computes its shadows'
 predecessor edges, the cheapest costs of all ``2**n`` masks and the closure knot types,
 writes one shadows and one states part file, and its costs into the level's shared cost array.
-A task depends only on files, so the same tasks run in this process or on a Dask cluster
+With moves beyond the paper's, the client makes every level first and settles the costs over
+all of them (:mod:`knotplan.catalogue.settle`); the tasks then read those costs. A task depends
+only on files, so the same tasks run in this process or on a Dask cluster
 (:mod:`knotplan.catalogue.cluster`); a task run twice writes the same bytes.
 """
 
@@ -302,6 +305,7 @@ def run_task(t: LevelTask) -> dict:
     if t.settled:
         flat = slice(t.start * size, t.stop * size)
         best = {x: _load(t.directory, f"final-{x}-{t.n}", flat) for x in ("cost", "pred", "move")}
+        best["pred"] = best["pred"].astype(np.int64)
     else:
         prev_cost = np.load(_work(t.directory) / f"cost-{t.n - 1}.npy", mmap_mode="r")
         best = K.cheapest(e, edges, pred_index, cross, kink, np.asarray(prev_cost), t.prev_base)
@@ -401,9 +405,10 @@ def _tasks(directory, n, s_count, at: _Level, count, settings, chunk, extra) -> 
     ]  # fmt: skip
 
 
-def _pairs(work: Path, n: int, word, eps, outer, keys, base: int) -> np.ndarray:
-    """Save ``keep-n`` and ``cid-n`` (see :mod:`knotplan.catalogue.reverse`) for an unoriented
-    build; return the kept states per shadow."""
+def _pairs(work: Path, n: int, word, eps, outer, keys, base: int, ids: bool) -> np.ndarray:
+    """Save ``keep-n`` and (if ``ids``: another level or the edges will look states of this
+    one up) ``cid-n`` (see :mod:`knotplan.catalogue.reverse`) for an unoriented build; return
+    the kept states per shadow."""
     from knotplan.catalogue.reverse import class_ids, reversed_shadows
 
     rw, re, ro, perm = reversed_shadows(word, eps, outer)
@@ -414,10 +419,13 @@ def _pairs(work: Path, n: int, word, eps, outer, keys, base: int) -> np.ndarray:
         raise CatalogueError("kernel build failed: a reversed shadow is missing")
     total = len(word) << n
     keep = np.lib.format.open_memmap(work / f"keep-{n}.npy", "w+", np.bool_, (total,))
-    cid = np.lib.format.open_memmap(work / f"cid-{n}.npy", "w+", np.int64, (total,))
+    cid = None
+    if ids:
+        cid = np.lib.format.open_memmap(work / f"cid-{n}.npy", "w+", np.int64, (total,))
     count = class_ids(word, eps, outer, order[pos], perm, base, keep, cid)
     keep.flush()
-    cid.flush()
+    if cid is not None:
+        cid.flush()
     return count
 
 
@@ -465,7 +473,8 @@ def _make_level(writer: CatalogueWriter, n: int, prev: _Made, settings) -> _Made
         writer.add(part_name("tree", n - 1), "tree", tree)
     count = np.full(len(word), size, np.int64)
     if settings.ends == "unoriented":
-        count = _pairs(work, n, word, eps, outer, keys, at.out_states)
+        ids = n < settings.max_crossings or settings.settled or settings.edges
+        count = _pairs(work, n, word, eps, outer, keys, at.out_states, ids)
     if n < settings.max_crossings and not settings.settled:
         np.lib.format.open_memmap(work / f"cost-{n}.npy", "w+", np.float64, (len(word) * size,))
     return _Made(word, eps, outer, keys, count, at)
@@ -503,8 +512,10 @@ def _settle(writer: CatalogueWriter, made: list[_Made], settings) -> dict:
     from knotplan.catalogue import settle
 
     work = _work(writer.tmp)
+    if _next_at(made[-1], settings.max_crossings).states >= 2**31:
+        raise CatalogueError("a settled build holds state ids as int32: too many states")
     cross, kink = cost_tables(settings)
-    levels = [{"cost": np.zeros(1), "pred": np.full(1, -1, np.int64),
+    levels = [{"cost": np.zeros(1), "pred": np.full(1, -1, np.int32),
                "move": np.full(1, -1, np.int32), "base": 0}]  # fmt: skip
     for n, m in enumerate(made[1:], 1):
         edges = K.pred_edges(m.word, m.eps, m.outer)
@@ -513,9 +524,12 @@ def _settle(writer: CatalogueWriter, made: list[_Made], settings) -> dict:
         pred_index = _pred_index(t, edges)
         best = K.cheapest(m.eps, edges, pred_index, cross, kink, levels[-1]["cost"],
                           m.at.prev_base)  # fmt: skip
-        best["move"] = K.move_ids(edges, best, n)
-        levels.append({**best, "eps": m.eps, "edges": edges, "pred_index": pred_index,
+        move = K.move_ids(edges, best, n)
+        # state ids stay below 2**31 up to MAX_LEVEL_ARRAY_BUILD_CROSSINGS: int32 halves them
+        levels.append({"cost": best["cost"], "pred": best["pred"].astype(np.int32),
+                       "move": move, "eps": m.eps, "edges": edges, "pred_index": pred_index,
                        "base": m.at.states})  # fmt: skip
+        del best
     first = len(_base_moves(settings))
     tables, moves, row_first = _row_tables(work, made, settings, first)
     rounds = settle.settle(levels, settings, len(kernel_moves(settings.max_crossings)), cross,

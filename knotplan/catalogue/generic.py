@@ -1,7 +1,8 @@
 """The generic catalogue builder: breadth-first search from straight over any move set, then
 Dijkstra. Slow (every state is a Python :class:`~knotplan.core.diagram.Diagram`), but it is the
-reference the kernel builder is checked against, and it serves every setting the kernel does
-not (sphere, unoriented ends, inverse moves, R_II, R_III)."""
+reference the kernel builder is checked against, and it serves the settings the kernel does
+not: move sets without all of the paper's moves, and unoriented ends with ``C_I-`` but not
+``C_T-`` (or the reverse). Its unoriented graph applies the moves to the stored tracing."""
 
 from __future__ import annotations
 

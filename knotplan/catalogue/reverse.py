@@ -91,7 +91,7 @@ def _compare(word, eps, outer, s, m, s2, m2, n, fx, fy):
 
 
 @njit(cache=True, nogil=True)
-def _classes(word, eps, outer, rev, perm, base, keep, cid, count):
+def _classes(word, eps, outer, rev, perm, base, keep, cid, count, full):
     s_count, n = eps.shape
     size = 1 << n
     fx = np.empty(2 * n, np.bool_)
@@ -109,23 +109,27 @@ def _classes(word, eps, outer, rev, perm, base, keep, cid, count):
             i = s * size + m
             if _compare(word, eps, outer, s, m, s2, m2, n, fx, fy) <= 0:
                 keep[i] = True
-                cid[i] = nxt
+                if full:
+                    cid[i] = nxt
                 nxt += 1
                 kept += 1
             else:
                 keep[i] = False
-                cid[i] = -1 - (s2 * size + m2)  # resolved below: its pair is kept
+                if full:
+                    cid[i] = -1 - (s2 * size + m2)  # resolved below: its pair is kept
         count[s] = kept
-    for i in range(s_count * size):
+    for i in range(s_count * size if full else 0):
         if cid[i] < 0:
             cid[i] = cid[-1 - cid[i]]
 
 
-def class_ids(word, eps, outer, rev: np.ndarray, perm: np.ndarray, base: int, keep, cid):
-    """Fill ``keep`` (is the state its pair's representative) and ``cid`` (the pair's
-    unoriented id, the kept states numbered from ``base`` in (shadow, mask) order), both flat
-    in (shadow, mask) order; return the number of kept states per shadow. ``rev[s]`` is the
-    index of shadow ``s``'s reversal in the level."""
+def class_ids(word, eps, outer, rev: np.ndarray, perm: np.ndarray, base: int, keep, cid=None):
+    """Fill ``keep`` (is the state its pair's representative) and, if given, ``cid`` (the
+    pair's unoriented id, the kept states numbered from ``base`` in (shadow, mask) order), both
+    flat in (shadow, mask) order; return the number of kept states per shadow. ``rev[s]`` is
+    the index of shadow ``s``'s reversal in the level."""
     count = np.empty(eps.shape[0], np.int64)
-    _classes(word, eps, outer, rev, perm, base, keep, cid, count)
+    full = cid is not None
+    out = cid if full else np.empty(1, np.int64)
+    _classes(word, eps, outer, rev, perm, base, keep, out, count, full)
     return count

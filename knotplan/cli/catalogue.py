@@ -70,7 +70,7 @@ def _reporter(bar: Progress):
     type=click.Choice(["auto", "fast", "generic"]),
     default="auto",
     show_default=True,
-    help="Fast shadow builder where it applies, or plain BFS.",
+    help="The kernel (fast) wherever --moves holds the paper's three, or the plain BFS (generic).",
 )
 @catalog_option
 @click.option("--scheduler", help="Run the build's tasks on this Dask scheduler (tcp://HOST:PORT).")
@@ -90,6 +90,7 @@ def build(
     Example:
         knotplan build --max-crossings 4 --catalog states.catalogue
         knotplan build --max-crossings 7 --workers 2 --catalog /work/tmp/c7.catalogue
+        knotplan build --max-crossings 5 --ends unoriented --moves R_I+,C_I+,C_T+,R_II+,R_III
     """
     from contextlib import nullcontext
 
