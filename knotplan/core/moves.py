@@ -543,11 +543,27 @@ def mirror_move(d: Diagram, m: Move) -> Move:
     want = step.state.reversed()
     kind = {"C_I+": "C_T+", "C_T+": "C_I+", "C_I-": "C_T-", "C_T-": "C_I-"}.get(m.kind, m.kind)
     r = d.reversed()
-    for cand in candidate_moves(r, (kind,)):
-        got = apply_move(r, cand)
+    first = _mirror_guesses(d, m, kind)
+    for cand in (*first, *candidate_moves(r, (kind,))):
+        try:
+            got = apply_move(r, cand)
+        except MoveError:
+            continue
         if got.state == want and got.cost_class == step.cost_class:
             return cand
     raise MoveError(f"no mirror of {m} on the reversed string")  # pragma: no cover
+
+
+def _mirror_guesses(d: Diagram, m: Move, kind: str) -> tuple[Move, ...]:
+    """The likely mirrors of ``m`` (segment k read from the other end is ``nseg + 1 - k``,
+    with its left and right swapped), tried before the full candidate list."""
+    nseg = d.nsegments
+    segs = tuple(nseg + 1 - k for k in m.segs)
+    if m.kind in ("R_II-", "R_III"):
+        segs = tuple(sorted(segs))
+    sides = tuple("r" if x == "l" else "l" for x in m.sides)
+    turns = (m.t,) if m.t is None else (m.t, "cw" if m.t == "ccw" else "ccw")
+    return tuple(Move(kind, segs, sides, m.mark, t) for t in turns)
 
 
 def inverse_kind(kind: str) -> str:
