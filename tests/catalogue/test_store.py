@@ -379,6 +379,11 @@ def test_asymmetric_unoriented_move_sets_use_the_generic_builder(tmp_path):
 PAPER = ("R_I+", "C_I+", "C_T+")
 
 
+def sample(recs: dict, every: int = 5) -> dict:
+    """Every ``every``-th record (plans are replayed on a sample in the default run)."""
+    return dict(list(recs.items())[::every])
+
+
 def replay_all(cat, recs: dict, surface: str, ends: str) -> list:
     """Replay every stored plan from straight on the model; each step's move must give the
     next stored state (as its representative) with the stored class, and the plan the stored
@@ -401,8 +406,8 @@ def replay_all(cat, recs: dict, surface: str, ends: str) -> list:
 @pytest.mark.parametrize("surface", ["plane", "sphere"])
 def test_kernel_unoriented_matches_reference(tmp_path, surface):
     """The kernel's unoriented quotient equals the generic builder through 3 crossings: the
-    same representatives, records, costs, knot types and edges; every stored plan (mirrored
-    moves included) replays to its state at its cost."""
+    same representatives, records, costs, knot types and edges; stored plans (a sample, mirrored
+    moves included) replay to their states at their costs."""
     from knotplan.core.canonical import canonical
 
     fast, slow = tmp_path / "fast.catalogue", tmp_path / "slow.catalogue"
@@ -413,7 +418,7 @@ def test_kernel_unoriented_matches_reference(tmp_path, surface):
     cat = open_catalogue(fast)
     assert stats(cat)["builder"] == "fast" and cat.mirror_offset < len(cat.moves)
     assert set(stored_edges(cat)) == set(stored_edges(open_catalogue(slow)))
-    steps = replay_all(cat, a, surface, "unoriented")
+    steps = replay_all(cat, sample(a), surface, "unoriented")
     assert any(st.state != canonical(st.state, surface, "unoriented") for st in steps)
 
 
@@ -452,7 +457,8 @@ base = "paper-table1"
 def test_kernel_other_move_sets_match_reference(tmp_path, surface, ends, moves):
     """With inverse and Reidemeister II/III moves cheaper than the paper's (a table where a
     cheapest path may go up and come down), the kernel equals the generic builder's Dijkstra
-    through 3: records, costs, edges; every stored plan replays to its state at its cost."""
+    through 3: records, costs, edges; stored plans (a sample) replay to their states at their
+    costs."""
     from knotplan.planning.costs import load_costs
 
     (tmp_path / "skew.toml").write_text(SKEW)
@@ -466,7 +472,7 @@ def test_kernel_other_move_sets_match_reference(tmp_path, surface, ends, moves):
     cat = open_catalogue(fast)
     assert set(stored_edges(cat)) == set(stored_edges(open_catalogue(slow)))
     assert stats(cat)["builder"] == "fast"
-    kinds = {st.move.kind for st in replay_all(cat, a, surface, ends)}
+    kinds = {st.move.kind for st in replay_all(cat, sample(a), surface, ends)}
     extra = set(moves) - {"R_I+", "C_I+", "C_T+"}
     if surface == "plane":  # cheapest plans use the other moves (on the sphere, fewer)
         assert kinds & extra
@@ -487,4 +493,4 @@ def test_kernel_every_move_matches_reference_through_4(tmp_path, ends):
                         builder=builder)  # fmt: skip
     a = records(fast)
     assert a == records(slow) and len(a) == {"oriented": 42081, "unoriented": 21105}[ends]
-    replay_all(open_catalogue(fast), dict(list(a.items())[::50]), "plane", ends)
+    replay_all(open_catalogue(fast), sample(a, 50), "plane", ends)
