@@ -479,18 +479,22 @@ def test_kernel_other_move_sets_match_reference(tmp_path, surface, ends, moves):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("surface", ["plane", "sphere"])
 @pytest.mark.parametrize("ends", ["oriented", "unoriented"])
-def test_kernel_every_move_matches_reference_through_4(tmp_path, ends):
+def test_kernel_every_move_matches_reference_through_4(tmp_path, surface, ends):
     """Every move kind at once, through 4 crossings: kernel and generic builder agree state by
-    state (21,105 / 42,081 states; the generic builder takes about 25 s)."""
+    state (in the plane 42,081 oriented / 21,105 unoriented states; the generic builder takes
+    about 25 s there)."""
     from knotplan.planning.costs import load_costs
 
     (tmp_path / "skew.toml").write_text(SKEW)
     costs = load_costs(str(tmp_path / "skew.toml"))
     fast, slow = tmp_path / "fast.catalogue", tmp_path / "slow.catalogue"
     for path, builder in ((fast, "fast"), (slow, "generic")):
-        build_catalogue(BuildSettings(4, "plane", ends, ALL_KINDS, costs=costs), path,
+        build_catalogue(BuildSettings(4, surface, ends, ALL_KINDS, costs=costs), path,
                         builder=builder)  # fmt: skip
     a = records(fast)
-    assert a == records(slow) and len(a) == {"oriented": 42081, "unoriented": 21105}[ends]
-    replay_all(open_catalogue(fast), sample(a, 50), "plane", ends)
+    assert a == records(slow)
+    if surface == "plane":
+        assert len(a) == {"oriented": 42081, "unoriented": 21105}[ends]
+    replay_all(open_catalogue(fast), sample(a, 50), surface, ends)
