@@ -16,8 +16,9 @@ import statistics
 import time
 from pathlib import Path
 
-from knotplan.catalogue.build import build_catalogue, local_runner, run_task
+from knotplan.catalogue.build import build_catalogue
 from knotplan.catalogue.store import BuildSettings
+from knotplan.catalogue.task import local_runner, run_task
 
 
 class SampleDone(Exception):

@@ -4,10 +4,11 @@ picks a builder, holds the lock and commits atomically.
 The kernel builder works a crossing level at a time. The client makes the level's shadows from
 the previous level (:func:`knotplan.catalogue.kernel.children`) and saves both levels as
 ``.npy`` files in ``PATH.partial/work/`` (unoriented: with the pairing of each state and its
-reversal, :mod:`knotplan.catalogue.reverse`); the level is then cut into :class:`LevelTask` s
-of about ``chunk_states`` states each. A task (:func:`run_task`) computes its shadows'
-predecessor edges, the cheapest costs of all ``2**n`` masks and the closure knot types,
-writes one shadows and one states part file, and its costs into the level's shared cost array.
+reversal, :mod:`knotplan.catalogue.reverse`); the level is then cut into tasks
+(:mod:`knotplan.catalogue.task`) of about ``chunk_states`` states each. A task computes its
+shadows' predecessor edges, the cheapest costs of all ``2**n`` masks and the closure knot
+types, writes one shadows and one states part file, and its costs into the level's shared cost
+array.
 With moves beyond the paper's, the client makes every level first and settles the costs over
 all of them (:mod:`knotplan.catalogue.settle`); the tasks then read those costs. A task depends
 only on files, so the same tasks run in this process or on a Dask cluster
@@ -17,10 +18,7 @@ only on files, so the same tasks run in this process or on a Dask cluster
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
-from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,7 +27,14 @@ import numpy as np
 from knotplan.catalogue import kernel as K
 from knotplan.catalogue.store import BuildSettings, default_catalogue_path, remove_path
 from knotplan.catalogue.tally import Progress, Tally
-from knotplan.catalogue.writer import CatalogueWriter, part_name, write_part
+from knotplan.catalogue.task import (
+    LevelTask,
+    Runner,
+    local_runner,
+    predecessor_index,
+    work_dir,
+)
+from knotplan.catalogue.writer import CatalogueWriter, part_name
 from knotplan.errors import CatalogueError
 
 CHUNK_STATES = 1 << 22  # states per task (bounds the memory of one task)
@@ -37,9 +42,6 @@ KINDS = ("C_I+", "C_T+", "R_I+")
 SIDES = ("l", "r")
 TS = (None, "cw", "ccw")
 IOS = ("in", "out")
-
-#: runner(tasks) -> results, in any order: how the tasks of one level are executed.
-Runner = Callable[[list["LevelTask"]], Iterable[dict]]
 
 
 def kernel_moves(max_crossings: int) -> list[tuple[str, str]]:
@@ -66,45 +68,8 @@ def cost_tables(settings: BuildSettings) -> tuple[np.ndarray, np.ndarray]:
     return cross, kink
 
 
-@dataclass(frozen=True)
-class LevelTask:
-    """Shadows ``start:stop`` of level ``n``, to be costed and written into ``directory``."""
-
-    directory: str
-    n: int
-    part: int
-    start: int
-    stop: int
-    first_state: int  # id of the first state of shadow ``start``
-    first_shadow: int  # id of shadow ``start``
-    prev_base: int  # id of the previous level's first state
-    cross: tuple[tuple[float, float], tuple[float, float]]
-    kink: tuple[float, float]
-    keep_cost: bool
-    sphere: bool = False
-    edges: bool = False  # also write every edge into the states of these shadows
-    unoriented: bool = False  # keep one state of each reversal pair (knotplan.catalogue.reverse)
-    out_state: int = -1  # id written for the first kept state (unoriented; else first_state)
-    out_shadow: int = -1  # id written for the first shadow holding one (else first_shadow)
-    mirror: int = 0  # added to a move id whose predecessor is stored reversed
-    settled: bool = False  # costs come from knotplan.catalogue.settle, not computed
-    moves: tuple[str, ...] = ()  # the build's move kinds (which inverse edges exist)
-    down_first: int = 0  # id of the first inverse move in the manifest's moves
-    bases: tuple[int, ...] = ()  # settled builds: oriented id of each level's first state
-    row_first: tuple[int, ...] = ()  # settled builds: first move id of R_II+, R_II-, R_III
-
-
-def _work(directory: str | Path) -> Path:
-    return Path(directory) / "work"
-
-
-def _load(directory: str, name: str, sl: slice | None = None) -> np.ndarray:
-    a = np.load(_work(directory) / f"{name}.npy", mmap_mode="r")
-    return np.ascontiguousarray(a[sl] if sl is not None else a)
-
-
 def _save_level(directory: Path, n: int, word, eps, outer, prev_keys_sorted, prev_order) -> None:
-    work = _work(directory)
+    work = work_dir(directory)
     work.mkdir(exist_ok=True)
     for name, arr in (
         (f"word-{n}", word),
@@ -114,245 +79,6 @@ def _save_level(directory: Path, n: int, word, eps, outer, prev_keys_sorted, pre
         (f"order-{n - 1}", prev_order),
     ):
         np.save(work / f"{name}.npy", arr)
-
-
-def _pred_index(t: LevelTask, edges: dict) -> np.ndarray:
-    keys, order = _load(t.directory, f"keys-{t.n - 1}"), _load(t.directory, f"order-{t.n - 1}")
-    valid = np.arange(t.n + 2)[None, :] < edges["count"][:, None]
-    pos = np.searchsorted(keys, edges["key"]).clip(0, len(keys) - 1)
-    if not np.array_equal(keys[pos][valid], edges["key"][valid]):
-        raise CatalogueError("kernel build failed: a predecessor shadow is missing")
-    return np.where(valid, order[pos], 0)
-
-
-def _binary(rows: np.ndarray):
-    """A PyArrow binary array of the rows of a 2-d uint8 array (built from buffers, no loop)."""
-    import pyarrow as pa
-
-    count, width = rows.shape
-    offsets = (np.arange(count + 1, dtype=np.int32) * width).tobytes()
-    data = np.ascontiguousarray(rows).tobytes()
-    return pa.Array.from_buffers(
-        pa.binary(), count, [None, pa.py_buffer(offsets), pa.py_buffer(data)]
-    )
-
-
-def _shadow_columns(t: LevelTask, w, e, o, i_out, t_out, count) -> dict:
-    held = count > 0
-    first = t.out_state + np.concatenate(([0], np.cumsum(count)[:-1]))
-    w, e = w[held], e[held]
-    return {
-        "id": t.out_shadow + np.arange(len(w)),
-        "crossings": np.full(len(w), t.n, np.int8),
-        "word": _binary(w.astype(np.uint8)),
-        "eps": _binary((e > 0).astype(np.uint8)),
-        "outer": o[held],
-        "i_outer": i_out[held],
-        "t_outer": t_out[held],
-        "kinks": (w[:, 1:] == w[:, :-1]).sum(axis=1).astype(np.int8),
-        "first_state": first[held],
-        "states": count[held].astype(np.int32),
-    }
-
-
-def _knots(w, e, closable, tally: Tally) -> np.ndarray:
-    """Knot id per state (-1 where the shadow is not closable), flat in (shadow, mask) order."""
-    from knotplan.knots.fastknot import KnotNamer
-
-    out = np.full((len(w), 1 << e.shape[1]), -1, np.int16)
-    rows = np.nonzero(closable)[0]
-    if rows.size:
-        namer = KnotNamer()
-        ids = namer.shadows(w[rows], e[rows])
-        remap = np.array([tally.knot_index(x) for x in namer.names], np.int16)
-        out[rows] = remap[ids]
-    return out.ravel()
-
-
-@dataclass(frozen=True)
-class _Kept:
-    """Which of a task's oriented states it writes: all of them, or (unoriented) one of each
-    reversal pair, with predecessors as written ids and mirrored moves offset."""
-
-    keep: np.ndarray  # flat (shadow, mask) bools
-    count: np.ndarray  # kept states per shadow
-    pred: np.ndarray
-    move: np.ndarray
-
-
-def _pairs_of(t: LevelTask, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Written id of each (oriented, valid) predecessor's pair, and whether the predecessor is
-    stored reversed. Predecessors are one level down, or (settled builds, ``t.bases``) on any
-    level."""
-    work = _work(t.directory)
-    bases = np.array(t.bases) if t.bases else np.array([t.prev_base, pred.max(initial=0) + 1])
-    level = np.searchsorted(bases, pred, side="right") - 1
-    cid, mirrored = np.empty(len(pred), np.int64), np.empty(len(pred), np.bool_)
-    for m in np.unique(level).tolist():
-        sel = level == m
-        m_n = m if t.bases else t.n - 1
-        local = pred[sel] - bases[m]
-        cid[sel] = np.load(work / f"cid-{m_n}.npy", mmap_mode="r")[local]
-        mirrored[sel] = ~np.load(work / f"keep-{m_n}.npy", mmap_mode="r")[local]
-    return cid, mirrored
-
-
-def _kept(t: LevelTask, size: int, pred: np.ndarray, move: np.ndarray) -> _Kept:
-    shadows = t.stop - t.start
-    if not t.unoriented:
-        return _Kept(np.ones(len(pred), np.bool_), np.full(shadows, size), pred, move)
-    keep = _load(t.directory, f"keep-{t.n}", slice(t.start * size, t.stop * size))
-    pred, move = pred[keep], move[keep]
-    has = pred >= 0
-    cid, mirrored = _pairs_of(t, pred[has])
-    out_pred, out_move = np.full(len(pred), -1, np.int64), move.astype(np.int32)
-    out_pred[has] = cid
-    out_move[has] = np.where(mirrored, move[has] + t.mirror, move[has])
-    return _Kept(keep, keep.reshape(shadows, size).sum(axis=1), out_pred, out_move)
-
-
-def _down_moves(move: np.ndarray, settings_moves: tuple[str, ...], first: int):
-    """Inverse move id of each forward packed move id, and whether its kind is allowed."""
-    from knotplan.catalogue.settle import INVERSE
-
-    kind, rest = move % 3, move // 3
-    mk, rest = (rest // 2) % 2, rest // 4
-    io, k = (rest // 3) % 2, rest // 6
-    allowed = np.isin(kind, [c for c, name in INVERSE.items() if name in settings_moves])
-    return first + kind + 3 * (mk + 2 * (io + 2 * k)), allowed
-
-
-def _kept_edges(t: LevelTask, e, edges, pred_index, moves: tuple[str, ...]) -> dict:
-    """The edge columns of this task's states: every forward edge into them and (inverse
-    moves) every inverse edge out of them; unoriented, only those leaving a kept state, between
-    pairs."""
-    ed = K.all_edges(e, edges, pred_index, t.prev_base, t.first_state)
-    fwd = {"id": ed["dst"] * 16 + ed["rank"], "src": ed["src"], "dst": ed["dst"],
-           "move": ed["move"]}  # fmt: skip
-    parts = [fwd]
-    if t.settled:
-        down, ok = _down_moves(ed["move"], moves, t.down_first)
-        fwd["id"] = fwd["id"] * 2
-        parts.append({"id": fwd["id"][ok] + 1, "src": ed["dst"][ok], "dst": ed["src"][ok],
-                      "move": down[ok].astype(np.int32)})  # fmt: skip
-    parts += _row_edge_parts(t, e)
-    if t.unoriented:
-        parts = [_pair_edges(t, part) for part in parts]
-    return {c: np.concatenate([part[c] for part in parts]) for c in fwd}
-
-
-def _row_edge_parts(t: LevelTask, e) -> list[dict]:
-    """The Reidemeister edges leaving this task's states (settled builds)."""
-    from knotplan.catalogue import reidemeister as R
-
-    sl, work, out = slice(t.start, t.stop), _work(t.directory), []
-    w, o = _load(t.directory, f"word-{t.n}", sl), _load(t.directory, f"outer-{t.n}", sl)
-    for kind, delta in ((R.R2_ADD, 2), (R.R2_REMOVE, -2), (R.R3, 0)):
-        m = t.n + delta
-        if not t.row_first or t.row_first[kind] < 0 or not 0 <= m < len(t.bases) - 1:
-            continue
-        rows = R.shadow_rows(w, e, o, kind)
-        R.rows_targets(rows, np.load(work / f"keys-{m}.npy"), np.load(work / f"order-{m}.npy"))
-        R.move_ids(kind, rows, np.load(work / f"rmoves-{kind}.npy"), t.row_first[kind])
-        marks = 2 if kind == R.R2_ADD else 1
-        out.append(R.row_edges(rows, t.n, marks, t.first_state, t.bases[m], 1 << 50))
-    return out
-
-
-def _pair_edges(t: LevelTask, part: dict) -> dict:
-    """Oriented edges as edges between pairs, kept where they leave a kept state."""
-    size = 1 << t.n
-    flat = slice(t.start * size, t.stop * size)
-    here = {"cid": _load(t.directory, f"cid-{t.n}", flat),
-            "keep": _load(t.directory, f"keep-{t.n}", flat)}  # fmt: skip
-    cols = {}
-    for end in ("src", "dst"):
-        ids = part[end]
-        mine = (ids >= t.first_state) & (ids < t.first_state + ((t.stop - t.start) << t.n))
-        cid = np.empty(len(ids), np.int64)
-        keep = np.empty(len(ids), np.bool_)
-        cid[mine] = here["cid"][ids[mine] - t.first_state]
-        keep[mine] = here["keep"][ids[mine] - t.first_state]
-        prev_cid, mirrored = _pairs_of(t, ids[~mine])
-        cid[~mine], keep[~mine] = prev_cid, ~mirrored
-        cols[end] = (cid, keep)
-    sel = cols["src"][1]
-    return {"id": part["id"][sel], "src": cols["src"][0][sel], "dst": cols["dst"][0][sel],
-            "move": part["move"][sel]}  # fmt: skip
-
-
-def _count(tally: Tally, t: LevelTask, w, i_out, t_out, kept: _Kept, knots, cost, ids) -> None:
-    """Add the task's written states to ``tally`` (whose knot ids ``knots`` are)."""
-    tally.shadow(t.n, int(np.count_nonzero(kept.count)))
-    for a, b in ((False, False), (False, True), (True, False), (True, True)):
-        hits = int(kept.count[(i_out == a) & (t_out == b)].sum())
-        if hits:
-            tally.states(t.n, hits, a, b)
-    tally.knots_seen(knots.astype(np.int64))
-    kink_free = np.repeat((w[:, 1:] != w[:, :-1]).all(axis=1), kept.count)
-    tally.cheapest_seen(t.n, np.where(kink_free, knots, -1), cost, ids)
-
-
-def run_task(t: LevelTask) -> dict:
-    """Do one task (see the module docstring); its part files' entries and its counts."""
-    sl = slice(t.start, t.stop)
-    w, e = _load(t.directory, f"word-{t.n}", sl), _load(t.directory, f"eps-{t.n}", sl)
-    o = _load(t.directory, f"outer-{t.n}", sl)
-    size = 1 << t.n
-    edges = K.pred_edges(w, e, o)
-    cross, kink = np.array(t.cross), np.array(t.kink)
-    pred_index = _pred_index(t, edges)
-    if t.settled:
-        flat = slice(t.start * size, t.stop * size)
-        best = {x: _load(t.directory, f"final-{x}-{t.n}", flat) for x in ("cost", "pred", "move")}
-        best["pred"] = best["pred"].astype(np.int64)
-    else:
-        prev_cost = np.load(_work(t.directory) / f"cost-{t.n - 1}.npy", mmap_mode="r")
-        best = K.cheapest(e, edges, pred_index, cross, kink, np.asarray(prev_cost), t.prev_base)
-        best["move"] = K.move_ids(edges, best, t.n)
-    if t.keep_cost:
-        cost = np.load(_work(t.directory) / f"cost-{t.n}.npy", mmap_mode="r+")
-        cost[t.start * size : t.stop * size] = best["cost"]
-        cost.flush()
-    kept = _kept(t, size, best["pred"], best["move"])
-    i_out, t_out, same = K.endpoints(w, e, o)
-    tally = Tally()
-    knots = _knots(w, e, same if t.sphere else i_out & t_out, tally)[kept.keep]
-    ids = t.out_state + np.arange(int(kept.count.sum()), dtype=np.int64)
-    states = {
-        "id": ids,
-        "shadow": t.out_shadow + np.repeat(np.arange(np.count_nonzero(kept.count)),
-                                           kept.count[kept.count > 0]),
-        "mask": np.tile(np.arange(size, dtype=np.int32), len(w))[kept.keep],
-        "cost": best["cost"][kept.keep],
-        "pred": kept.pred,
-        "move": kept.move,
-        "knot": knots,
-    }  # fmt: skip
-    _count(tally, t, w, i_out, t_out, kept, knots, states["cost"], ids)
-    sh_name, st_name = part_name("shadows", t.n, t.part), part_name("states", t.n, t.part)
-    files = {
-        sh_name: write_part(
-            t.directory, sh_name, "shadows", _shadow_columns(t, w, e, o, i_out, t_out, kept.count)
-        ),
-        st_name: write_part(t.directory, st_name, "states", states),
-    }
-    if t.edges:
-        name = part_name("edges", t.n, t.part)
-        columns = _kept_edges(t, e, edges, pred_index, t.moves)
-        files[name] = write_part(t.directory, name, "edges", columns)
-    return {"files": files, "tally": tally}
-
-
-def local_runner(tasks: list[LevelTask]) -> Iterator[dict]:
-    """Run the tasks in this process, two at a time on a machine with two or more CPUs (the
-    kernels and the Parquet writer release the GIL)."""
-    threads = min(2, os.cpu_count() or 1)
-    if threads == 1 or len(tasks) == 1:
-        yield from map(run_task, tasks)
-        return
-    with ThreadPoolExecutor(threads) as pool:
-        yield from pool.map(run_task, tasks)
 
 
 def _straight(writer: CatalogueWriter, tally: Tally, sphere: bool) -> None:
@@ -461,7 +187,7 @@ class _Made:
 def _make_level(writer: CatalogueWriter, n: int, prev: _Made, settings) -> _Made:
     """Level ``n``'s shadows from level ``n - 1``'s, saved for the tasks (with the pairing of
     reversed states when unoriented) and the construction tree's entries of level ``n - 1``."""
-    work, at = _work(writer.tmp), prev.at
+    work, at = work_dir(writer.tmp), prev.at
     order = np.argsort(prev.keys, kind="stable")
     word, eps, outer, parent = K.children(prev.word, prev.eps, prev.outer)
     _save_level(writer.tmp, n, word, eps, outer, prev.keys[order], order)
@@ -511,7 +237,7 @@ def _settle(writer: CatalogueWriter, made: list[_Made], settings) -> dict:
     moves' (text, class) list and the first id of each of their kinds."""
     from knotplan.catalogue import settle
 
-    work = _work(writer.tmp)
+    work = work_dir(writer.tmp)
     if _next_at(made[-1], settings.max_crossings).states >= 2**31:
         raise CatalogueError("a settled build holds state ids as int32: too many states")
     cross, kink = cost_tables(settings)
@@ -521,7 +247,7 @@ def _settle(writer: CatalogueWriter, made: list[_Made], settings) -> dict:
         edges = K.pred_edges(m.word, m.eps, m.outer)
         t = LevelTask(str(writer.tmp), n, 0, 0, len(m.word), m.at.states, m.at.shadows,
                       m.at.prev_base, ((0, 0), (0, 0)), (0, 0), False)  # fmt: skip
-        pred_index = _pred_index(t, edges)
+        pred_index = predecessor_index(t, edges)
         best = K.cheapest(m.eps, edges, pred_index, cross, kink, levels[-1]["cost"],
                           m.at.prev_base)  # fmt: skip
         move = K.move_ids(edges, best, n)
@@ -582,7 +308,7 @@ def build_fast(
     if settings.max_crossings > K.KEY_MAX_CROSSINGS:
         raise CatalogueError(f"the kernel builder goes to {K.KEY_MAX_CROSSINGS} crossings")
     tally = Tally()
-    work = _work(writer.tmp)
+    work = work_dir(writer.tmp)
     word, eps, outer = _start(work, writer, tally, settings)
     made = [_Made(word, eps, outer, K.shadow_keys(word, eps, outer), np.ones(1, np.int64),
                   _Level(0, 0, 0, 0, 0))]  # fmt: skip

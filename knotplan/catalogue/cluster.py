@@ -1,6 +1,6 @@
 """Kernel builds on a Dask cluster (optional extra: ``pip install 'knotplan[cluster]'``).
 
-Each crossing level is cut into independent tasks (:class:`~knotplan.catalogue.build.LevelTask`:
+Each crossing level is cut into independent tasks (:class:`~knotplan.catalogue.task.LevelTask`:
 a run of the level's shadows, the subtrees of the construction tree below their parents); the
 tasks read the level's arrays from, and write their part files into, the catalogue's
 ``PATH.partial/`` directory, so that directory must be on a file system every worker reaches.
@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from knotplan.catalogue.build import LevelTask, Runner, run_task
+from knotplan.catalogue.task import LevelTask, Runner, run_task
 from knotplan.errors import CatalogueError
 
 
