@@ -7,6 +7,11 @@ Usage::
     python bench/bench_execute.py --target figure-eight \
         --moves "R_I+(1,l,-,ccw) C_T+(1,r,U,cw) C_T+(3,r,L,cw) C_T+(3,l,U)"
     python bench/bench_execute.py --target figure-eight --seeds 30 --stop-after 2
+    python bench/bench_execute.py --target overhand --range held   # seeds 270..299
+
+Seed ranges: ``--range tune`` is seeds 0..9, the range the motions were developed on;
+``--range held`` is seeds 270..299, which nothing is tuned on. Success rates are printed with
+95% Wilson intervals.
 
 Each run is :func:`knotplan.sim.run.run` (straight start, the planner's cheapest executable
 plan, the real recogniser after every step compared by canonical code, replanning on a
@@ -34,7 +39,11 @@ from knotplan.core.canonical import canonical_code
 from knotplan.core.moves import apply_moves
 from knotplan.core.notation import parse_moves
 from knotplan.planning.targets import resolve_state
+from knotplan.sim.calibrate import wilson
 from knotplan.sim.run import PlannedRun, run
+
+#: Named seed ranges: (first seed, count).
+RANGES = {"tune": (0, 10), "held": (270, 30)}
 
 
 def _planned(moves: str, target: str) -> PlannedRun:
@@ -52,11 +61,14 @@ def main() -> None:
     ap.add_argument("--target", action="append", help="target state (repeatable)")
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--range", choices=sorted(RANGES), help="a named seed range (see above)")
     ap.add_argument("--max-retries", type=int, default=5)
     ap.add_argument("--log-dir", type=Path, help="write one MCAP per run here")
     ap.add_argument("--moves", help="run this plan (space-separated moves) from straight")
     ap.add_argument("--stop-after", type=int, help="end each run after this many moves")
     args = ap.parse_args()
+    if args.range:
+        args.first_seed, args.seeds = RANGES[args.range]
     targets = args.target or ["overhand", "figure-eight"]
     if args.moves and len(targets) != 1:
         raise SystemExit("--moves needs exactly one --target")
@@ -106,9 +118,11 @@ def main() -> None:
             )
         n = args.seeds
         if args.stop_after is None:
+            lo, hi = wilson(ok, n)
             print(
-                f"{target}: success {ok}/{n} = {ok / n:.0%}, mean wall {sum(walls) / n:.1f} "
-                f"s/run, max {max(walls):.1f} s"
+                f"{target}: success {ok}/{n} = {ok / n:.0%} (95% {lo:.0%}-{hi:.0%}) on seeds "
+                f"{args.first_seed}..{args.first_seed + n - 1}, mean wall "
+                f"{sum(walls) / n:.1f} s/run, max {max(walls):.1f} s"
             )
             for r in range(args.max_retries):
                 print(f"  with --max-retries {r}: {sum(within[f] for f in range(r + 1))}/{n}")
