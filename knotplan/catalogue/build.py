@@ -248,14 +248,13 @@ def _settle(writer: CatalogueWriter, made: list[_Made], settings) -> dict:
         t = LevelTask(str(writer.tmp), n, 0, 0, len(m.word), m.at.states, m.at.shadows,
                       m.at.prev_base, ((0, 0), (0, 0)), (0, 0), False)  # fmt: skip
         pred_index = predecessor_index(t, edges)
-        best = K.cheapest(m.eps, edges, pred_index, cross, kink, levels[-1]["cost"],
-                          m.at.prev_base)  # fmt: skip
-        move = K.move_ids(edges, best, n)
         # state ids stay below 2**31 up to MAX_LEVEL_ARRAY_BUILD_CROSSINGS: int32 halves them
-        levels.append({"cost": best["cost"], "pred": best["pred"].astype(np.int32),
-                       "move": move, "eps": m.eps, "edges": edges, "pred_index": pred_index,
-                       "base": m.at.states})  # fmt: skip
-        del best
+        best = K.cheapest(m.eps, edges, pred_index, cross, kink, levels[-1]["cost"],
+                          m.at.prev_base, np.int32)  # fmt: skip
+        move = K.move_ids(edges, best, n)
+        levels.append({"cost": best["cost"], "pred": best["pred"], "move": move, "eps": m.eps,
+                       "edges": edges, "pred_index": pred_index, "base": m.at.states})  # fmt: skip
+        del best  # its rank and mark arrays
     first = len(_base_moves(settings))
     tables, moves, row_first = _row_tables(work, made, settings, first)
     rounds = settle.settle(levels, settings, len(kernel_moves(settings.max_crossings)), cross,

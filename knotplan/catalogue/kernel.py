@@ -426,6 +426,7 @@ def cheapest(
     kink_cost: np.ndarray,
     prev_cost: np.ndarray,
     prev_base: int,
+    pred_dtype=np.int64,
 ) -> dict[str, np.ndarray]:
     """Minimum cost from straight of every state of a level, flat in (shadow, mask) order, with
     the predecessor state id, the winning edge rank and the forward move's mark index.
@@ -439,7 +440,7 @@ def cheapest(
     total = s_count << n
     out = {
         "cost": np.empty(total, np.float64),
-        "pred": np.empty(total, np.int64),
+        "pred": np.empty(total, pred_dtype),
         "rank": np.empty(total, np.int8),
         "mark": np.empty(total, np.int8),
     }
