@@ -64,21 +64,21 @@ def timed(args: list[str], repeat: int) -> tuple[float, float]:
     return statistics.median(times), max(times)
 
 
-def bench_settings(root: Path, n: int, plane_wall: float) -> None:
+SETTINGS = {
+    "sphere": ["--surface", "sphere"],
+    "unoriented": ["--ends", "unoriented"],
+    "inverse": ["--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-"],
+    "unoriented-inverse": ["--ends", "unoriented", "--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-"],
+    "reidemeister": ["--moves", "R_I+,C_I+,C_T+,R_II+,R_II-,R_III"],
+    "every-move": ["--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-,R_II+,R_II-,R_III"],
+}
+
+
+def bench_settings(root: Path, n: int, plane_wall: float, names: list[str]) -> None:
     """Other build settings at bound ``n``, as ratios to the plane oriented build's time."""
-    for name, extra in (
-        ("sphere", ["--surface", "sphere"]),
-        ("unoriented", ["--ends", "unoriented"]),
-        ("paper+inverse moves", ["--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-"]),
-        (
-            "unoriented, paper+inverse moves",
-            ["--ends", "unoriented", "--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-"],
-        ),
-        ("paper+R_II+R_III moves", ["--moves", "R_I+,C_I+,C_T+,R_II+,R_II-,R_III"]),
-        ("every move kind", ["--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-,R_II+,R_II-,R_III"]),
-    ):
-        slug = name.replace(" ", "_").replace("+", "").replace(",", "")
-        path = root / f"cat-{n}-{slug}.catalogue"
+    for name in names:
+        extra = SETTINGS[name]
+        path = root / f"cat-{n}-{name}.catalogue"
         wall, rss, out = cli(["build", "--max-crossings", str(n), *extra, "--catalog", str(path),
                               "--json"])  # fmt: skip
         summary = json.loads(out)
@@ -151,14 +151,17 @@ def main() -> None:
     ap.add_argument("--max", type=int, default=6, help="largest bound built (5..7)")
     ap.add_argument("--dir", type=Path, required=True, help="where catalogues are written")
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--settings-at", type=int, help="also build sphere/unoriented/inverse here")
+    ap.add_argument("--settings-at", type=int, help="also build other settings at this bound")
+    ap.add_argument("--settings", default=",".join(SETTINGS), help="which (comma list)")
+    ap.add_argument("--no-queries", action="store_true", help="skip the query timings")
     a = ap.parse_args()
     a.dir.mkdir(parents=True, exist_ok=True)
     print(f"load average at start: {os.getloadavg()[0]:.2f}")
     path, walls = bench_builds(a.dir, min(5, a.settings_at or 5), a.max)
-    bench_queries(path, a.repeat)
+    if not a.no_queries:
+        bench_queries(path, a.repeat)
     if a.settings_at:
-        bench_settings(a.dir, a.settings_at, walls[a.settings_at])
+        bench_settings(a.dir, a.settings_at, walls[a.settings_at], a.settings.split(","))
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
 
 

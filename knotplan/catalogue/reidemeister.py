@@ -339,15 +339,22 @@ def _target_mask(bc, bf, r, nb, msk, mk):
 
 @njit(cache=True, nogil=True)
 def relax_rows(src, dst, io, mid, bc, bf, cond, ncond, n_src, nb, marks, step, cost_a, base_a,
-               active, cost_b, pred_b, move_b, flags_b):  # fmt: skip
+               active, low_a, cost_b, pred_b, move_b, flags_b, high_b):  # fmt: skip
     """Relax the state edges of the rows from ``active`` source shadows (source level costs
     ``cost_a``, whose first state has id ``base_a``; target level ``cost_b``/``pred_b``/
     ``move_b``, changed in place, and ``flags_b`` set to 7 where a shadow's costs change; the
-    move id of mark ``mk`` is ``mid + mk``, its cost ``step[mk, io]``). Returns the changes."""
+    move id of mark ``mk`` is ``mid + mk``, its cost ``step[mk, io]``). A row is skipped whole
+    when its source shadow's least cost (``low_a``) plus its cheapest step cannot undercut the
+    target shadow's greatest cost (``high_b``, an upper bound). Returns the changes."""
     size_a, size_b = 1 << n_src, 1 << nb
     changed = 0
     for r in range(src.shape[0]):
         if not active[src[r]]:
+            continue
+        least = step[0, io[r]]
+        for mk in range(marks):
+            least = min(least, step[mk, io[r]])
+        if low_a[src[r]] + least >= high_b[dst[r]]:
             continue
         for msk in range(size_a):
             ca = cost_a[src[r] * size_a + msk]

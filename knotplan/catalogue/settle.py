@@ -59,9 +59,11 @@ def _step(kind, mk, io, cross, kink):
 
 @njit(cache=True, nogil=True)
 def _down(eps, e_pred, e_c, e_kind, e_io, e_k, e_count, allowed, cross, kink, first_move,
-          cost_x, base_x, active, cost_p, pred_p, move_p, flags_p):  # fmt: skip
+          cost_x, base_x, active, low_x, cost_p, pred_p, move_p, flags_p, high_p):  # fmt: skip
     """Relax the inverse edges from the ``active`` shadows of level ``n`` (``cost_x``) down to
-    ``n - 1``, flagging the shadows whose costs change there."""
+    ``n - 1``, flagging the shadows whose costs change there. An edge is skipped whole when
+    its source shadow's least cost (``low_x``) plus the cheaper of its two marks' costs
+    cannot undercut the target shadow's greatest cost (``high_p``, an upper bound)."""
     s_count, n = eps.shape
     size = 1 << n
     half = size >> 1
@@ -72,6 +74,10 @@ def _down(eps, e_pred, e_c, e_kind, e_io, e_k, e_count, allowed, cross, kink, fi
         for r in range(e_count[s]):
             kind = e_kind[s, r]
             if not allowed[kind]:
+                continue
+            io = e_io[s, r]
+            least = min(_step(kind, 0, io, cross, kink), _step(kind, 1, io, cross, kink))
+            if low_x[s] + least >= high_p[e_pred[s, r]]:
                 continue
             c = e_c[s, r]
             for msk in range(size):
@@ -149,8 +155,9 @@ def settle(levels: list[dict], settings, first_move: int, up_cross, up_kink, tab
             e = x["edges"]
             changed += _down(x["eps"], x["pred_index"], e["c"], e["kind"], e["io"], e["k"],
                              e["count"], allowed, down_cross, down_kink, first_move, x["cost"],
-                             x["base"], _take(x, DOWN), p["cost"], p["pred"], p["move"],
-                             p["flags"])  # fmt: skip
+                             x["base"], _take(x, DOWN), _per_shadow(x, np.min), p["cost"],
+                             p["pred"], p["move"], p["flags"],
+                             _per_shadow(p, np.max))  # fmt: skip
         for n in range(1, len(levels)):
             x, p = levels[n], levels[n - 1]
             e = x["edges"]
@@ -160,6 +167,12 @@ def settle(levels: list[dict], settings, first_move: int, up_cross, up_kink, tab
                            x["flags"])  # fmt: skip
         if not changed:
             return rounds
+
+
+def _per_shadow(level: dict, reduce) -> np.ndarray:
+    """``reduce`` (min or max) of each shadow's state costs."""
+    count = len(level["eps"]) if "eps" in level else 1
+    return reduce(level["cost"].reshape(count, -1), axis=1)
 
 
 def _relax_tables(tables, levels: list[dict]) -> int:
@@ -186,8 +199,8 @@ def _relax_table(tab: dict, levels: list[dict], active: np.ndarray) -> int:
         return 0
     return relax_rows(r["src"], r["dst"], r["io"], r["mid"], r["bc"], r["bf"], r["cond"],
                       r["ncond"], tab["a"], r["nb"], tab["marks"], tab["step"], x["cost"],
-                      x["base"], active, y["cost"], y["pred"], y["move"],
-                      y["flags"])  # fmt: skip
+                      x["base"], active, _per_shadow(x, np.min), y["cost"], y["pred"],
+                      y["move"], y["flags"], _per_shadow(y, np.max))  # fmt: skip
 
 
 def save_level(work: Path, n: int, level: dict) -> None:
