@@ -61,7 +61,8 @@ def _finish(raw, raw_eps, srcq, m2, word, second, nw, ne, bc, bf, lab):
 
 
 @njit(cache=True, nogil=True)
-def _r2_add(word, eps, n, second, fid, outer, xa, xb, t, nw, ne, bc, bf, lab, raw, reps, srcq):
+def _finger_shadow(word, eps, n, second, fid, outer, xa, xb, t, nw, ne, bc, bf, lab, raw, reps,
+                   srcq):  # fmt: skip
     """Result of ``R_II+`` pushing the side ``xa`` (a dart) of segment a over/under the side
     ``xb`` of segment b: fills the new shadow, returns its outer dart (-1: sphere)."""
     a, b = xa // 2 + 1, xb // 2 + 1
@@ -198,8 +199,8 @@ def _scan_r2_add(w, ep, o, n, s, fid, walk, k, second, fill, rows, j, nw, ne, bc
             split = o >= 0 and fid[xa] == fid[o]
             for t in (T_CCW, T_CW) if split else (T_NONE, T_NONE):
                 if fill:
-                    od = _r2_add(w, ep, n, second, fid, o, xa, xb, t, nw, ne, bc, bf, lab, raw,
-                                 reps, srcq)  # fmt: skip
+                    od = _finger_shadow(w, ep, n, second, fid, o, xa, xb, t, nw, ne, bc, bf, lab,
+                                        raw, reps, srcq)  # fmt: skip
                     key = key_of(nw, ne, n + 2, od)
                 else:
                     key = 0
