@@ -8,8 +8,9 @@ labelling alone (every shadow from its ``C_I+`` parent, the outer face named, ``
 counted; no costs, knots or storage). On the largest catalogue it times ``stats``,
 ``query --knot 6_1 --limit 10``, ``query --plan`` and ``plan --knot K --catalog`` for every
 knot type the catalogue holds, each a whole process (``--repeat`` runs, median and max), and
-``plan_from_straight`` in process. ``--settings-at N`` also builds the sphere, unoriented and
-paper+inverse-moves catalogues through N and prints each time as a ratio to the plane build.
+``plan_from_straight`` in process. ``--settings-at N`` also builds the sphere, unoriented,
+inverse-move, Reidemeister II/III and every-move catalogues through N (all on the kernel) and
+prints each time as a ratio to the plane build.
 """
 
 from __future__ import annotations
@@ -63,20 +64,28 @@ def timed(args: list[str], repeat: int) -> tuple[float, float]:
     return statistics.median(times), max(times)
 
 
-def bench_settings(root: Path, n: int, plane_wall: float) -> None:
+SETTINGS = {
+    "sphere": ["--surface", "sphere"],
+    "unoriented": ["--ends", "unoriented"],
+    "inverse": ["--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-"],
+    "unoriented-inverse": ["--ends", "unoriented", "--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-"],
+    "reidemeister": ["--moves", "R_I+,C_I+,C_T+,R_II+,R_II-,R_III"],
+    "every-move": ["--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-,R_II+,R_II-,R_III"],
+}
+
+
+def bench_settings(root: Path, n: int, plane_wall: float, names: list[str]) -> None:
     """Other build settings at bound ``n``, as ratios to the plane oriented build's time."""
-    for name, extra in (
-        ("sphere", ["--surface", "sphere"]),
-        ("unoriented", ["--ends", "unoriented"]),
-        ("paper+inverse moves", ["--moves", "R_I+,C_I+,C_T+,R_I-,C_I-,C_T-"]),
-    ):
-        path = root / f"cat-{n}-{name.replace(' ', '_').replace('+', '')}.catalogue"
+    for name in names:
+        extra = SETTINGS[name]
+        path = root / f"cat-{n}-{name}.catalogue"
         wall, rss, out = cli(["build", "--max-crossings", str(n), *extra, "--catalog", str(path),
                               "--json"])  # fmt: skip
         summary = json.loads(out)
         print(
             f"{name} through {n} ({summary['builder']}): {summary['states']:,} states, "
-            f"{wall:.2f} s, {wall / plane_wall:.1f}x the plane oriented build"
+            f"{wall:.2f} s, peak RSS {rss / 2**30:.2f} GiB, {disk(path) / 2**20:,.1f} MiB; "
+            f"{wall / plane_wall:.2f}x the plane oriented build"
         )
 
 
@@ -142,14 +151,17 @@ def main() -> None:
     ap.add_argument("--max", type=int, default=6, help="largest bound built (5..7)")
     ap.add_argument("--dir", type=Path, required=True, help="where catalogues are written")
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--settings-at", type=int, help="also build sphere/unoriented/inverse here")
+    ap.add_argument("--settings-at", type=int, help="also build other settings at this bound")
+    ap.add_argument("--settings", default=",".join(SETTINGS), help="which (comma list)")
+    ap.add_argument("--no-queries", action="store_true", help="skip the query timings")
     a = ap.parse_args()
     a.dir.mkdir(parents=True, exist_ok=True)
     print(f"load average at start: {os.getloadavg()[0]:.2f}")
     path, walls = bench_builds(a.dir, min(5, a.settings_at or 5), a.max)
-    bench_queries(path, a.repeat)
+    if not a.no_queries:
+        bench_queries(path, a.repeat)
     if a.settings_at:
-        bench_settings(a.dir, a.settings_at, walls[a.settings_at])
+        bench_settings(a.dir, a.settings_at, walls[a.settings_at], a.settings.split(","))
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
 
 

@@ -24,8 +24,15 @@ from pathlib import Path
 from knotplan.core.canonical import ENDS, SURFACES
 from knotplan.core.moves import ALL_KINDS, PAPER_MOVES
 from knotplan.errors import CatalogueError
-from knotplan.limits import MAX_BUILD_CROSSINGS, MAX_GENERIC_BUILD_CROSSINGS
+from knotplan.limits import (
+    MAX_BUILD_CROSSINGS,
+    MAX_GENERIC_BUILD_CROSSINGS,
+    MAX_LEVEL_ARRAY_BUILD_CROSSINGS,
+)
 from knotplan.planning.costs import CostModel, load_costs
+
+#: The inverses of the paper's moves (the kernel builds with any of them too).
+INVERSE_KINDS = ("R_I-", "C_I-", "C_T-")
 
 SCHEMA_VERSION = 2
 APPLICATION = "knotplan-catalogue"
@@ -49,11 +56,15 @@ class BuildSettings:
     def check(self) -> None:
         if self.max_crossings < 0:
             raise CatalogueError(f"--max-crossings must be >= 0, got {self.max_crossings}")
-        limit = MAX_BUILD_CROSSINGS if self.fast else MAX_GENERIC_BUILD_CROSSINGS
+        limit, what = MAX_GENERIC_BUILD_CROSSINGS, "generic"
+        if self.fast:
+            limit, what = MAX_BUILD_CROSSINGS, "kernel"
+            if self.ends == "unoriented" or self.settled:
+                limit, what = MAX_LEVEL_ARRAY_BUILD_CROSSINGS, "kernel (level-array)"
         if self.max_crossings > limit:
             raise CatalogueError(
                 f"--max-crossings {self.max_crossings} is above the limit of {limit} for "
-                f"{'kernel' if self.fast else 'generic'} builds (docs/limits.md)"
+                f"{what} builds (docs/limits.md)"
             )
         if self.surface not in SURFACES:
             raise CatalogueError(f"surface must be plane or sphere, got {self.surface!r}")
@@ -69,9 +80,23 @@ class BuildSettings:
 
     @property
     def fast(self) -> bool:
-        """True if the kernel builder applies (oriented ends, exactly the paper's moves, plane
-        or sphere)."""
-        return self.ends == "oriented" and set(self.moves) == set(PAPER_MOVES)
+        """True if the kernel builder applies: the paper's moves and any others; plane or
+        sphere; oriented, or unoriented with a move set that reversal maps to itself (``C_I-``
+        with ``C_T-``), so that a state and its reversal cost the same."""
+        moves = set(self.moves)
+        symmetric = ("C_I-" in moves) == ("C_T-" in moves)
+        return set(PAPER_MOVES) <= moves and (self.ends == "oriented" or symmetric)
+
+    @property
+    def settled(self) -> bool:
+        """True if the move set goes beyond the paper's three (costs need
+        :mod:`knotplan.catalogue.settle`, not the layered programme alone)."""
+        return bool(set(self.moves) - set(PAPER_MOVES))
+
+    @property
+    def inverse(self) -> bool:
+        """True if some inverse move (``R_I-``, ``C_I-``, ``C_T-``) is in the move set."""
+        return bool(set(self.moves) & set(INVERSE_KINDS))
 
     def as_json(self) -> dict:
         return {
@@ -223,6 +248,8 @@ class Catalogue:
             self.settings = settings_from_json(manifest["settings"])
             self.moves: list[tuple[str, str]] = [(str(m), str(c)) for m, c in manifest["moves"]]
             self.knots: list[str] = [str(k) for k in manifest["knots"]]
+            #: move ids from here on name the move on the predecessor traced from its other end
+            self.mirror_offset = int(manifest.get("mirror_offset", len(self.moves)))
             self.row_group = int(manifest["row_group"])
             self.files = {
                 str(k): (int(v["rows"]), int(v["first_id"]), int(v["bytes"]))

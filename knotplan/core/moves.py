@@ -535,6 +535,37 @@ def legal_steps(d: Diagram, kinds: Iterable[str] = ALL_KINDS) -> list[Step]:
     return [apply_move(d, m) for m in candidate_moves(d, kinds)]
 
 
+def mirror_move(d: Diagram, m: Move) -> Move:
+    """The move on ``d.reversed()`` that does what ``m`` does on ``d`` (the same motion, with
+    the string traced from its other end): ``apply_move(d.reversed(), mirror_move(d, m))`` is
+    ``apply_move(d, m)`` reversed. Found among the candidate moves of the mirrored kind."""
+    step = apply_move(d, m)
+    want = step.state.reversed()
+    kind = {"C_I+": "C_T+", "C_T+": "C_I+", "C_I-": "C_T-", "C_T-": "C_I-"}.get(m.kind, m.kind)
+    r = d.reversed()
+    first = _mirror_guesses(d, m, kind)
+    for cand in (*first, *candidate_moves(r, (kind,))):
+        try:
+            got = apply_move(r, cand)
+        except MoveError:
+            continue
+        if got.state == want and got.cost_class == step.cost_class:
+            return cand
+    raise MoveError(f"no mirror of {m} on the reversed string")  # pragma: no cover
+
+
+def _mirror_guesses(d: Diagram, m: Move, kind: str) -> tuple[Move, ...]:
+    """The likely mirrors of ``m`` (segment k read from the other end is ``nseg + 1 - k``,
+    with its left and right swapped), tried before the full candidate list."""
+    nseg = d.nsegments
+    segs = tuple(nseg + 1 - k for k in m.segs)
+    if m.kind in ("R_II-", "R_III"):
+        segs = tuple(sorted(segs))
+    sides = tuple("r" if x == "l" else "l" for x in m.sides)
+    turns = (m.t,) if m.t is None else (m.t, "cw" if m.t == "ccw" else "ccw")
+    return tuple(Move(kind, segs, sides, m.mark, t) for t in turns)
+
+
 def inverse_kind(kind: str) -> str:
     """The kind that undoes ``kind`` (``R_III`` undoes itself)."""
     pairs = {"R_I+": "R_I-", "C_I+": "C_I-", "C_T+": "C_T-", "R_II+": "R_II-", "R_III": "R_III"}

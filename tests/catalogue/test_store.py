@@ -34,7 +34,7 @@ from knotplan.catalogue.store import BuildSettings, lock_path, open_catalogue, p
 from knotplan.catalogue.writer import CatalogueWriter
 from knotplan.cli import main
 from knotplan.core.diagram import Diagram
-from knotplan.core.moves import apply_move
+from knotplan.core.moves import ALL_KINDS, apply_move
 from knotplan.core.notation import parse_code, parse_move
 from knotplan.errors import CatalogueError
 
@@ -351,10 +351,150 @@ def test_forbidden_moves_leave_unreachable_states(tmp_path):
 
 
 def test_build_bounds_are_refused_in_one_line(tmp_path):
-    """Past MAX_BUILD_CROSSINGS (kernel) or MAX_GENERIC_BUILD_CROSSINGS the build is refused
-    before anything is written."""
+    """Past MAX_BUILD_CROSSINGS (kernel), MAX_LEVEL_ARRAY_BUILD_CROSSINGS (unoriented kernel)
+    or MAX_GENERIC_BUILD_CROSSINGS the build is refused before anything is written."""
     path = tmp_path / "c.catalogue"
-    for args in (["--max-crossings", "9"], ["--max-crossings", "6", "--ends", "unoriented"]):
+    for args in (
+        ["--max-crossings", "9"],
+        ["--max-crossings", "8", "--ends", "unoriented"],
+        ["--max-crossings", "8", "--moves", "R_I+,C_I+,C_T+,R_II+"],
+        ["--max-crossings", "6", "--moves", "C_I+,C_T+,R_II+"],
+    ):
         result = CliRunner().invoke(main, ["build", "--catalog", str(path), *args])
         assert result.exit_code == 1 and "above the limit" in result.output
         assert not path.exists()
+
+
+def test_asymmetric_unoriented_move_sets_use_the_generic_builder(tmp_path):
+    """Unoriented with C_I- but not C_T-: a state and its reversal cost differently, which the
+    kernel's pairing cannot express, so the build runs on the generic builder."""
+    path = tmp_path / "c.catalogue"
+    out = build_catalogue(BuildSettings(2, ends="unoriented", moves=PAPER + ("C_I-",)), path)
+    assert out["builder"] == "generic"
+    with pytest.raises(CatalogueError, match="C_T-"):
+        build_catalogue(BuildSettings(2, ends="unoriented", moves=PAPER + ("C_I-",)), path,
+                        builder="fast")  # fmt: skip
+
+
+PAPER = ("R_I+", "C_I+", "C_T+")
+
+
+def sample(recs: dict, every: int = 5) -> dict:
+    """Every ``every``-th record (plans are replayed on a sample in the default run)."""
+    return dict(list(recs.items())[::every])
+
+
+def replay_all(cat, recs: dict, surface: str, ends: str) -> list:
+    """Replay every stored plan from straight on the model; each step's move must give the
+    next stored state (as its representative) with the stored class, and the plan the stored
+    cost. Returns every step taken."""
+    from knotplan.core.canonical import canonical
+
+    steps = []
+    for code, rec in recs.items():
+        d, total = Diagram.straight(surface), 0.0
+        for move, cls, cost, step_code in plan_from_straight(cat, code):
+            step = apply_move(d, parse_move(move))
+            assert step.cost_class == cls
+            d, total = canonical(step.state, surface, ends), total + cost
+            assert d == parse_code(step_code)[0]
+            steps.append(step)
+        assert total == pytest.approx(rec[KEYS.index("cost")])
+    return steps
+
+
+@pytest.mark.parametrize("surface", ["plane", "sphere"])
+def test_kernel_unoriented_matches_reference(tmp_path, surface):
+    """The kernel's unoriented quotient equals the generic builder through 3 crossings: the
+    same representatives, records, costs, knot types and edges; stored plans (a sample, mirrored
+    moves included) replay to their states at their costs."""
+    from knotplan.core.canonical import canonical
+
+    fast, slow = tmp_path / "fast.catalogue", tmp_path / "slow.catalogue"
+    for path, builder in ((fast, "fast"), (slow, "generic")):
+        build_catalogue(BuildSettings(3, surface, "unoriented", edges=True), path, builder=builder)
+    a, b = records(fast), records(slow)
+    assert len(a) == {"plane": 1125, "sphere": 291}[surface] and a == b
+    cat = open_catalogue(fast)
+    assert stats(cat)["builder"] == "fast" and cat.mirror_offset < len(cat.moves)
+    assert set(stored_edges(cat)) == set(stored_edges(open_catalogue(slow)))
+    steps = replay_all(cat, sample(a), surface, "unoriented")
+    assert any(st.state != canonical(st.state, surface, "unoriented") for st in steps)
+
+
+SKEW = """name = "skew"
+base = "paper-table1"
+[costs]
+"CR+(L,in)" = 50
+"CR+(L,out)" = 60
+"RM_I+(out)" = 40
+"CR-(U,in)" = 0.5
+"CR-(L,in)" = 0.5
+"CR-(U,out)" = 0.5
+"CR-(L,out)" = 0.5
+"RM_I-(in)" = 0.25
+"RM_I-(out)" = 0.25
+"RM_II+(U,in)" = 1
+"RM_II+(L,in)" = 1.5
+"RM_II+(U,out)" = 2
+"RM_II+(L,out)" = 2.5
+"RM_II-" = 0.5
+"RM_III" = 0.75
+"""
+
+
+@pytest.mark.parametrize(
+    "surface,ends,moves",
+    [
+        ("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
+        ("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
+        ("sphere", "oriented", ("R_I+", "C_I+", "C_T+", "C_I-")),
+        ("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_II-", "R_III")),
+        ("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_III", "C_I-", "C_T-")),
+        ("sphere", "unoriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_II-", "R_III")),
+    ],
+)
+def test_kernel_other_move_sets_match_reference(tmp_path, surface, ends, moves):
+    """With inverse and Reidemeister II/III moves cheaper than the paper's (a table where a
+    cheapest path may go up and come down), the kernel equals the generic builder's Dijkstra
+    through 3: records, costs, edges; stored plans (a sample) replay to their states at their
+    costs."""
+    from knotplan.planning.costs import load_costs
+
+    (tmp_path / "skew.toml").write_text(SKEW)
+    costs = load_costs(str(tmp_path / "skew.toml"))
+    fast, slow = tmp_path / "fast.catalogue", tmp_path / "slow.catalogue"
+    for path, builder in ((fast, "fast"), (slow, "generic")):
+        settings_ = BuildSettings(3, surface, ends, moves, edges=True, costs=costs)
+        build_catalogue(settings_, path, builder=builder)
+    a, b = records(fast), records(slow)
+    assert a == b
+    cat = open_catalogue(fast)
+    assert set(stored_edges(cat)) == set(stored_edges(open_catalogue(slow)))
+    assert stats(cat)["builder"] == "fast"
+    kinds = {st.move.kind for st in replay_all(cat, sample(a), surface, ends)}
+    extra = set(moves) - {"R_I+", "C_I+", "C_T+"}
+    if surface == "plane":  # cheapest plans use the other moves (on the sphere, fewer)
+        assert kinds & extra
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("surface", ["plane", "sphere"])
+@pytest.mark.parametrize("ends", ["oriented", "unoriented"])
+def test_kernel_every_move_matches_reference_through_4(tmp_path, surface, ends):
+    """Every move kind at once, through 4 crossings: kernel and generic builder agree state by
+    state (in the plane 42,081 oriented / 21,105 unoriented states; the generic builder takes
+    about 25 s there)."""
+    from knotplan.planning.costs import load_costs
+
+    (tmp_path / "skew.toml").write_text(SKEW)
+    costs = load_costs(str(tmp_path / "skew.toml"))
+    fast, slow = tmp_path / "fast.catalogue", tmp_path / "slow.catalogue"
+    for path, builder in ((fast, "fast"), (slow, "generic")):
+        build_catalogue(BuildSettings(4, surface, ends, ALL_KINDS, costs=costs), path,
+                        builder=builder)  # fmt: skip
+    a = records(fast)
+    assert a == records(slow)
+    if surface == "plane":
+        assert len(a) == {"oriented": 42081, "unoriented": 21105}[ends]
+    replay_all(open_catalogue(fast), sample(a, 50), surface, ends)
