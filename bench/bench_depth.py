@@ -43,6 +43,7 @@ from knotplan.core.moves import legal_steps  # noqa: E402
 from knotplan.geometry.depth import recognize_depth  # noqa: E402
 from knotplan.geometry.embed import EmbedError  # noqa: E402
 from knotplan.geometry.recognize import RecognitionError  # noqa: E402
+from knotplan.sim.calibrate import wilson  # noqa: E402
 
 OFFSET = {"tune": 0, "held": 100_000}
 CHUNK = 200  # states per worker process (pybullet never frees a mesh: ~8 MB a state)
@@ -64,16 +65,6 @@ def states(offset: int, limit: int | None) -> list[tuple[str, Diagram]]:
     out += [("4", random_state(4, rng)) for _ in range(50)]
     out += [("5", random_state(5, rng)) for _ in range(50)]
     return out
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    den = 1 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, mid - half), min(1.0, mid + half))
 
 
 def run(args) -> None:
