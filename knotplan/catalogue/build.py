@@ -245,9 +245,7 @@ def _settle(writer: CatalogueWriter, made: list[_Made], settings) -> dict:
                "move": np.full(1, -1, np.int32), "base": 0}]  # fmt: skip
     for n, m in enumerate(made[1:], 1):
         edges = K.pred_edges(m.word, m.eps, m.outer)
-        t = LevelTask(str(writer.tmp), n, 0, 0, len(m.word), m.at.states, m.at.shadows,
-                      m.at.prev_base, ((0, 0), (0, 0)), (0, 0), False)  # fmt: skip
-        pred_index = predecessor_index(t, edges)
+        pred_index = predecessor_index(str(writer.tmp), n, edges)
         # state ids stay below 2**31 up to MAX_LEVEL_ARRAY_BUILD_CROSSINGS: int32 halves them
         best = K.cheapest(m.eps, edges, pred_index, cross, kink, levels[-1]["cost"],
                           m.at.prev_base, np.int32)  # fmt: skip

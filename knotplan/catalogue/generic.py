@@ -12,11 +12,11 @@ from collections.abc import Iterable, Iterator
 
 import numpy as np
 
-from knotplan.catalogue.store import BuildSettings, eps_bytes, mask_of, word_bytes
+from knotplan.catalogue.store import BuildSettings, eps_bytes, word_bytes
 from knotplan.catalogue.tally import Progress, Tally
 from knotplan.catalogue.writer import CatalogueWriter, part_name
 from knotplan.core.canonical import canonical
-from knotplan.core.diagram import Diagram
+from knotplan.core.diagram import Diagram, mask_of
 from knotplan.core.moves import Step, apply_move, candidate_moves
 from knotplan.core.notation import format_code
 from knotplan.errors import MoveError

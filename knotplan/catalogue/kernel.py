@@ -66,6 +66,14 @@ def next_darts(word, eps, n, nxt):
 
 
 @njit(cache=True, nogil=True)
+def face_buffers(n):
+    """Dart count ``m`` of an n-crossing shadow and scratch arrays for :func:`next_darts`
+    (``nxt``) and :func:`faces` (``fid``, ``fmin``)."""
+    m = 2 * (2 * n + 1)
+    return m, np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m, np.int64)
+
+
+@njit(cache=True, nogil=True)
 def faces(nxt, m, fid, fmin):
     """Face id of each dart (faces numbered by smallest dart) and each face's smallest dart."""
     for d in range(m):
@@ -100,10 +108,7 @@ def face_min_of(word, eps, n, dart):
 @njit(cache=True, nogil=True)
 def _count_children(word, eps, outer, n):
     counts = np.zeros(word.shape[0], np.int64)
-    m = 2 * (2 * n + 1)
-    nxt = np.empty(m, np.int64)
-    fid = np.empty(m, np.int64)
-    fmin = np.empty(m, np.int64)
+    m, nxt, fid, fmin = face_buffers(n)
     for p in range(word.shape[0]):
         next_darts(word[p], eps[p], n, nxt)
         faces(nxt, m, fid, fmin)
@@ -118,10 +123,7 @@ def _count_children(word, eps, outer, n):
 
 @njit(cache=True, nogil=True)
 def _fill_children(word, eps, outer, n, starts, cw, ce, co, cp):
-    m = 2 * (2 * n + 1)
-    nxt = np.empty(m, np.int64)
-    fid = np.empty(m, np.int64)
-    fmin = np.empty(m, np.int64)
+    m, nxt, fid, fmin = face_buffers(n)
     for p in range(word.shape[0]):
         next_darts(word[p], eps[p], n, nxt)
         faces(nxt, m, fid, fmin)
@@ -278,10 +280,7 @@ def _t_of(fid, outer_face, seg, ccw_dart):
 
 @njit(cache=True, nogil=True)
 def _edges(word, eps, outer, n, e_key, e_c, e_kind, e_k, e_side, e_t, e_io, e_count):
-    m = 2 * (2 * n + 1)
-    nxt = np.empty(m, np.int64)
-    fid = np.empty(m, np.int64)
-    fmin = np.empty(m, np.int64)
+    m, nxt, fid, fmin = face_buffers(n)
     pw = np.empty(max(2 * n - 2, 1), np.int8)
     pe = np.empty(max(n - 1, 1), np.int8)
     last = 2 * n
@@ -528,10 +527,7 @@ def move_code(kind, side, mark, t, io, k):
 
 @njit(cache=True, nogil=True)
 def _endpoints(word, eps, outer, n, i_out, t_out, same):
-    m = 2 * (2 * n + 1)
-    nxt = np.empty(m, np.int64)
-    fid = np.empty(m, np.int64)
-    fmin = np.empty(m, np.int64)
+    m, nxt, fid, fmin = face_buffers(n)
     for s in range(word.shape[0]):
         next_darts(word[s], eps[s], n, nxt)
         faces(nxt, m, fid, fmin)

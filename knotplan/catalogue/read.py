@@ -18,12 +18,10 @@ from knotplan.catalogue.store import (
     eps_bytes,
     eps_from_bytes,
     guard,
-    mask_of,
-    over_of_mask,
     word_bytes,
 )
 from knotplan.core.canonical import canonical
-from knotplan.core.diagram import Diagram
+from knotplan.core.diagram import Diagram, mask_of, over_of_mask
 from knotplan.core.moves import Move, apply_move, candidate_moves, mirror_move
 from knotplan.core.notation import format_code, parse_code, parse_move, pdata_text
 from knotplan.errors import CatalogueError
@@ -103,8 +101,6 @@ def _pred_move(cat: Catalogue, index: int, pred: Diagram) -> tuple[str | None, s
     if index < cat.mirror_offset:
         return _move(cat, index)
     text, cls = _move(cat, index - cat.mirror_offset)
-    if text is None:  # pragma: no cover - _move only returns None for index < 0
-        return None, None
     return str(mirror_move(pred.reversed(), parse_move(text))), cls
 
 

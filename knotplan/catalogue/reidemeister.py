@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from knotplan.catalogue.kernel import (
+    face_buffers,
     face_min_of,
     faces,
     key_of,
@@ -158,8 +159,7 @@ def _emit(rows, j, fill, s, key, code, io, nb, bc, bf, cond, ncond):
 @njit(cache=True, nogil=True)
 def _scan(word, eps, outer, n, kind, fill, rows):
     """Count (``fill`` False) or write the rows of one kind for every shadow of a level."""
-    m = 2 * (2 * n + 1)
-    nxt, fid, fmin = np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m, np.int64)
+    m, nxt, fid, fmin = face_buffers(n)
     walk, second = np.empty(m, np.int64), np.empty(max(2 * n, 1), np.bool_)
     size = 2 * n + 4
     raw, srcq = np.empty(size, np.int64), np.empty(size, np.int64)

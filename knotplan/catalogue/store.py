@@ -416,23 +416,3 @@ def eps_bytes(eps) -> bytes:
 
 def eps_from_bytes(b: bytes) -> tuple[int, ...]:
     return tuple(1 if x else -1 for x in b)
-
-
-def over_of_mask(word: tuple[int, ...], mask: int) -> tuple[bool, ...]:
-    """Over/under per passage of the state ``mask`` of a shadow (bit c = first passage over)."""
-    seen = 0
-    out = []
-    for c in word:
-        bit = bool((mask >> c) & 1)
-        out.append(bit if not (seen >> c) & 1 else not bit)
-        seen |= 1 << c
-    return tuple(out)
-
-
-def mask_of(word: tuple[int, ...], over: tuple[bool, ...]) -> int:
-    mask, seen = 0, 0
-    for c, o in zip(word, over, strict=True):
-        if not (seen >> c) & 1:
-            mask |= int(o) << c
-            seen |= 1 << c
-    return mask

@@ -65,11 +65,11 @@ def load_work(directory: str, name: str, sl: slice | None = None) -> np.ndarray:
     return np.ascontiguousarray(a[sl] if sl is not None else a)
 
 
-def predecessor_index(t: LevelTask, edges: dict) -> np.ndarray:
-    """Index in the previous level of each predecessor edge's shadow (0 where no edge)."""
-    keys = load_work(t.directory, f"keys-{t.n - 1}")
-    order = load_work(t.directory, f"order-{t.n - 1}")
-    valid = np.arange(t.n + 2)[None, :] < edges["count"][:, None]
+def predecessor_index(directory: str, n: int, edges: dict) -> np.ndarray:
+    """Index in level ``n - 1`` of each predecessor edge's shadow (0 where no edge)."""
+    keys = load_work(directory, f"keys-{n - 1}")
+    order = load_work(directory, f"order-{n - 1}")
+    valid = np.arange(n + 2)[None, :] < edges["count"][:, None]
     pos = np.searchsorted(keys, edges["key"]).clip(0, len(keys) - 1)
     if not np.array_equal(keys[pos][valid], edges["key"][valid]):
         raise CatalogueError("kernel build failed: a predecessor shadow is missing")
@@ -136,15 +136,18 @@ def _pairs_of(t: LevelTask, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     stored reversed. Predecessors are one level down, or (settled builds, ``t.bases``) on any
     level."""
     work = work_dir(t.directory)
-    bases = np.array(t.bases) if t.bases else np.array([t.prev_base, pred.max(initial=0) + 1])
-    level = np.searchsorted(bases, pred, side="right") - 1
+    if t.bases:
+        bases = np.array(t.bases)
+        level = np.searchsorted(bases, pred, side="right") - 1
+    else:  # a layered build: every predecessor is on level n - 1
+        bases = {t.n - 1: t.prev_base}
+        level = np.full(len(pred), t.n - 1)
     cid, mirrored = np.empty(len(pred), np.int64), np.empty(len(pred), np.bool_)
     for m in np.unique(level).tolist():
         sel = level == m
-        m_n = m if t.bases else t.n - 1
         local = pred[sel] - bases[m]
-        cid[sel] = np.load(work / f"cid-{m_n}.npy", mmap_mode="r")[local]
-        mirrored[sel] = ~np.load(work / f"keep-{m_n}.npy", mmap_mode="r")[local]
+        cid[sel] = np.load(work / f"cid-{m}.npy", mmap_mode="r")[local]
+        mirrored[sel] = ~np.load(work / f"keep-{m}.npy", mmap_mode="r")[local]
     return cid, mirrored
 
 
@@ -187,9 +190,8 @@ def _kept_edges(t: LevelTask, e, edges, pred_index, moves: tuple[str, ...]) -> d
         parts.append({"id": fwd["id"][ok] + 1, "src": ed["dst"][ok], "dst": ed["src"][ok],
                       "move": down[ok].astype(np.int32)})  # fmt: skip
     parts += _row_edge_parts(t, e)
-    if t.unoriented:
-        parts = [_pair_edges(t, part) for part in parts]
-    return {c: np.concatenate([part[c] for part in parts]) for c in fwd}
+    columns = {c: np.concatenate([part[c] for part in parts]) for c in fwd}
+    return _pair_edges(t, columns) if t.unoriented else columns
 
 
 def _row_edge_parts(t: LevelTask, e) -> list[dict]:
@@ -252,7 +254,7 @@ def run_task(t: LevelTask) -> dict:
     size = 1 << t.n
     edges = K.pred_edges(w, e, o)
     cross, kink = np.array(t.cross), np.array(t.kink)
-    pred_index = predecessor_index(t, edges)
+    pred_index = predecessor_index(t.directory, t.n, edges)
     if t.settled:
         flat = slice(t.start * size, t.stop * size)
         names = ("cost", "pred", "move")

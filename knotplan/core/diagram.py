@@ -335,3 +335,25 @@ class Diagram:
             if key in self.__dict__:
                 d.__dict__[key] = self.__dict__[key]
         return d
+
+
+def over_of_mask(word: tuple[int, ...], mask: int) -> tuple[bool, ...]:
+    """Over/under per passage of the state ``mask`` of a shadow (Gauss word): bit ``c`` says
+    crossing ``c``'s first passage is over — the catalogue's and the knot kernel's mask."""
+    seen = 0
+    out = []
+    for c in word:
+        bit = bool((mask >> c) & 1)
+        out.append(bit if not (seen >> c) & 1 else not bit)
+        seen |= 1 << c
+    return tuple(out)
+
+
+def mask_of(word: tuple[int, ...], over: tuple[bool, ...]) -> int:
+    """The mask of a state (inverse of :func:`over_of_mask`)."""
+    mask, seen = 0, 0
+    for c, o in zip(word, over, strict=True):
+        if not (seen >> c) & 1:
+            mask |= int(o) << c
+            seen |= 1 << c
+    return mask

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from knotplan.core.diagram import over_of_mask
 from knotplan.knots.invariants import jones_polynomial, knot_type
 from knotplan.knots.knottable import knot_table
 
@@ -176,15 +177,8 @@ def normalised_brackets(word: np.ndarray, eps: np.ndarray) -> np.ndarray:
 def _state(word, eps, mask: int) -> tuple:
     """(word, over, sign) of state ``mask`` of a shadow, as :func:`knot_type` takes it."""
     word = tuple(int(x) for x in word)
-    eps = tuple(int(x) for x in eps)
-    seen = 0
-    over = []
-    for c in word:
-        bit = bool((mask >> c) & 1)
-        over.append(bit if not (seen >> c) & 1 else not bit)
-        seen |= 1 << c
-    sign = tuple(e if (mask >> c) & 1 else -e for c, e in enumerate(eps))
-    return tuple(word), tuple(over), sign
+    sign = tuple(int(e) if (mask >> c) & 1 else -int(e) for c, e in enumerate(eps))
+    return word, over_of_mask(word, mask), sign
 
 
 def _name(word, over, sign) -> str:

@@ -34,7 +34,7 @@ def levels(n_max: int):
 
 
 def diagram(w, e, o, mask: int = 0) -> Diagram:
-    from knotplan.catalogue.store import over_of_mask
+    from knotplan.core.diagram import over_of_mask
 
     word = tuple(int(x) for x in w)
     return Diagram(word, over_of_mask(word, mask), tuple(int(x) for x in e), int(o))

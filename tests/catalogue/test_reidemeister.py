@@ -7,8 +7,7 @@ import pytest
 
 from knotplan.catalogue import kernel as K
 from knotplan.catalogue import reidemeister as R
-from knotplan.catalogue.store import over_of_mask
-from knotplan.core.diagram import Diagram
+from knotplan.core.diagram import Diagram, over_of_mask
 from knotplan.core.moves import apply_move, candidate_moves
 
 KINDS = {R.R2_ADD: "R_II+", R.R2_REMOVE: "R_II-", R.R3: "R_III"}
