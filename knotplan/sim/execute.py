@@ -27,7 +27,12 @@ from knotplan.io.mcaplog import LOG_ERROR, LOG_WARNING, OUTCOME_RECORD, McapLogg
 from knotplan.sim.camera import render_jpeg
 from knotplan.sim.gripper import GraspError
 from knotplan.sim.motion import HandPose, MotionError, move_hand, park
-from knotplan.sim.primitives import MoveRefused, PrimitiveError, perform_move
+from knotplan.sim.primitives import (
+    MoveRefused,
+    PrimitiveError,
+    perform_move,
+    withdraw_touching_tip,
+)
 from knotplan.sim.rope import RopeParams, rope_chain, rope_points
 from knotplan.sim.rv6sl import IKError
 from knotplan.sim.world import Sim, connect, create_world
@@ -277,6 +282,19 @@ def _attempt(sim: Sim, move: str, rest: Sequence[str]) -> tuple[str, bool]:
     return "", False
 
 
+def _untouch(sim: Sim, seen: np.ndarray) -> bool:
+    """After an unreadable observation: draw a tip that rests on a strand in the ``seen``
+    chain back off it and park (:func:`~knotplan.sim.primitives.withdraw_touching_tip`), so
+    the state can be read again; whether the hand moved. A failed motion parks safely."""
+    try:
+        if withdraw_touching_tip(sim, seen) is None:
+            return False
+        _park(sim)
+    except (PrimitiveError, GraspError, IKError, MotionError):
+        _safe_park(sim)
+    return True
+
+
 def _log_step(logger, sim: Sim, step: StepResult, pts: np.ndarray, images: bool) -> None:
     logger.step(
         sim.time,
@@ -338,6 +356,8 @@ def _run_loop(sim, loop: _Loop, recognize_fn, replan_fn, settings, logger, wall0
         move, exp = loop.plan[loop.i], loop.expected[loop.i]
         error, refusal = _attempt(sim, move, loop.plan[loop.i + 1 :])
         seen, loop.final, cap = _observe(sim, recognize_fn, settings.observe)
+        if not loop.final and seen is not None and _untouch(sim, seen):
+            seen, loop.final, cap = _observe(sim, recognize_fn, settings.observe)
         pts = rope_chain(sim.rope)  # the truth is logged beside what the camera saw
         ok = not error and loop.final == exp
         step = StepResult(

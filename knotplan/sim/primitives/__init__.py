@@ -31,6 +31,7 @@ from knotplan.sim.primitives.dispatch import (
     supported,
     unsupported_reason,
     weak_reason,
+    withdraw_touching_tip,
 )
 from knotplan.sim.primitives.hand import execute_hand_plan, hand_paths, run_hand_plan
 
@@ -50,4 +51,5 @@ __all__ = [
     "supported",
     "unsupported_reason",
     "weak_reason",
+    "withdraw_touching_tip",
 ]

@@ -57,7 +57,9 @@ __all__ = [
     "plan_lift_other",
     "plan_retract",
     "plan_straighten_tip",
+    "plan_withdraw_tip",
     "retract_reaches",
+    "touching_tip",
     "turning",
 ]
 
@@ -84,6 +86,14 @@ LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
 LIFT_OTHER_UNDER_CLEAR = 0.06
 #: How far short of segment k an end too far for lift-other is laid first.
 LIFT_OTHER_APPROACH = 0.035
+#: A crossing whose two passages both lie this close to an end is that end's tip curled back
+#: onto its own rope (:func:`curled_tip`).
+CURL_REACH = 0.05
+#: A crossing this close to an end (m, along the rope) is the tip resting on a strand: too
+#: close for the recogniser to tell whether the end crosses it (:func:`touching_tip`).
+TIP_TOUCH = 0.004
+#: How far a tip resting on a strand is drawn back (:func:`plan_withdraw_tip`).
+WITHDRAW = 0.025
 #: How far along the upper strand from the crossing a retract of an end lying under it grasps
 #: that strand (on the side clearer of other rope): grasped at the crossing, the 2 cm wide
 #: fingers pinch the end's tail under it as well and carry it along.
@@ -522,16 +532,22 @@ def retract_reaches(chain: np.ndarray, points: np.ndarray, end: str) -> bool:
     return seen == reached or abs(seen - reached) <= 0.02
 
 
-def curled_tip(chain: np.ndarray, points: np.ndarray, end: str) -> bool:
-    """Whether the crossing nearest ``end`` is the tip curled back onto its own rope (the
-    crossing's other passage within 5 cm of that end), out of the link centres' sight
-    (:func:`retract_reaches`)."""
-    if retract_reaches(chain, points, end):
-        return False
+def curled_tip(chain: np.ndarray, end: str) -> bool:
+    """Whether the crossing nearest ``end`` in the recognised ``chain`` is the tip curled back
+    onto its own rope: both its passages within :data:`CURL_REACH` of that end.
+
+    Such a curl is the end link folded back over the rope before it (an end laid by its
+    second link can leave it so). A retract, made for a crossing with another strand, carries
+    the whole tail back 4 cm and leaves the fold (retracts of such curls came out 0 of 7 times
+    in the overhand runs of ``docs/performance.md``); laying the tip straight on unfolds it
+    (:func:`plan_straighten_tip`). Whether the link centres show the curl or only the chain's
+    tip does (:func:`retract_reaches`) makes no difference to that."""
     c, _ = nearest_crossing(chain, end)
     if c is None:
         return False
-    return c.s_second < 0.05 if end == "I" else c.s_first > float(arclength(chain)[-1]) - 0.05
+    if end == "I":
+        return c.s_second < CURL_REACH
+    return c.s_first > float(arclength(chain)[-1]) - CURL_REACH
 
 
 def plan_straighten_tip(points: np.ndarray, end: str) -> HandPlan:
@@ -546,4 +562,27 @@ def plan_straighten_tip(points: np.ndarray, end: str) -> HandPlan:
     yaw = yaw_at(points, gi)
     return HandPlan(
         gi, yaw, carry([points[gi, :2], target], yaw, 0.03, 0.012), f"straighten end {end}"
+    )
+
+
+def touching_tip(chain: np.ndarray) -> str | None:
+    """The end (``"I"``/``"T"``) whose tip rests on a strand in ``chain``: its nearest
+    crossing within :data:`TIP_TOUCH` of it, which no recogniser can read as crossing or not;
+    None if neither."""
+    for end in ("I", "T"):
+        if nearest_crossing(chain, end)[1] < TIP_TOUCH:
+            return end
+    return None
+
+
+def plan_withdraw_tip(points: np.ndarray, end: str) -> HandPlan:
+    """Draw a tip resting on a strand (:func:`touching_tip`) back off it: held by its end
+    link, the tip is laid :data:`WITHDRAW` back towards the rope it came from, so that the
+    end plainly does not cross that strand and the state can be read again."""
+    gi, back = (0, 2) if end == "I" else (len(points) - 1, -3)
+    toward = points[back, :2] - points[gi, :2]  # from the tip back along its tail
+    target = points[gi, :2] + WITHDRAW * toward / (np.linalg.norm(toward) + 1e-12)
+    yaw = yaw_at(points, gi)
+    return HandPlan(
+        gi, yaw, carry([points[gi, :2], target], yaw, 0.02, 0.012), f"withdraw end {end}"
     )

@@ -25,6 +25,8 @@ from knotplan.sim.primitives.crossings import (
     plan_lift_other,
     plan_retract,
     plan_straighten_tip,
+    plan_withdraw_tip,
+    touching_tip,
 )
 from knotplan.sim.primitives.hand import hand_paths, run_hand_plan
 from knotplan.sim.primitives.kinks import (
@@ -51,6 +53,7 @@ __all__ = [
     "supported",
     "unsupported_reason",
     "weak_reason",
+    "withdraw_touching_tip",
 ]
 
 
@@ -263,7 +266,7 @@ def perform_move(
     The move is done by its :func:`stand_in`, counting segments on the recogniser's chain
     (with tips); a kink under an end is always made in two (the self-cross path stopped
     short, then the lift). A retract whose nearest crossing is the tip curled back onto its
-    own rope, which the link centres do not show, straightens the tip instead
+    own rope (a kink a few centimetres round) straightens the tip instead
     (:func:`~knotplan.sim.primitives.crossings.curled_tip`).
 
     Raises :class:`MoveRefused` when the move has no primitive (:func:`unsupported_reason`)
@@ -281,7 +284,7 @@ def perform_move(
     spec = stand_in(named, n_seg)
     if spec.kind in ("C_I-", "C_T-"):
         pts = rope_points(sim.rope)
-        if curled_tip(chain, pts, spec.kind[2]):
+        if curled_tip(chain, spec.kind[2]):
             with _refusal(text):
                 first = plan_straighten_tip(pts, spec.kind[2])
                 paths = hand_paths(sim, first)
@@ -298,6 +301,20 @@ def perform_move(
         paths = hand_paths(sim, first)
     run_hand_plan(sim, first, paths, speed_scale=speed_scale)
     return [*done, first]
+
+
+def withdraw_touching_tip(
+    sim: Sim, chain: np.ndarray, *, speed_scale: float = 0.15
+) -> HandPlan | None:
+    """Draw a tip that rests on a strand in the seen ``chain`` back off it
+    (:func:`~knotplan.sim.primitives.crossings.plan_withdraw_tip`); the hand plan run, or None
+    when no tip rests on a strand. Planning and motion errors propagate."""
+    end = touching_tip(chain)
+    if end is None:
+        return None
+    plan = plan_withdraw_tip(rope_points(sim.rope), end)
+    run_hand_plan(sim, plan, hand_paths(sim, plan), speed_scale=speed_scale)
+    return plan
 
 
 def _under_crossing(
