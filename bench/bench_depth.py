@@ -38,6 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from depth_scenes import Scene, camera_for_noise, capture, placed_chain  # noqa: E402
 from geom_states import levels  # noqa: E402
 
+from knotplan.core.canonical import canonical_code  # noqa: E402
 from knotplan.core.diagram import Diagram  # noqa: E402
 from knotplan.core.moves import legal_steps  # noqa: E402
 from knotplan.geometry.depth import recognize_depth  # noqa: E402
@@ -79,7 +80,9 @@ def run(args) -> None:
     with ProcessPoolExecutor(1, mp_context=ctx, max_tasks_per_child=1) as pool:
         chunks = [items[i : i + CHUNK] for i in range(0, len(items), CHUNK)]
         for c, r, f, w in pool.map(
-            _chunk, chunks, *zip(*[(offset, args.scale, args.noise_mm)] * len(chunks), strict=True)
+            _chunk,
+            chunks,
+            *zip(*[(offset, args.scale, args.noise_mm, args.dump)] * len(chunks), strict=True),
         ):
             for group, counter in c.items():
                 counts[group].update(counter)
@@ -90,7 +93,7 @@ def run(args) -> None:
     timing(frames)
 
 
-def _chunk(items, offset: int, scale: float, noise_mm: float):
+def _chunk(items, offset: int, scale: float, noise_mm: float, dump: str | None = None):
     """Render and recognise ``items`` ((k, (group, state)) pairs) in one pybullet client."""
     cam = camera_for_noise(noise_mm)
     scene = Scene.open()
@@ -107,6 +110,9 @@ def _chunk(items, offset: int, scale: float, noise_mm: float):
         frame = capture(scene, chain, cam, rng)
         if len(frames) < 20:
             frames.append(frame)
+        if dump:
+            truth = "|".join(canonical_code(x) for x in (d, d.reversed()))
+            _dump(dump, f"{group[-1]}-{offset + k:06d}", frame, chain, truth)
         try:
             got = recognize_depth(frame.depth, frame.K, frame.pose).state
         except RecognitionError as exc:
@@ -190,7 +196,6 @@ def settled(args) -> None:
     """
     import pybullet as p
 
-    from knotplan.core.canonical import canonical_code
     from knotplan.geometry.depth import orient
     from knotplan.geometry.embed import embed
     from knotplan.geometry.recognize import recognize_code
@@ -230,6 +235,8 @@ def settled(args) -> None:
             c["truth unreadable"] += 1
             continue
         cap = render_depth(client, per.camera, per.pose, nrng)
+        if args.dump:
+            _dump(args.dump, f"settled-{args.range}-{k:04d}", cap, truth_chain, truth)
         try:
             res = recognize_depth(cap.depth, cap.K, cap.pose)
         except RecognitionError as exc:
@@ -245,6 +252,15 @@ def settled(args) -> None:
         print(f"  refused {n:4d}: {text}")
 
 
+def _dump(folder: str, name: str, cap, chain: np.ndarray, truth: str) -> None:
+    """Save a frame with its true chain and state code (to re-run recognition without pybullet)."""
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(
+        out / f"{name}.npz", depth=cap.depth, K=cap.K, pose=cap.pose, chain=chain, truth=truth
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--range", choices=sorted(OFFSET), default="tune")
@@ -254,6 +270,7 @@ def main() -> None:
     ap.add_argument("--time-frames", type=int, default=20)
     ap.add_argument("--time-only", action="store_true", help="only time --time-frames frames")
     ap.add_argument("--settled", type=int, default=0, help="N settled simulated ropes instead")
+    ap.add_argument("--dump", default=None, help="save every frame (with the truth) in this folder")
     args = ap.parse_args()
     if args.settled:
         settled(args)

@@ -1,0 +1,109 @@
+"""Shape recognition from one depth image: depth + intrinsics + camera pose -> point chain -> state.
+
+Steps (rules, tolerances and the reasons in ``docs/perception.md``):
+
+1. **Height map**: every pixel with a return is back-projected (``K``) and moved into the table
+   frame (``pose``); the highest return per cell of a table-aligned grid (cell about one pixel's
+   footprint) is kept, the table plane re-estimated from the returns near z = 0, single-cell
+   holes filled from their neighbours, and a 3x3 median taken against noise.
+2. **Rope mask**: cells higher than ``level`` times the rope diameter; anything taller than
+   ``max_height`` is not rope (arm, gripper): refused if it comes near the rope, ignored if not.
+3. **Skeleton** (scikit-image) -> a pixel graph -> ends, junctions and the paths between them;
+   short spurs are pruned; junctions joined by short paths, and forks joined by a raised path
+   (one strand lying on another: a shallow crossing), merged into one cluster.
+4. **Crossings**: four stubs are a crossing, paired straight across (opposite in cyclic order),
+   over/under from the heights of each strand just outside the other's footprint (the over
+   strand raised on both sides). Six or eight stubs are two or three crossings, paired by
+   straight continuation (exactly one pairing must exist). An odd count is a rope end lying
+   against a strand (exactly one straight reading, nothing raised at the tip). Anything else
+   (no or several readings, strands side by side, a height difference below ``height_tol``)
+   raises :class:`RecognitionError` naming the pixel.
+5. **Chain**: walked from the initial end (the hint's nearest end, else the end nearer the table
+   origin), straight chords through crossings, centre heights = surface height - radius, the
+   hidden under strand interpolated; then :func:`knotplan.geometry.recognize.recognize`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from knotplan.core.diagram import Diagram
+from knotplan.geometry.depth.checks import check_stacked, check_widths
+from knotplan.geometry.depth.heightmap import DepthParams, HeightMap, height_map, rope_mask
+from knotplan.geometry.depth.junction import detach_ends, read_crossing
+from knotplan.geometry.depth.skeleton import build_graph
+from knotplan.geometry.depth.walk import choose_end, extend_tip, smooth, walk
+from knotplan.geometry.recognize import RecognitionError, recognize
+
+__all__ = [
+    "DepthParams",
+    "DepthResult",
+    "HeightMap",
+    "RecognitionError",
+    "height_map",
+    "orient",
+    "recognize_depth",
+]
+
+DEFAULT_PARAMS = DepthParams()
+
+
+@dataclass(frozen=True)
+class DepthResult:
+    """The recovered centre line (from I), its state, and how the I end was chosen."""
+
+    chain: np.ndarray
+    state: Diagram
+    initial_end: tuple[float, float]
+    end_rule: str
+    crossings_px: tuple[tuple[int, int], ...]
+
+
+def recognize_depth(
+    depth,
+    K,
+    pose,
+    *,
+    initial_end: tuple[float, float] | None = None,
+    params: DepthParams = DEFAULT_PARAMS,
+    surface: str = "plane",
+) -> DepthResult:
+    """The rope's centre line (table frame, from I) and its state, from one depth image.
+
+    ``depth`` (H,W) metres along the optical axis (0: no return), ``K`` 3x3 intrinsics, ``pose``
+    4x4 camera-to-table (camera x right, y down, z forward; table top z = 0, z up).
+    ``initial_end`` (x, y) in table coordinates picks the I end; without it the end nearer the
+    table origin is I. Raises :class:`RecognitionError` (naming a pixel) instead of guessing.
+    """
+    hm = height_map(depth, K, pose, params)
+    g = build_graph(hm, rope_mask(hm, params), params)
+    detach_ends(g, params)
+    crossings = {cid: read_crossing(g, cid, params) for cid in sorted(g.branches)}
+    start, rule = choose_end(hm, g, initial_end, params)
+    check_widths(g, crossings, params)
+    check_stacked(g, crossings, params)
+    cells, z = walk(g, crossings, start, params)
+    other = next(n for n in g.ends if n != start)
+    tips = tuple(
+        ends[0] if node in g.touching else extend_tip(g, ends, params)
+        for node, ends in ((start, cells), (other, cells[::-1]))
+    )
+    cells = np.vstack([tips[0], cells, tips[1]])
+    z = np.r_[z[0], z, z[-1]]
+    chain = smooth(np.c_[hm.xy(cells), np.maximum(z, 0.0)], 1.5 * hm.cell)
+    state = recognize(chain, surface=surface)
+    px = tuple(hm.pixel(hm.xy(q), zq) for x in crossings.values() for q, zq in x.points)
+    return DepthResult(chain, state, (float(chain[0, 0]), float(chain[0, 1])), rule, px)
+
+
+def orient(res: DepthResult, ends: tuple[np.ndarray, np.ndarray] | None):
+    """(chain, state) with I chosen by the previous I and T positions ``ends`` (else as is)."""
+    if ends is None:
+        return res.chain, res.state
+    a, b = res.chain[0, :2], res.chain[-1, :2]
+    pi, pt = (np.asarray(e, dtype=float)[:2] for e in ends)
+    d = [np.hypot(*(a - pi)), np.hypot(*(a - pt)), np.hypot(*(b - pi)), np.hypot(*(b - pt))]
+    swap = int(np.argmin(d)) in (1, 2)  # the closest match labels both ends
+    return (res.chain[::-1].copy(), res.state.reversed()) if swap else (res.chain, res.state)
