@@ -33,6 +33,7 @@ from knotplan.core.diagram import Diagram
 from knotplan.geometry.depth.checks import check_stacked, check_widths
 from knotplan.geometry.depth.heightmap import DepthParams, HeightMap, height_map, rope_mask
 from knotplan.geometry.depth.junction import detach_ends, read_crossing
+from knotplan.geometry.depth.ridge import bridge_gaps
 from knotplan.geometry.depth.skeleton import build_graph
 from knotplan.geometry.depth.walk import choose_end, extend_tip, smooth, walk
 from knotplan.geometry.recognize import RecognitionError, recognize
@@ -78,7 +79,7 @@ def recognize_depth(
     table origin is I. Raises :class:`RecognitionError` (naming a pixel) instead of guessing.
     """
     hm = height_map(depth, K, pose, params)
-    g = build_graph(hm, rope_mask(hm, params), params)
+    g = build_graph(hm, bridge_gaps(hm, rope_mask(hm, params), params), params)
     detach_ends(g, params)
     crossings = {cid: read_crossing(g, cid, params) for cid in sorted(g.branches)}
     start, rule = choose_end(hm, g, initial_end, params)
