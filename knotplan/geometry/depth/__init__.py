@@ -25,6 +25,7 @@ Steps (rules, tolerances and the reasons in ``docs/perception.md``):
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +33,7 @@ import numpy as np
 from knotplan.core.diagram import Diagram
 from knotplan.geometry.depth.checks import check_stacked, check_widths
 from knotplan.geometry.depth.heightmap import DepthParams, HeightMap, height_map, rope_mask
-from knotplan.geometry.depth.junction import detach_ends, read_crossing
+from knotplan.geometry.depth.junction import detach_end, end_readings, read_crossing
 from knotplan.geometry.depth.ridge import bridge_gaps
 from knotplan.geometry.depth.skeleton import build_graph
 from knotplan.geometry.depth.walk import choose_end, extend_tip, smooth, walk
@@ -49,6 +50,7 @@ __all__ = [
 ]
 
 DEFAULT_PARAMS = DepthParams()
+MAX_READINGS = 16  # combinations of rope-end readings tried
 
 
 @dataclass(frozen=True)
@@ -80,7 +82,38 @@ def recognize_depth(
     """
     hm = height_map(depth, K, pose, params)
     g = build_graph(hm, bridge_gaps(hm, rope_mask(hm, params), params), params)
-    detach_ends(g, params)
+    options = end_readings(g, params)
+    combos = list(itertools.islice(itertools.product(*options.values()), MAX_READINGS + 1))
+    if len(combos) > MAX_READINGS:
+        c = next(iter(options))
+        raise RecognitionError(
+            f"rope ends against strands at {len(options)} junctions ({hm.where(g.nodes[c][0])} "
+            f"and more): more than {MAX_READINGS} readings"
+        )
+    results, first = [], None
+    for combo in combos:
+        gc = g.copy()
+        for cid, reading in zip(options, combo, strict=True):
+            detach_end(gc, cid, reading)
+        try:
+            results.append(_read(gc, initial_end, params, surface))
+        except RecognitionError as exc:
+            first = first or exc
+    if not results:
+        raise first
+    s0 = results[0].state
+    if any(res.state not in (s0, s0.reversed()) for res in results[1:]):
+        c = next(iter(options))
+        raise RecognitionError(
+            f"a rope end against a strand at {hm.where(g.nodes[c][0])}: {len(results)} readings "
+            "of the rope ends give different states"
+        )
+    return results[0]
+
+
+def _read(g, initial_end, params: DepthParams, surface: str) -> DepthResult:
+    """The chain and state of skeleton graph ``g`` whose rope ends are cut off (step 4, 5)."""
+    hm = g.hm
     crossings = {cid: read_crossing(g, cid, params) for cid in sorted(g.branches)}
     start, rule = choose_end(hm, g, initial_end, params)
     check_widths(g, crossings, params)

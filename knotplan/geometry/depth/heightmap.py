@@ -30,6 +30,7 @@ class DepthParams:
     min_cell: float = 0.001  # grid cell bounds
     max_cell: float = 0.003
     hint_radius: float = 0.05  # an initial-end hint must be within this of a rope end
+    end_turn: float = 90.0  # degrees: a strand past a rope end against it turns by less
     gap: float = 2.0  # skeleton ends closer than gap x diameter facing each other: one strand
     gap_angle: float = 60.0  # degrees: each end points at the other within this
     gap_level: float = 0.5  # ... if the surface between them is higher than gap_level x diameter

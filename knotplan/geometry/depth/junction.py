@@ -13,20 +13,23 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from knotplan.geometry.depth.heightmap import DepthParams, HeightMap, z_at
+from knotplan.geometry.depth.ridge import track
 from knotplan.geometry.depth.skeleton import Edge, SkeletonGraph, first_beyond, outward
 from knotplan.geometry.recognize import RecognitionError
 
 
-def detach_ends(g: SkeletonGraph, params: DepthParams) -> None:
-    """An odd number of strands meeting: a rope end lying against a strand's side.
+def end_readings(g: SkeletonGraph, params: DepthParams) -> dict[int, list]:
+    """The readings of every junction of an odd number of strands: a rope end lying against a
+    strand's side (the two merge in the mask).
 
     A reading takes one stub as the rope end and pairs the others into strands that each turn by
-    less than 60 degrees; exactly one reading must exist. Its end is cut off where it leaves the
-    junction (one rope diameter from the strand it touches) if nothing is raised where its tip
-    lies (a raised strand there might hide the tip under it, or the end lies on the strand).
-    Otherwise the junction is left as it is, to be refused.
+    less than 60 degrees, with nothing raised where the end's tip lies (a raised strand there
+    might hide the tip under it, or the end lies on the strand); its end is cut off where it
+    leaves the junction (one rope diameter from the strand it touches). Returns cluster id ->
+    [(end branch, exit index)], junctions without a reading left out (to be refused).
     """
     r = params.radius / g.hm.cell
+    out = {}
     for cid, br in sorted(g.branches.items()):
         if len(br) % 2 == 0:
             continue
@@ -34,23 +37,48 @@ def detach_ends(g: SkeletonGraph, params: DepthParams) -> None:
         c = pix.mean(axis=0)
         r_exit = max(2 * r, float(np.hypot(*(pix - c).T).max()) + r)
         try:
-            paths, exits, pos, dirs = branch_stubs(g, c, br, r_exit, r)
+            _, exits, pos, dirs = branch_stubs(g, c, br, r_exit, r)
         except RecognitionError:
             continue
-        readings = [
-            e
-            for e in br
-            for m in matchings([b for b in br if b != e])
-            if all(turn_degrees(pos, dirs, a, b) < 60 for a, b in m)
-        ]
-        if len(readings) != 1:
-            continue
-        end = readings[0]
-        tip = pos[end] - np.linspace(0, 3 * r, 7)[:, None] * dirs[end]
-        if _raised_near(g, tip, r, params):
-            continue
-        g.branches[cid] = [b for b in br if b != end]
-        _cut_end(g, end, exits[end])
+        ridge = {
+            b: track(
+                g.hm,
+                pos[b],
+                -dirs[b],
+                {o: (pos[o], dirs[o]) for o in br if o != b},
+                params,
+                4 * r_exit,
+            )
+            for b in br
+        }
+        readings = []
+        for end in br:
+            if not any(
+                all(
+                    turn_degrees(pos, dirs, a, b) < 60
+                    or (
+                        turn_degrees(pos, dirs, a, b) < params.end_turn
+                        and ridge[a] == b
+                        and ridge[b] == a
+                    )
+                    for a, b in m
+                )
+                for m in matchings([b for b in br if b != end])
+            ):
+                continue
+            tip = pos[end] - np.linspace(0, 3 * r, 7)[:, None] * dirs[end]
+            if not _raised_near(g, tip, r, params):
+                readings.append((end, exits[end]))
+        if readings:
+            out[cid] = readings
+    return out
+
+
+def detach_end(g: SkeletonGraph, cid: int, reading) -> None:
+    """Apply reading ``(end branch, exit index)`` of junction ``cid`` (see :func:`end_readings`)."""
+    end, exit_index = reading
+    g.branches[cid] = [b for b in g.branches[cid] if b != end]
+    _cut_end(g, end, exit_index)
 
 
 def _raised_near(g: SkeletonGraph, pts: np.ndarray, radius: float, params: DepthParams) -> bool:

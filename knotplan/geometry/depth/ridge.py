@@ -20,7 +20,7 @@ from skimage.morphology import skeletonize
 
 from knotplan.geometry.depth.heightmap import DepthParams, HeightMap, z_at
 
-__all__ = ["bridge_gaps", "skeleton_ends"]
+__all__ = ["bridge_gaps", "skeleton_ends", "track"]
 
 _RING = np.ones((3, 3), dtype=np.uint8)
 _OFFSETS = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)], dtype=float)
@@ -120,3 +120,43 @@ def bridge_gaps(hm: HeightMap, mask: np.ndarray, params: DepthParams) -> np.ndar
     # a one-cell line is enough for the skeleton; widen it where the rope is (thinning keeps it)
     grown = ndimage.binary_dilation(out & ~mask, structure=_RING) & (hm.z > low)
     return out | grown
+
+
+def track(hm: HeightMap, start, heading, targets: dict, params: DepthParams, reach: float):
+    """Follow the ridge from cell ``start`` along unit ``heading`` through a junction: the key
+    of the first of ``targets`` (key -> (cell, outward unit direction)) reached, or None.
+
+    Each step goes one cell ahead and moves sideways (at most half a cell, up to 0.6 radii
+    looked at) to the highest surface across the way: the strand's top, where it is its own.
+    Where the surface ahead is higher than the strand's own top by more than a radius, another
+    strand lies over it: there it goes straight on, by direction only (the hidden part). A
+    target is reached within 0.75 radii of its cell, going along its outward direction;
+    the track ends without one where the mask ends or after ``reach`` cells.
+    """
+    r = params.radius / hm.cell
+    p = np.asarray(start, dtype=float)
+    d = np.asarray(heading, dtype=float)
+    side = np.linspace(-0.6 * r, 0.6 * r, max(3, int(2.4 * r) | 1))
+    level = float(z_at(hm, p[None])[0])
+    for _ in range(int(reach)):
+        ahead = p + d
+        n = np.array([-d[1], d[0]])
+        zs = z_at(hm, ahead + side[:, None] * n)
+        if zs.max() > level + params.radius:
+            q = ahead  # under another strand: straight on
+        else:
+            q = ahead + float(np.clip(side[int(np.argmax(zs))], -0.5, 0.5)) * n
+            level = 0.8 * level + 0.2 * float(zs.max())
+        i, j = (int(v) for v in np.rint(q))
+        if not (0 <= i < hm.z.shape[0] and 0 <= j < hm.z.shape[1]):
+            return None
+        if hm.z[i, j] <= params.gap_level * 2 * params.radius:
+            return None  # off the rope
+        step = q - p
+        d = 0.7 * d + 0.3 * step / (np.linalg.norm(step) or 1.0)
+        d = d / (np.linalg.norm(d) or 1.0)
+        p = q
+        for key, (cell, out) in targets.items():
+            if np.hypot(*(p - cell)) < 0.75 * r and d @ out > 0.5:
+                return key
+    return None

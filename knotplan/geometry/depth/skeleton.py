@@ -98,6 +98,20 @@ class SkeletonGraph:
     branches: dict[int, list[tuple[int, bool]]]  # cluster -> (edge, True if the edge's a end)
     touching: set = field(default_factory=set)  # end nodes of rope ends lying against a strand
 
+    def copy(self) -> SkeletonGraph:
+        """A copy whose node, edge, end and branch lists can be changed (cutting ends off)."""
+        return SkeletonGraph(
+            self.hm,
+            self.mask,
+            [list(n) for n in self.nodes],
+            list(self.edges),
+            list(self.ends),
+            dict(self.cluster),
+            set(self.internal),
+            {c: list(b) for c, b in self.branches.items()},
+            set(self.touching),
+        )
+
 
 def _degrees(nodes, edges, alive) -> np.ndarray:
     deg = np.zeros(len(nodes), dtype=int)
