@@ -14,7 +14,7 @@ from knotplan.geometry.recognize import RecognitionError
 
 def check_widths(g: SkeletonGraph, crossings: dict[int, Crossing], params: DepthParams) -> None:
     """Refuse a strand wider than one rope away from crossings: two strands side by side."""
-    dt = ndimage.distance_transform_edt(g.mask)
+    dt = g.inside
     cell, r = g.hm.cell, params.radius / g.hm.cell
     limit = params.max_halfwidth * r + 0.5
     win = max(3, int(round(2 * r)))

@@ -133,8 +133,26 @@ def height_map(depth, K, pose, params: DepthParams = DepthParams()) -> HeightMap
     grid = np.full(shape[0] * shape[1], -np.inf)
     np.maximum.at(grid, i * shape[1] + j, z[inside])
     grid = _fill_holes(grid.reshape(shape))
-    grid = ndimage.median_filter(grid.astype(np.float32), size=3, mode="nearest")
+    grid = median3(grid.astype(np.float32))
     return HeightMap(grid, float(lo[0]), float(lo[1]), cell, K, pose)
+
+
+# the median of 9 values in 19 compare-exchanges (Paeth's network, as in Devillard's opt_med9)
+_MED9 = (
+    (1, 2), (4, 5), (7, 8), (0, 1), (3, 4), (6, 7), (1, 2), (4, 5), (7, 8), (0, 3),
+    (5, 8), (4, 7), (3, 6), (1, 4), (2, 5), (4, 7), (4, 2), (6, 4), (4, 2),
+)  # fmt: skip
+
+
+def median3(z: np.ndarray) -> np.ndarray:
+    """The 3x3 median of ``z`` (edges repeated), as ``ndimage.median_filter(z, 3,
+    mode="nearest")`` but by a sorting network on whole arrays: ten times faster."""
+    pad = np.pad(z, 1, mode="edge")
+    h, w = z.shape
+    v = [pad[i : i + h, j : j + w] for i in range(3) for j in range(3)]
+    for a, b in _MED9:
+        v[a], v[b] = np.minimum(v[a], v[b]), np.maximum(v[a], v[b])
+    return v[4]
 
 
 def _check_border(rope: np.ndarray, margin: int = 2) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 from skimage.morphology import skeletonize
 
 from knotplan.geometry.depth.heightmap import DepthParams, HeightMap, z_path
@@ -97,6 +98,7 @@ class SkeletonGraph:
     internal: set[int]  # edges inside a cluster
     branches: dict[int, list[tuple[int, bool]]]  # cluster -> (edge, True if the edge's a end)
     touching: set = field(default_factory=set)  # end nodes of rope ends lying against a strand
+    inside: np.ndarray | None = None  # distance of each cell to the mask's edge (cells)
 
     def copy(self) -> SkeletonGraph:
         """A copy whose node, edge, end and branch lists can be changed (cutting ends off)."""
@@ -110,6 +112,7 @@ class SkeletonGraph:
             set(self.internal),
             {c: list(b) for c, b in self.branches.items()},
             set(self.touching),
+            self.inside,
         )
 
 
@@ -177,7 +180,8 @@ def build_graph(hm: HeightMap, mask: np.ndarray, params: DepthParams) -> Skeleto
                 branches[cluster[node]].append((k, is_a))
     _check_covered(hm, skel, nodes, [edges[k] for k in alive])
     kept = [e if k in alive else None for k, e in enumerate(edges)]
-    return SkeletonGraph(hm, mask, nodes, kept, ends, cluster, internal, branches)
+    inside = ndimage.distance_transform_edt(mask)
+    return SkeletonGraph(hm, mask, nodes, kept, ends, cluster, internal, branches, set(), inside)
 
 
 def _overlap(hm: HeightMap, e: Edge, deg: np.ndarray, params: DepthParams) -> bool:
