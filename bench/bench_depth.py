@@ -214,6 +214,7 @@ def settled(args) -> None:
     client = connect()
     c = collections.Counter()
     reasons: collections.Counter = collections.Counter()
+    times: list[float] = []
     for k, d in enumerate(pool[: args.settled]):
         nrng = np.random.default_rng(offset + k)
         try:
@@ -237,12 +238,15 @@ def settled(args) -> None:
         cap = render_depth(client, per.camera, per.pose, nrng)
         if args.dump:
             _dump(args.dump, f"settled-{args.range}-{k:04d}", cap, truth_chain, truth)
+        t0 = time.perf_counter()
         try:
             res = recognize_depth(cap.depth, cap.K, cap.pose)
         except RecognitionError as exc:
+            times.append(time.perf_counter() - t0)
             c["refused"] += 1
             reasons[str(exc).split(" at ")[0].split(" (")[0][:70]] += 1
             continue
+        times.append(time.perf_counter() - t0)
         _, state = orient(res, (truth_chain[0], truth_chain[-1]))
         c["recognised" if canonical_code(state) == truth else "WRONG"] += 1
     print(f"settled ropes, range {args.range}, noise {args.noise_mm} mm")
@@ -250,6 +254,10 @@ def settled(args) -> None:
     print(f"  truth unreadable (not counted): {c['truth unreadable']}")
     for text, n in reasons.most_common():
         print(f"  refused {n:4d}: {text}")
+    if times:
+        times.sort()
+        med, p90 = statistics.median(times) * 1e3, times[int(0.9 * (len(times) - 1))] * 1e3
+        print(f"recognize_depth 640x480 (one call a frame): median {med:.1f} ms, p90 {p90:.1f} ms")
 
 
 def _dump(folder: str, name: str, cap, chain: np.ndarray, truth: str) -> None:

@@ -268,3 +268,43 @@ def test_raised_over_strand_and_stacked_end(scene) -> None:
     frame = capture(scene, folded, CAM, np.random.default_rng(5))
     with pytest.raises(RecognitionError, match="stacked"):
         _read(frame)
+
+
+# -- the ridge followed where the mask loses it (knotplan.geometry.depth.ridge) ------------------
+def _dip(xy, at, depth, half=0.01) -> np.ndarray:
+    """Centre heights on the table, lowered by ``depth`` (cosine, +-``half`` along the rope)
+    at the point of ``xy`` nearest ``at``: the rope's top dips below the mask level there."""
+    arc = np.r_[0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    i = int(np.argmin(np.hypot(*(xy - at).T)))
+    t = np.clip(np.abs(arc - arc[i]) / half, 0, 1)
+    return 0.006 - depth * 0.5 * (1 + np.cos(np.pi * t))
+
+
+def test_strand_cut_in_the_mask_is_followed(scene) -> None:
+    # a bent strand whose top dips to 8 mm for 6 mm (below the 9.6 mm mask level, as a settled
+    # rope's link joint does): the skeleton has four ends; the ridge between the two facing
+    # ends is above half a diameter, so they are one strand
+    xy = _poly((0.40, 0.0), (0.55, 0.0), _arc((0.55, 0.05), 0.05, -math.pi / 2, 0), (0.6, 0.15))
+    chain = np.c_[xy, _dip(xy, (0.48, 0.0), 0.005)]
+    frame = capture(scene, chain, CAM, np.random.default_rng(8))
+    res = _read(frame)
+    assert res.state.n == 0
+    length = np.hypot(*np.diff(res.chain[:, :2], axis=0).T).sum()
+    assert abs(length - np.hypot(*np.diff(xy, axis=0).T).sum()) < 0.02
+
+
+def test_under_strand_pressed_down_beside_the_over_strand(scene) -> None:
+    # a kink whose under strand dips below the mask level just beside the over strand (cut off
+    # from the crossing in the mask): the ridge from the cut end runs under the raised strand
+    xy = kink_chain(400)[:, :2] * 1.2 + [0.55, 0.0]
+    pas = find_passages(xy)
+    arc = pas.arc
+    hump = np.clip(np.cos((arc - pas.s[0]) / 0.025 * np.pi / 2), 0, None)
+    hump[np.abs(arc - pas.s[0]) > 0.025] = 0.0
+    z = 0.006 + 0.012 * hump
+    under = pas.s[1]
+    i = int(np.argmin(np.abs(arc - under - 0.014)))  # 14 mm past the crossing
+    z -= 0.006 - _dip(xy, xy[i], 0.005, half=0.008)
+    chain = np.c_[xy, z]
+    frame = capture(scene, chain, CAM, np.random.default_rng(9))
+    assert _read(frame, initial_end=tuple(chain[0, :2])).state == recognize(chain)
