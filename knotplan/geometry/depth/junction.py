@@ -23,10 +23,11 @@ def end_readings(g: SkeletonGraph, params: DepthParams) -> dict[int, list]:
     strand's side (the two merge in the mask).
 
     A reading takes one stub as the rope end and pairs the others into strands that each turn by
-    less than 60 degrees, with nothing raised where the end's tip lies (a raised strand there
-    might hide the tip under it, or the end lies on the strand); its end is cut off where it
-    leaves the junction (one rope diameter from the strand it touches). Returns cluster id ->
-    [(end branch, exit index)], junctions without a reading left out (to be refused).
+    less than 60 degrees (90 if the ridge tracker confirms the pair); its end is cut off where it
+    leaves the junction (one rope diameter from the strand it touches). A junction where some
+    reading's tip lies where something is raised (a raised strand there might hide the tip
+    under it, or the end lies on the strand) has no readings. Returns cluster id -> [(end
+    branch, exit index)], junctions without a reading left out (to be refused).
     """
     r = params.radius / g.hm.cell
     out = {}
@@ -67,10 +68,10 @@ def end_readings(g: SkeletonGraph, params: DepthParams) -> dict[int, list]:
             ):
                 continue
             tip = pos[end] - np.linspace(0, 3 * r, 7)[:, None] * dirs[end]
-            if not _raised_near(g, tip, r, params):
-                readings.append((end, exits[end]))
-        if readings:
-            out[cid] = readings
+            readings.append((end, exits[end], _raised_near(g, tip, r, params)))
+        # an end whose tip may hide under a raised strand makes the junction unreadable
+        if readings and not any(raised for *_, raised in readings):
+            out[cid] = [(end, k) for end, k, _ in readings]
     return out
 
 
