@@ -8,6 +8,8 @@ Steps (rules, tolerances and the reasons in ``docs/perception.md``):
    holes filled from their neighbours, and a 3x3 median taken against noise.
 2. **Rope mask**: cells higher than ``level`` times the rope diameter; anything taller than
    ``max_height`` is not rope (arm, gripper): refused if it comes near the rope, ignored if not.
+   Where a strand's top dips below that level, the cut is followed along its ridge
+   (:func:`knotplan.geometry.depth.ridge.bridge_gaps`).
 3. **Skeleton** (scikit-image) -> a pixel graph -> ends, junctions and the paths between them;
    short spurs are pruned; junctions joined by short paths, and forks joined by a raised path
    (one strand lying on another: a shallow crossing), merged into one cluster.
@@ -15,7 +17,9 @@ Steps (rules, tolerances and the reasons in ``docs/perception.md``):
    over/under from the heights of each strand just outside the other's footprint (the over
    strand raised on both sides). Six or eight stubs are two or three crossings, paired by
    straight continuation (exactly one pairing must exist). An odd count is a rope end lying
-   against a strand (exactly one straight reading, nothing raised at the tip). Anything else
+   against a strand: its readings (straight, or bent along a ridge the tracker follows, none
+   with its tip by a raised strand) at all such junctions are tried together, and all that
+   walk must agree on the state. Anything else
    (no or several readings, strands side by side, a height difference below ``height_tol``)
    raises :class:`RecognitionError` naming the pixel.
 5. **Chain**: walked from the initial end (the hint's nearest end, else the end nearer the table

@@ -7,7 +7,12 @@ other across the cut. :func:`bridge_gaps` follows the ridge across such a cut: t
 closer than ``gap`` diameters, each pointing at the other (within ``gap_angle`` degrees), with
 the surface between them everywhere higher than ``gap_level`` diameters (the rope is there, only
 lower; a gap between two different rope pieces lies at table height), are one strand: the cells
-along the line between them are added to the mask.
+along the line between them are added to the mask; so is the line from an end to a raised
+strand it points at (the strand passes under it, pressed down beside it).
+
+:func:`track` follows a strand's top step by step from a junction's exit, straight on by
+direction where another strand lies over it, to the exit it reaches: a rope-end reading whose
+strand turns more than the straight reading allows is accepted where the ridge confirms it.
 """
 
 from __future__ import annotations
