@@ -86,9 +86,6 @@ LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
 LIFT_OTHER_UNDER_CLEAR = 0.06
 #: How far short of segment k an end too far for lift-other is laid first.
 LIFT_OTHER_APPROACH = 0.035
-#: A crossing whose two passages both lie this close to an end is that end's tip curled back
-#: onto its own rope (:func:`curled_tip`).
-CURL_REACH = 0.05
 #: A crossing this close to an end (m, along the rope) is the tip resting on a strand: too
 #: close for the recogniser to tell whether the end crosses it (:func:`touching_tip`).
 TIP_TOUCH = 0.004
@@ -532,22 +529,16 @@ def retract_reaches(chain: np.ndarray, points: np.ndarray, end: str) -> bool:
     return seen == reached or abs(seen - reached) <= 0.02
 
 
-def curled_tip(chain: np.ndarray, end: str) -> bool:
-    """Whether the crossing nearest ``end`` in the recognised ``chain`` is the tip curled back
-    onto its own rope: both its passages within :data:`CURL_REACH` of that end.
-
-    Such a curl is the end link folded back over the rope before it (an end laid by its
-    second link can leave it so). A retract, made for a crossing with another strand, carries
-    the whole tail back 4 cm and leaves the fold (retracts of such curls came out 0 of 7 times
-    in the overhand runs of ``docs/performance.md``); laying the tip straight on unfolds it
-    (:func:`plan_straighten_tip`). Whether the link centres show the curl or only the chain's
-    tip does (:func:`retract_reaches`) makes no difference to that."""
+def curled_tip(chain: np.ndarray, points: np.ndarray, end: str) -> bool:
+    """Whether the crossing nearest ``end`` is the tip curled back onto its own rope (the
+    crossing's other passage within 5 cm of that end), out of the link centres' sight
+    (:func:`retract_reaches`)."""
+    if retract_reaches(chain, points, end):
+        return False
     c, _ = nearest_crossing(chain, end)
     if c is None:
         return False
-    if end == "I":
-        return c.s_second < CURL_REACH
-    return c.s_first > float(arclength(chain)[-1]) - CURL_REACH
+    return c.s_second < 0.05 if end == "I" else c.s_first > float(arclength(chain)[-1]) - 0.05
 
 
 def plan_straighten_tip(points: np.ndarray, end: str) -> HandPlan:

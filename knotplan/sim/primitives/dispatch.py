@@ -266,7 +266,7 @@ def perform_move(
     The move is done by its :func:`stand_in`, counting segments on the recogniser's chain
     (with tips); a kink under an end is always made in two (the self-cross path stopped
     short, then the lift). A retract whose nearest crossing is the tip curled back onto its
-    own rope (a kink a few centimetres round) straightens the tip instead
+    own rope, which the link centres do not show, straightens the tip instead
     (:func:`~knotplan.sim.primitives.crossings.curled_tip`).
 
     Raises :class:`MoveRefused` when the move has no primitive (:func:`unsupported_reason`)
@@ -284,7 +284,7 @@ def perform_move(
     spec = stand_in(named, n_seg)
     if spec.kind in ("C_I-", "C_T-"):
         pts = rope_points(sim.rope)
-        if curled_tip(chain, spec.kind[2]):
+        if curled_tip(chain, pts, spec.kind[2]):
             with _refusal(text):
                 first = plan_straighten_tip(pts, spec.kind[2])
                 paths = hand_paths(sim, first)

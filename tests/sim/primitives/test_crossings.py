@@ -47,7 +47,7 @@ def test_a_tip_curled_onto_its_own_link_is_laid_straight() -> None:
     centres = np.concatenate([centres, [[xs[-1] + 0.004, 0.014, 0.012]]])  # end link turned up
     chain = np.concatenate([[[-0.008, 0.0, 0.006]], centres, [[xs[-1] - 0.006, -0.004, 0.018]]])
     assert len(segment_bounds(chain)) == 3 and len(segment_bounds(centres)) == 1
-    assert not retract_reaches(chain, centres, "T") and curled_tip(chain, "T")
+    assert not retract_reaches(chain, centres, "T") and curled_tip(chain, centres, "T")
     assert retract_reaches(chain[:-2], centres[:-1], "T")  # without the curl: nothing to miss
     hp = plan_straighten_tip(centres, "T")
     assert hp.grasp_index == len(centres) - 1
@@ -61,28 +61,7 @@ def test_a_tip_curled_onto_its_own_link_is_laid_straight() -> None:
     centres = np.column_stack([xy, np.full(len(xy), 0.006)])
     chain = np.concatenate([[[0.5, -0.068, 0.006]], centres, [[0.504, 0.0, 0.018]]])
     assert len(segment_bounds(chain)) == 3 and not retract_reaches(chain, centres, "T")
-    assert not curled_tip(chain, "T")
-
-
-def test_a_curl_the_link_centres_show_is_a_curl_too() -> None:
-    """The T tip hooked back across its own rope: a loop of about 4 cm that the centres
-    themselves show (as the arm leaves a laid end whose last links fold back) is laid
-    straight, not retracted; a loop of 9 cm is a kink."""
-    from knotplan.sim.primitives.crossings import curled_tip
-
-    def chain_with_tip(size: float) -> np.ndarray:
-        """A straight rope whose T tip hooks round (a loop of about 3 x size of rope) and
-        back across the rope under it."""
-        xs = np.arange(0.0, 0.9, 0.015)
-        body = np.stack([xs, np.zeros_like(xs), np.full_like(xs, 0.006)], axis=1)
-        x0 = xs[-1]
-        hook = [[x0 + size / 2, size / 2, 0.006], [x0, size, 0.006], [x0 - size / 3, -size, 0.018]]
-        return np.concatenate([body, np.array(hook)])
-
-    assert len(segment_bounds(chain_with_tip(0.012))) == 3
-    assert curled_tip(chain_with_tip(0.012), "T")
-    assert not curled_tip(chain_with_tip(0.03), "T")  # a loop of 9 cm: a kink, retracted
-    assert not curled_tip(chain_with_tip(0.012), "I")  # the I end lies straight
+    assert not curled_tip(chain, centres, "T")
 
 
 def test_lift_other_keeps_clear_of_rope_resting_on_the_strand(monkeypatch) -> None:
