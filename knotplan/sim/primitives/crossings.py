@@ -547,13 +547,9 @@ def plan_straighten_tip(points: np.ndarray, end: str) -> HandPlan:
 
     Only for a curl: a tip whose last millimetres lie across other rope is retracted as
     usual (drawing it back by its end link seldom gives the planned state)."""
-    gi, second, back = (0, 1, 3) if end == "I" else (len(points) - 1, len(points) - 2, -4)
+    second, back = (1, 3) if end == "I" else (len(points) - 2, -4)
     along = points[second, :2] - points[back, :2]  # outwards, towards the tip
-    target = points[second, :2] + 0.05 * along / (np.linalg.norm(along) + 1e-12)
-    yaw = yaw_at(points, gi)
-    return HandPlan(
-        gi, yaw, carry([points[gi, :2], target], yaw, 0.03, 0.012), f"straighten end {end}"
-    )
+    return _lay_end_link(points, end, points[second, :2], along, 0.05, 0.03, "straighten")
 
 
 def touching_tip(chain: np.ndarray) -> str | None:
@@ -572,8 +568,13 @@ def plan_withdraw_tip(points: np.ndarray, end: str) -> HandPlan:
     end plainly does not cross that strand and the state can be read again."""
     gi, back = (0, 2) if end == "I" else (len(points) - 1, -3)
     toward = points[back, :2] - points[gi, :2]  # from the tip back along its tail
-    target = points[gi, :2] + WITHDRAW * toward / (np.linalg.norm(toward) + 1e-12)
+    return _lay_end_link(points, end, points[gi, :2], toward, WITHDRAW, 0.02, "withdraw")
+
+
+def _lay_end_link(points, end: str, origin, direction, distance: float, lift: float, verb: str):
+    """Hold ``end``'s end link, lift it to ``lift`` and lay it (12 mm) ``distance`` from
+    ``origin`` along ``direction``."""
+    gi = 0 if end == "I" else len(points) - 1
+    target = origin + distance * direction / (np.linalg.norm(direction) + 1e-12)
     yaw = yaw_at(points, gi)
-    return HandPlan(
-        gi, yaw, carry([points[gi, :2], target], yaw, 0.02, 0.012), f"withdraw end {end}"
-    )
+    return HandPlan(gi, yaw, carry([points[gi, :2], target], yaw, lift, 0.012), f"{verb} end {end}")
