@@ -8,6 +8,8 @@ Usage::
         --moves "R_I+(1,l,-,ccw) C_T+(1,r,U,cw) C_T+(3,r,L,cw) C_T+(3,l,U)"
     python bench/bench_execute.py --target figure-eight --seeds 30 --stop-after 2
     python bench/bench_execute.py --target overhand --range held   # seeds 270..299
+    python bench/bench_execute.py --target overhand --range held \
+        --costs catalog/costs/rv6sl-calibrated.toml               # the measured costs
 
 Seed ranges: ``--range tune`` is seeds 0..9, the range the motions were developed on;
 ``--range held`` is seeds 270..299, which nothing is tuned on. Success rates are printed with
@@ -66,6 +68,7 @@ def main() -> None:
     ap.add_argument("--log-dir", type=Path, help="write one MCAP per run here")
     ap.add_argument("--moves", help="run this plan (space-separated moves) from straight")
     ap.add_argument("--stop-after", type=int, help="end each run after this many moves")
+    ap.add_argument("--costs", help="cost model TOML (default: Table I)")
     args = ap.parse_args()
     if args.range:
         args.first_seed, args.seeds = RANGES[args.range]
@@ -95,6 +98,7 @@ def main() -> None:
                 images=log is not None,
                 planned=_planned(args.moves, target) if args.moves else None,
                 stop_after=args.stop_after,
+                costs=args.costs,
             )
             walls.append(time.perf_counter() - t0)
             ok += res.success

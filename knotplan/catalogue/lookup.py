@@ -11,7 +11,7 @@ from __future__ import annotations
 from knotplan.catalogue.read import cheapest_with_knot, find_state, plan_to
 from knotplan.catalogue.store import Catalogue, open_catalogue
 from knotplan.core.diagram import Diagram
-from knotplan.core.moves import apply_move
+from knotplan.core.moves import apply_move, cost_key
 from knotplan.core.notation import format_code, parse_move
 from knotplan.errors import CatalogueError
 from knotplan.planning.costs import CostModel
@@ -36,7 +36,8 @@ def _replay(cat: Catalogue, sid: int, start: Diagram, cost: CostModel) -> Plan:
     steps, state = [], start
     for text, _cls, _c, _code in plan_to(cat, sid):
         step = apply_move(state, parse_move(text))
-        steps.append(PlanStep(step.move, step.cost_class, cost(step.cost_class), step.state))
+        price = cost(cost_key(state, step.move, step.cost_class))
+        steps.append(PlanStep(step.move, step.cost_class, price, step.state))
         state = step.state
     return Plan(start, tuple(steps), sum(x.cost for x in steps))
 

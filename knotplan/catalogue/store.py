@@ -70,6 +70,11 @@ class BuildSettings:
             raise CatalogueError(f"surface must be plane or sphere, got {self.surface!r}")
         if self.ends not in ENDS:
             raise CatalogueError(f"ends must be oriented or unoriented, got {self.ends!r}")
+        if refined := self.costs.variants():
+            raise CatalogueError(
+                f"cost model {self.costs.name} prices {next(iter(refined))} apart from its"
+                " class; catalogues price by class only (plan without --catalog for it)"
+            )
         bad = [k for k in self.moves if k not in ALL_KINDS]
         if bad or not self.moves:
             raise CatalogueError(

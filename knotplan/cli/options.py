@@ -69,7 +69,10 @@ ends_option = click.option(
 )
 
 costs_option = click.option(
-    "--costs", "costs_path", type=click.Path(dir_okay=False), help="Cost model TOML."
+    "--costs",
+    "costs_path",
+    type=click.Path(dir_okay=False),
+    help="Cost model TOML, or a shipped model's name (paper-table1, rv6sl-calibrated).",
 )
 
 catalog_option = click.option(

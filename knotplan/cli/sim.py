@@ -61,6 +61,7 @@ def execute_cmd(
         knotplan execute --to overhand --seed 1 --perception camera --log camera.mcap
         knotplan plan --to overhand --json > p.json && knotplan execute --plan p.json --log p.mcap
     """
+    from knotplan.planning.costs import load_costs
     from knotplan.planning.plan import read_plan
     from knotplan.sim.run import RunError, plan_warnings, planned_from_plan, run
 
@@ -70,7 +71,7 @@ def execute_cmd(
     planned, warnings = None, []
     if plan_path is not None:
         start, planned, target = planned_from_plan(read_plan(plan_path), start)
-        warnings = plan_warnings(start, planned)
+        warnings = plan_warnings(start, planned, load_costs(costs_path))
         if not as_json:
             render_plan_warnings(warnings)
     with atomic_path(log_path, inputs=(plan_path, costs_path)) as tmp_log:

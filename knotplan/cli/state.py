@@ -10,7 +10,14 @@ from knotplan.cli.options import costs_option, domain_errors, emit_json, json_op
 from knotplan.cli.render import console, render_moves, render_state, render_targets
 from knotplan.core.canonical import canonical_code
 from knotplan.core.describe import describe
-from knotplan.core.moves import apply_move, apply_moves, candidate_moves, count_moves, parse_kinds
+from knotplan.core.moves import (
+    apply_move,
+    apply_moves,
+    candidate_moves,
+    cost_key,
+    count_moves,
+    parse_kinds,
+)
 from knotplan.core.notation import parse_moves
 from knotplan.errors import NotationError
 from knotplan.limits import MOVES_LIST_DEFAULT
@@ -98,7 +105,7 @@ def moves_cmd(state, pdata, faces, surface, ends, kinds, costs_path, limit, as_j
             {
                 "move": str(step.move),
                 "class": step.cost_class,
-                "cost": cost_json(cost(step.cost_class)),
+                "cost": cost_json(cost(cost_key(d, m, step.cost_class))),
                 "face_list": step.state.face_list_text(),
                 "code": canonical_code(step.state, step.state.surface, ends),
             }

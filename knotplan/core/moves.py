@@ -72,6 +72,30 @@ class Step:
     cost_class: str
 
 
+#: The refinement :func:`cost_key` adds to a kink move's class away from the ends.
+INNER = "inner"
+
+
+def cost_key(d: Diagram, m: Move, cost_class: str) -> str:
+    """The key a cost model prices ``m`` on ``d`` by: ``cost_class``, refined to
+    ``cost_class:inner`` for a kink made on an inner segment (``R_I+(k)``, ``1 < k < n``) or
+    removed with its loop between two inner crossings (``R_I-(k)``, ``2 < k < n - 1``), where
+    ``n`` is the number of segments. A model that does not price the refinement prices it as
+    the class (``docs/planner.md``).
+
+    >>> from knotplan.core.notation import parse_move
+    >>> kinked = apply_move(Diagram.straight(), parse_move("R_I+(1,l,-,ccw)")).state
+    >>> cost_key(kinked, parse_move("R_I+(2,r,+,cw)"), "RM_I+(in)")
+    'RM_I+(in):inner'
+    >>> cost_key(kinked, parse_move("R_I+(1,r,+,cw)"), "RM_I+(in)")
+    'RM_I+(in)'
+    """
+    n = d.nsegments
+    seg = m.segs[0] if m.segs else 0
+    inner = (m.kind == "R_I+" and 1 < seg < n) or (m.kind == "R_I-" and 2 < seg < n - 1)
+    return f"{cost_class}:{INNER}" if inner else cost_class
+
+
 # -- building blocks ------------------------------------------------------------------------------
 def _sphere(word: list[int], over: list[bool], eps: dict[int, int]) -> Diagram:
     """Relabel crossings by first passage; no planarity check (callers check what they need)."""

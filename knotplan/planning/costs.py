@@ -10,9 +10,12 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
+from knotplan.core.moves import INNER
 from knotplan.errors import CostError
 from knotplan.inputs import clip, read_text_bounded
 from knotplan.limits import MAX_COST, MAX_COSTS_BYTES
@@ -40,6 +43,15 @@ CLASSES: tuple[str, ...] = (
     "RM_III",
 )
 
+#: Refined keys (:func:`knotplan.core.moves.cost_key`) a cost table may price apart from their
+#: class; a table that does not prices each as its class.
+VARIANTS: tuple[str, ...] = tuple(
+    f"{c}:{INNER}" for c in ("RM_I+(in)", "RM_I+(out)", "RM_I-(in)", "RM_I-(out)")
+)
+
+#: Every key a ``[costs]`` table may set.
+KEYS: tuple[str, ...] = CLASSES + VARIANTS
+
 DEFAULT_NAME = "paper-table1"
 
 #: The word a cost table uses for a move that must never be made (its cost is ``math.inf``).
@@ -48,28 +60,60 @@ FORBIDDEN = "forbidden"
 
 @dataclass(frozen=True)
 class CostModel:
-    """A total map from cost class to a non-negative cost; call it with a class name.
+    """A total map from cost class to a non-negative cost, with optional prices for refined
+    keys (:data:`VARIANTS`); call it with a class or a refined key.
 
-    A forbidden class costs ``math.inf``; searches never take such a move.
+    A forbidden key costs ``math.inf``; searches never take such a move. ``measured`` lists
+    the keys whose price a calibration measured (the ``[costs]`` lines of a file with a
+    ``[calibration]`` table).
+
+    >>> model = load_costs().with_costs({"RM_I+(in):inner": 9.0})
+    >>> model("RM_I+(in):inner"), model("RM_I+(out):inner"), model.floor("RM_I+(in)")
+    (9.0, 25.0, 1.0)
     """
 
     name: str
     table: tuple[tuple[str, float], ...]
+    measured: tuple[str, ...] = ()
 
-    def __call__(self, cost_class: str) -> float:
-        return dict(self.table)[cost_class]
+    @cached_property
+    def _prices(self) -> dict[str, float]:
+        return dict(self.table)
+
+    def __call__(self, key: str) -> float:
+        prices = self._prices
+        return prices[key] if key in prices else prices[key.partition(":")[0]]
 
     def as_dict(self) -> dict[str, float]:
         return dict(self.table)
 
+    def variants(self) -> dict[str, float]:
+        """The refined keys this model prices apart from their class."""
+        return {k: c for k, c in self.table if k in VARIANTS}
+
+    def floor(self, cost_class: str) -> float:
+        """The least price of the class and its refined keys (a search's lower bound)."""
+        prefix = cost_class + ":"
+        return min(c for k, c in self.table if k == cost_class or k.startswith(prefix))
+
+    def forbidding(self, keys: Iterable[str]) -> CostModel:
+        """The same model (same name) with ``keys`` forbidden: moves nothing can make."""
+        return CostModel(
+            self.name, _ordered({**self._prices, **dict.fromkeys(keys, math.inf)}), self.measured
+        )
+
     def with_costs(self, changes: dict[str, float]) -> CostModel:
-        """A copy with the classes in ``changes`` repriced."""
-        unknown = [c for c in changes if c not in CLASSES]
+        """A copy with the keys in ``changes`` repriced."""
+        unknown = [c for c in changes if c not in KEYS]
         if unknown:
             raise CostError(f"unknown cost class {unknown[0]!r}")
         table = dict(self.table)
         table.update(changes)
-        return CostModel(f"{self.name}+changes", tuple((c, table[c]) for c in CLASSES))
+        return CostModel(f"{self.name}+changes", _ordered(table), self.measured)
+
+
+def _ordered(table: dict[str, float]) -> tuple[tuple[str, float], ...]:
+    return tuple((k, table[k]) for k in KEYS if k in table)
 
 
 def _line_of(text: str, key: str) -> int | None:
@@ -96,16 +140,16 @@ def parse_costs(text: str, source: str = "<costs>") -> CostModel:
     costs = data.get("costs")
     if not isinstance(costs, dict):
         raise CostError(f"{source}: no [costs] table")
-    base: dict[str, float] = {}
+    base = CostModel("", ())
     if "base" in data:
         if data["base"] == source:
             raise CostError(f"{source}: a cost model cannot be its own base")
-        base = parse_costs(_shipped(str(data["base"])), str(data["base"])).as_dict()
-    table = dict(base)
+        base = parse_costs(_shipped(str(data["base"])), str(data["base"]))
+    table = base.as_dict()
     for key, value in costs.items():
         line = _line_of(text, key)
         where = f"{source}, line {line}" if line else source
-        if key not in CLASSES:
+        if key not in KEYS:
             raise CostError(f"{where}: unknown cost class {key!r}")
         table[key] = _cost_value(value, f"{where}: cost of {key}")
     missing = [c for c in CLASSES if c not in table]
@@ -115,7 +159,10 @@ def parse_costs(text: str, source: str = "<costs>") -> CostModel:
             + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else "")
             + '; list every class or set base = "paper-table1"'
         )
-    return CostModel(str(data.get("name", source)), tuple((c, table[c]) for c in CLASSES))
+    measured = set(base.measured) | (set(costs) if "calibration" in data else set())
+    return CostModel(
+        str(data.get("name", source)), _ordered(table), tuple(k for k in KEYS if k in measured)
+    )
 
 
 def _cost_value(value: object, what: str) -> float:
@@ -140,11 +187,19 @@ def cost_json(cost: float) -> float | str:
     return FORBIDDEN if math.isinf(cost) else cost
 
 
+def cost_names() -> list[str]:
+    """Names of the shipped cost models (``catalog/costs``), sorted."""
+    return sorted(p.name[:-5] for p in shipped("costs").iterdir() if p.name.endswith(".toml"))
+
+
 def load_costs(path: str | Path | None = None) -> CostModel:
-    """Load a cost model from a TOML file, or the shipped Table I model when ``path`` is None."""
+    """Load a cost model from a TOML file, or the shipped model of that name (no such file,
+    no suffix: ``rv6sl-calibrated``), or the shipped Table I model when ``path`` is None."""
     if path is None:
         return parse_costs(_shipped(DEFAULT_NAME), DEFAULT_NAME)
     p = Path(path)
+    if not p.exists() and str(path) in cost_names():
+        return parse_costs(_shipped(str(path)), str(path))
     try:
         text = read_text_bounded(p, MAX_COSTS_BYTES, "cost file")
     except OSError as exc:

@@ -41,13 +41,14 @@ from knotplan.core.moves import (
     Step,
     apply_move,
     candidate_moves,
+    cost_key,
     forward_moves,
     inverse_kind,
     preview,
 )
 from knotplan.core.notation import format_code
 from knotplan.errors import MoveError, NoPlanError, SearchLimitError
-from knotplan.planning.costs import load_costs
+from knotplan.planning.costs import CostModel, load_costs
 from knotplan.planning.plan import Plan, PlanStep
 
 INVERSE_MOVES = ("R_I-", "C_I-", "C_T-")
@@ -108,7 +109,7 @@ def successors(d: Diagram, kinds: Iterable[str], cost: Cost) -> Iterator[tuple[S
     """Every legal move of ``d`` of the given kinds, with its cost."""
     for m in candidate_moves(d, kinds):
         step = apply_move(d, m)
-        c = cost(step.cost_class)
+        c = cost(cost_key(d, m, step.cost_class))
         if c != math.inf:  # a forbidden move is never taken
             yield step, c
 
@@ -129,7 +130,7 @@ def predecessors(
             continue
         for fm in forward_moves(pred, d, kind, um):
             step = apply_move(pred, fm)
-            c = cost(step.cost_class)
+            c = cost(cost_key(pred, fm, step.cost_class))
             if c != math.inf:
                 yield step, pred, c
 
@@ -214,7 +215,7 @@ class _Heuristic:
                 continue
             he = estimate(m, n_after)
             if he is not None:
-                yield m, mcls, cost(mcls), he
+                yield m, mcls, cost(cost_key(d, m, mcls)), he
 
 
 def _search(
@@ -291,8 +292,13 @@ def _search_back(
     return goals
 
 
+def _floor(cost: Cost, cost_class: str) -> float:
+    """The least price of a class and its refined keys (what a lower bound may assume)."""
+    return cost.floor(cost_class) if isinstance(cost, CostModel) else cost(cost_class)
+
+
 def _cheapest(cost: Cost, classes: Iterable[str]) -> float:
-    return min(cost(c) for c in classes)
+    return min(_floor(cost, c) for c in classes)
 
 
 def _kink_break_cost(kinds: tuple[str, ...], cost: Cost) -> float:
@@ -431,7 +437,7 @@ class _KnotHeuristic(_Heuristic):
 
     def __init__(self, kinds: tuple[str, ...], cost: Cost, goal: KnotGoal, bound: int):
         self.per = _kink_break_cost(kinds, cost)
-        self.cheapest = min(cost(c) for c in _classes_of(kinds))
+        self.cheapest = _cheapest(cost, _classes_of(kinds))
         self.goal, self.bound = goal, bound
 
     def _value(self, j: int, inner: int, n: int) -> float | None:
@@ -475,7 +481,8 @@ class _KnotHeuristic(_Heuristic):
                         big = is_out and (side == "l") == (t == "cw")
                         cls = "RM_I+(out)" if big else "RM_I+(in)"
                         for sign in ("+", "-"):
-                            yield Move("R_I+", (seg,), (side,), sign, t), cls, priced(cls), he
+                            m = Move("R_I+", (seg,), (side,), sign, t)
+                            yield m, cls, priced(cost_key(d, m, cls)), he
         for kind, end, own in (("C_I+", dart(1, True), 1), ("C_T+", dart(nseg, True), nseg)):
             if kind not in kinds:
                 continue

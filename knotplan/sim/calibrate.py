@@ -1,13 +1,14 @@
 """Calibration: the cost of each primitive class measured on the simulated arm.
 
 A **calibration class** is a cost class of :data:`knotplan.planning.costs.CLASSES` that the arm
-has a motion for, or a finer variant of one (``RM_I+(in):inner``, the twist, is priced apart
-from the kink at an end). Each has a fixed, documented list of start states, a state code and
-one move of that class from it (:data:`CALIBRATION_CLASSES`). A **trial** lays one start state
-out as a rope (:func:`knotplan.sim.run.start_points`), performs the one move on one seed with no
-retry (:func:`knotplan.sim.execute.execute_moves`, ``max_retries=0``) and recognises the rope
-with the real recogniser; it succeeds when the recognised canonical code is the one the model
-gives (:func:`knotplan.core.moves.apply_move`).
+has a motion for, or a refined key of one (:data:`knotplan.planning.costs.VARIANTS`:
+``RM_I+(in):inner``, the twist, is priced apart from the kink at an end). Each has a fixed,
+documented list of start states, a state code and one move of that class from it
+(:data:`CALIBRATION_CLASSES`). A **trial** lays one start state out as a rope
+(:func:`knotplan.sim.run.start_points`), performs the one move on one seed with no retry
+(:func:`knotplan.sim.execute.execute_moves`, ``max_retries=0``) and recognises the rope with the
+real recogniser; it succeeds when the recognised canonical code is the one the model gives
+(:func:`knotplan.core.moves.apply_move`).
 
 Trials are appended to a JSON-lines results file, one line per trial, flushed as it is written;
 a calibration run against a file that already holds some trials runs only the missing ones, so a
@@ -36,11 +37,11 @@ from pathlib import Path
 import tomli_w
 
 from knotplan.core.canonical import canonical_code, from_code
-from knotplan.core.moves import apply_move
+from knotplan.core.moves import apply_move, cost_key
 from knotplan.core.notation import parse_move
 from knotplan.errors import KnotplanError, MoveError, NotationError
 from knotplan.files import atomic_output, check_not_input
-from knotplan.planning.costs import CLASSES, DEFAULT_NAME
+from knotplan.planning.costs import DEFAULT_NAME, KEYS
 
 __all__ = [
     "CALIBRATION_CLASSES",
@@ -170,7 +171,7 @@ def describe_classes(classes: Sequence[CalibrationClass]) -> list[dict]:
             "cost_class": c.cost_class,
             "about": c.about,
             "starts": [
-                {"state": s.state, "move": s.move, "expected": expected_code(s, c.cost_class)}
+                {"state": s.state, "move": s.move, "expected": expected_code(s, c.name)}
                 for s in c.starts
             ],
         }
@@ -196,17 +197,17 @@ class Trial:
         return (self.cls, self.state, self.move, self.seed)
 
 
-def expected_code(start: Start, cost_class: str) -> str:
-    """The canonical code after ``start.move``; the move must be of ``cost_class``."""
+def expected_code(start: Start, key: str) -> str:
+    """The canonical code after ``start.move``; the move's cost key
+    (:func:`~knotplan.core.moves.cost_key`) must be ``key``."""
     try:
         state, _ = from_code(start.state)
         step = apply_move(state, parse_move(start.move))
     except (MoveError, NotationError) as exc:
         raise CalibrationError(f"{start.state} {start.move}: {exc}") from None
-    if step.cost_class != cost_class:
-        raise CalibrationError(
-            f"{start.state} {start.move} is of class {step.cost_class}, not {cost_class}"
-        )
+    got = cost_key(state, step.move, step.cost_class)
+    if got != key:
+        raise CalibrationError(f"{start.state} {start.move} is priced as {got}, not {key}")
     return canonical_code(step.state)
 
 
@@ -220,7 +221,7 @@ def plan_trials(
         raise CalibrationError(f"{trials} trials per class need {trials} seeds, got {len(seeds)}")
     out = []
     for c in classes:
-        expected = [expected_code(s, c.cost_class) for s in c.starts]
+        expected = [expected_code(s, c.name) for s in c.starts]
         for j in range(trials):
             k = j % len(c.starts)
             out.append(Trial(c.name, c.starts[k].state, c.starts[k].move, seeds[j], expected[k]))
@@ -469,8 +470,8 @@ METHOD = (
     "success when a failed attempt is retried, in units of the cheapest measured class's "
     "expected time (which so costs 1, as RM_I+(in) does in Table I); success rate p with a "
     f"Wilson 95% interval; p = 0 gives {MAX_COST:g} (unmeasurable). One attempt per trial "
-    "(max_retries = 0), no replanning; a refused move is a failure. Classes not measured, and "
-    "finer variants (name:variant), do not set a cost: those come from base."
+    "(max_retries = 0), no replanning; a refused move is a failure. A refined key "
+    "(class:inner) is priced apart from its class; classes not measured come from base."
 )
 
 
@@ -503,7 +504,7 @@ def calibrated_toml(
 ) -> str:
     """The cost model TOML: ``[costs]`` for the measured classes (the rest from Table I via
     ``base``), and ``[calibration]`` with the method, the versions and every class measured."""
-    costs = {e.cost_class: round(e.cost, 3) for e in estimates if e.name == e.cost_class}
+    costs = {e.name: round(e.cost, 3) for e in estimates if e.name in KEYS}
     meta: dict = {
         "date": date or time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "command": command,
@@ -517,7 +518,7 @@ def calibrated_toml(
     doc = {
         "name": name,
         "base": DEFAULT_NAME,
-        "costs": {c: costs[c] for c in CLASSES if c in costs},
+        "costs": {c: costs[c] for c in KEYS if c in costs},
         "calibration": meta,
     }
     return tomli_w.dumps(doc)

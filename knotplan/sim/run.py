@@ -23,6 +23,8 @@ import numpy as np
 
 from knotplan.core.canonical import canonical_code, from_code
 from knotplan.core.diagram import Diagram
+from knotplan.core.moves import apply_move, cost_key
+from knotplan.core.notation import parse_move
 from knotplan.errors import KnotplanError, NoPlanError
 from knotplan.geometry.recognize import recognize_code
 from knotplan.planning.costs import CostModel, load_costs
@@ -42,13 +44,16 @@ from knotplan.sim.primitives import plan_is_executable, plan_problems
 __all__ = [
     "INCREASING",
     "K_BEST",
+    "NO_MOTION",
     "SIM_MOVES",
     "PlannedRun",
     "RunError",
+    "arm_costs",
     "crossings_under_carries",
     "recognize_code",
     "feasible",
     "initial_plan",
+    "measured_steps",
     "plan_warnings",
     "planned_from_plan",
     "planned_problems",
@@ -99,18 +104,53 @@ def start_points(start: Diagram) -> np.ndarray:
     return place_chain(embed(start))
 
 
-def feasible(p: Plan) -> bool:
-    """The simulator can execute ``p`` (:func:`knotplan.sim.primitives.plan_is_executable`)."""
+#: Cost keys (:func:`knotplan.core.moves.cost_key`) of moves the arm has no motion for; every
+#: cost model is used with these forbidden (:func:`arm_costs`).
+NO_MOTION: tuple[str, ...] = ("RM_I+(out):inner",)
+
+
+def arm_costs(cost: CostModel) -> CostModel:
+    """``cost`` with the moves the arm cannot make forbidden (:data:`NO_MOTION`)."""
+    return cost.forbidding(NO_MOTION)
+
+
+def measured_steps(cost: CostModel | None, start: Diagram, moves: Sequence[str]) -> set[int]:
+    """Indices of the moves of a plan from ``start`` whose price ``cost`` measured on the arm
+    (:attr:`~knotplan.planning.costs.CostModel.measured`): how seldom such a move comes out is
+    in the plan's cost, so :func:`~knotplan.sim.primitives.plan_problems` does not filter it."""
+    if cost is None or not cost.measured:
+        return set()
+    found, d = set(), start
+    for i, text in enumerate(moves):
+        step = apply_move(d, parse_move(text))
+        if cost_key(d, step.move, step.cost_class) in cost.measured:
+            found.add(i)
+        d = step.state
+    return found
+
+
+def _executable(cost: CostModel | None, start: Diagram, moves: Sequence[str], segs) -> bool:
+    return plan_is_executable(moves, segs, measured_steps(cost, start, moves))
+
+
+def feasible(p: Plan, cost: CostModel | None = None) -> bool:
+    """The simulator can execute ``p`` (:func:`knotplan.sim.primitives.plan_is_executable`;
+    moves ``cost`` measured are priced, not filtered)."""
     states = [p.start, *(st.state for st in p.steps)]
-    return plan_is_executable([str(st.move) for st in p.steps], [d.nsegments for d in states[:-1]])
+    moves = [str(st.move) for st in p.steps]
+    return _executable(cost, p.start, moves, [d.nsegments for d in states[:-1]])
 
 
-def planned_problems(start: Diagram, planned: PlannedRun) -> list[tuple[int, str]]:
+def planned_problems(
+    start: Diagram, planned: PlannedRun, cost: CostModel | None = None
+) -> list[tuple[int, str]]:
     """``(index, reason)`` for the moves of a given plan that the simulator cannot be expected
-    to do (:func:`knotplan.sim.primitives.plan_problems`): ``run`` still starts on it, and
-    such a move is refused (or fails) when reached and the run replanned from there."""
+    to do (:func:`knotplan.sim.primitives.plan_problems`; moves ``cost`` measured are not
+    among them): ``run`` still starts on it, and such a move is refused (or fails) when
+    reached and the run replanned from there."""
     states = [start, *(from_code(code)[0] for code in planned.expected[:-1])]
-    return plan_problems(list(planned.moves), [d.nsegments for d in states])
+    priced = measured_steps(cost, start, planned.moves)
+    return plan_problems(list(planned.moves), [d.nsegments for d in states], priced)
 
 
 def planned_from_plan(
@@ -130,11 +170,11 @@ def planned_from_plan(
     return p.start, planned, goal
 
 
-def plan_warnings(start: Diagram, planned: PlannedRun) -> list[dict]:
+def plan_warnings(start: Diagram, planned: PlannedRun, cost: CostModel | None = None) -> list[dict]:
     """:func:`planned_problems` as records ``{step, move, reason}`` (steps counted from 1)."""
     return [
         {"step": i + 1, "move": planned.moves[i], "reason": why}
-        for i, why in planned_problems(start, planned)
+        for i, why in planned_problems(start, planned, cost)
     ]
 
 
@@ -174,20 +214,22 @@ def _best_plan(
 ) -> Plan:
     """The cheapest of the ``k`` cheapest plans that the simulator can execute.
 
-    The paper's cost model does not know which R_I+ cases the arm does well, so the planner's
-    k best plans are filtered (same target state, next-cheapest executable plan; among equally
-    cheap ones the fewest :func:`crossings_under_carries`); with none executable the cheapest
-    plan is returned (or, with ``need_feasible``, NoPlanError). Plans whose first move is in
-    ``avoid`` are left out (NoPlanError if that leaves none).
+    A cost model not measured on the arm (Table I) does not know which moves the arm seldom
+    makes, so the planner's k best plans are filtered (:func:`feasible`: same target state,
+    next-cheapest executable plan; among equally cheap ones the fewest
+    :func:`crossings_under_carries`); a measured model prices those moves instead, and only
+    the history rule of :func:`~knotplan.sim.primitives.plan_problems` filters. With none
+    executable the cheapest plan is returned (or, with ``need_feasible``, NoPlanError). Plans
+    whose first move is in ``avoid`` are left out (NoPlanError if that leaves none).
     """
     plans = plan(
-        start, goal, cost=cost, moves=tuple(kinds), max_crossings=max_crossings, k=k,
-        deadline=deadline,
+        start, goal, cost=arm_costs(cost), moves=tuple(kinds), max_crossings=max_crossings,
+        k=k, deadline=deadline,
     )  # fmt: skip
     plans = [p for p in plans if not (p.steps and str(p.steps[0].move) in avoid)]
     if not plans:
         raise NoPlanError(f"every one of the {k} cheapest plans starts with a refused move")
-    executable = [p for p in plans if feasible(p)]
+    executable = [p for p in plans if feasible(p, cost)]
     if executable:
         return _fewest_carries(executable)
     if need_feasible:
@@ -279,13 +321,14 @@ def retract_first(
     default depth.
     """
     best: tuple[float, int, PlannedRun] | None = None
+    arm = arm_costs(cost)
     # state code -> (retracts, their codes, segments before each, cost so far, state)
     frontier: dict[str, tuple[tuple[str, ...], tuple[str, ...], tuple[int, ...], float, Diagram]]
     frontier = {canonical_code(d): ((), (), (), 0.0, d)}
     for _ in range(d.n if depth is None else depth):
         nxt: dict = {}
         for moves, codes, segs, spent, state in frontier.values():
-            for step, w in successors(state, ("C_I-", "C_T-"), cost):
+            for step, w in successors(state, ("C_I-", "C_T-"), arm):
                 if not moves and str(step.move) in avoid:
                     continue
                 code = canonical_code(step.state)
@@ -299,13 +342,15 @@ def retract_first(
                     )
         for moves, codes, segs, spent, state in nxt.values():
             try:
-                plans = plan(state, goal, cost=cost, moves=INCREASING, k=K_BEST)
+                plans = plan(state, goal, cost=arm, moves=INCREASING, k=K_BEST)
             except NoPlanError:
                 continue
             executable = [
                 q
                 for q in plans
-                if plan_is_executable(
+                if _executable(
+                    cost,
+                    d,
                     [*moves, *(str(st.move) for st in q.steps)],
                     [*segs, *(b.nsegments for b in [state, *(st.state for st in q.steps)][:-1])],
                 )
@@ -360,7 +405,7 @@ def planning_goal(start: Diagram, goal, cost: CostModel) -> tuple[object, Planne
     68 carry a kinked end over a strand), while the ``figure-eight`` target has one (cost 30).
     The run still ends on any state of that knot type."""
     first = initial_plan(start, goal, cost)
-    if not isinstance(goal, KnotGoal) or not planned_problems(start, first):
+    if not isinstance(goal, KnotGoal) or not planned_problems(start, first, cost):
         return goal, first
     options = []
     for name in target_names():

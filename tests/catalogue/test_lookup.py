@@ -35,3 +35,20 @@ def test_knot_plans_from_the_catalogue(tmp_path):
         )[0]
         slow = plan(Diagram.straight(), goal, max_crossings=bound)[0]
         assert fast.total == slow.total and goal(fast.end)
+
+
+def test_a_model_with_refined_prices_is_answered_by_the_search(tmp_path):
+    """A catalogue prices by class: it cannot be built with a model that prices a refined key
+    apart, and a catalogue built with Table I does not answer for such a model."""
+    import pytest
+
+    from knotplan.errors import CatalogueError
+
+    refined = load_costs().with_costs({"RM_I+(in):inner": 50.0})
+    with pytest.raises(CatalogueError, match=r"prices RM_I\+\(in\):inner apart"):
+        BuildSettings(2, costs=refined).check()
+    path = tmp_path / "c.catalogue"
+    build_catalogue(BuildSettings(2), path)
+    target, _ = parse_code("po:1U2U2L1L:-+:1")  # an inner twist beside the first kink
+    (got,) = plan_with_catalogue(path, Diagram.straight(), target, cost=refined)
+    assert got.total == plan(Diagram.straight(), target, cost=refined)[0].total > 2

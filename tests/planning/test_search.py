@@ -182,3 +182,50 @@ def test_knot_k_best_are_ordered_goals():
 def test_knot_bound_too_low():
     with pytest.raises(NoPlanError, match="too low"):
         plan(Diagram.straight(), knot_goal("4_1"), max_crossings=3)
+
+
+def _paid(p, cost) -> float:
+    from knotplan.core.moves import cost_key
+
+    states = [p.start, *(s.state for s in p.steps)]
+    pairs = zip(states, p.steps, strict=False)
+    return sum(cost(cost_key(d, s.move, s.cost_class)) for d, s in pairs)
+
+
+def _keys(p) -> list[str]:
+    from knotplan.core.moves import cost_key
+
+    states = [p.start, *(s.state for s in p.steps)]
+    return [cost_key(d, s.move, s.cost_class) for d, s in zip(states, p.steps, strict=False)]
+
+
+#: Table I's cheapest 4_1 state and plan (cost 18) twist an inner segment at step 2.
+FIGURE_EIGHT_18 = "po:1L2U3L4U2L1U4L3U:--++:1"
+
+
+def _refined(inner: float | None):
+    table = load_costs()
+    return table if inner is None else table.with_costs({"RM_I+(in):inner": inner})
+
+
+@pytest.mark.parametrize("inner, best", [(None, 18.0), (50.0, 23.0), (0.5, 17.5)])
+def test_a_refined_price_is_what_a_plan_pays_and_can_change_it(inner, best):
+    """To the 4_1 state of Table I's cheapest plan: with the inner twist priced at 50 the
+    plan leaves it out (23), at 0.5 it keeps it (17.5); each total is what its keys cost."""
+    from knotplan.core.canonical import from_code
+
+    cost = _refined(inner)
+    (p,) = plan(Diagram.straight(), from_code(FIGURE_EIGHT_18)[0], cost=cost)
+    assert p.total == _paid(p, cost) == best
+    assert ("RM_I+(in):inner" in _keys(p)) == (inner != 50.0)
+
+
+@pytest.mark.slow  # three knot-type searches of 5-10 s each
+@pytest.mark.parametrize("inner, best", [(None, 18.0), (50.0, 23.0), (0.5, 17.5)])
+def test_a_knot_search_prices_refined_keys_and_stays_exact(inner, best):
+    """The knot-type search prices moves by key too, and its lower bound uses the cheapest
+    key of a class, so a cheaper refinement still gives the cheapest plan."""
+    cost = _refined(inner)
+    (p,) = plan(Diagram.straight(), knot_goal("4_1"), cost=cost)
+    assert p.total == _paid(p, cost) == best
+    assert ("RM_I+(in):inner" in _keys(p)) == (inner != 50.0)

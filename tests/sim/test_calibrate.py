@@ -127,8 +127,10 @@ def test_cost_toml_round_trips_through_load_costs(tmp_path) -> None:
     assert model("RM_I+(in)") == 1.0 and model("CR+(L,in)") == 1.2
     assert model("RM_I+(out)") == MAX_COST
     assert model("CR+(U,out)") == table1("CR+(U,out)")  # not measured: from the base
+    assert model("RM_I+(in):inner") == pytest.approx(3.6)  # the twist, priced apart
+    assert model.measured == ("RM_I+(in)", "RM_I+(out)", "CR+(L,in)", "RM_I+(in):inner")
     data = tomllib.loads(path.read_text("utf-8"))
-    assert set(data["costs"]) == {"RM_I+(in)", "CR+(L,in)", "RM_I+(out)"}  # no variant
+    assert set(data["costs"]) == set(model.measured)
     cal = data["calibration"]
     assert cal["command"] == "knotplan calibrate ..." and cal["unit_seconds"] == 10.0
     assert {"knotplan", "pybullet", "numpy", "python"} <= set(cal["versions"])

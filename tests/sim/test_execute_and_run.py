@@ -404,3 +404,29 @@ def test_replanning_around_a_refused_move() -> None:
     first = retract_first(from_code(code)[0], goal, cost)
     other = retract_first(from_code(code)[0], goal, cost, avoid=frozenset({first.moves[0]}))
     assert other is not None and other.moves[0] != first.moves[0]
+
+
+def test_a_measured_model_prices_the_weak_moves_instead_of_filtering_them() -> None:
+    """With Table I the inner twist is filtered out of the loop's plans; a calibrated model
+    that measured its price lets the planner weigh it (here cheap, so it is taken); the arm's
+    missing motion (an inner round kink) is forbidden under every model."""
+    import math
+
+    from knotplan.core.canonical import from_code
+    from knotplan.core.diagram import Diagram
+    from knotplan.planning.costs import load_costs, parse_costs
+    from knotplan.planning.search import plan
+    from knotplan.sim.run import arm_costs, feasible, initial_plan, measured_steps
+
+    target = from_code("po:1L2U3L4U2L1U4L3U:--++:1")[0]  # Table I's cheapest 4_1 state
+    measured = parse_costs(
+        'base = "paper-table1"\n[costs]\n"RM_I+(in):inner" = 3\n[calibration]\ntrials = 1\n'
+    )
+    (p,) = plan(Diagram.straight(), target, cost=measured)
+    moves = [str(s.move) for s in p.steps]
+    assert moves[1] == "R_I+(2,r,+,cw)" and measured_steps(measured, p.start, moves) == {1}
+    assert not feasible(p) and not feasible(p, load_costs()) and feasible(p, measured)
+    assert "R_I+(2,r,+,cw)" in initial_plan(Diagram.straight(), target, measured).moves
+    assert "R_I+(2,r,+,cw)" not in initial_plan(Diagram.straight(), target, load_costs()).moves
+    arm = arm_costs(measured)
+    assert math.isinf(arm("RM_I+(out):inner")) and arm("RM_I+(in):inner") == 3

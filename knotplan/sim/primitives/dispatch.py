@@ -10,7 +10,7 @@ afterwards from the recognised state, never assumed.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 import numpy as np
 
@@ -178,18 +178,23 @@ def self_crossing_end(move: str, n_segments: int) -> str | None:
     return None
 
 
-def plan_is_executable(moves: Sequence[str], n_segments: Sequence[int]) -> bool:
+def plan_is_executable(
+    moves: Sequence[str], n_segments: Sequence[int], priced: Collection[int] = ()
+) -> bool:
     """Whether every move has a primitive that mostly works (:func:`supported`, not
-    :func:`weak_reason`) and no end that crossed its own segment is carried over a strand
-    later (``n_segments``: before each move)."""
-    return not plan_problems(moves, n_segments)
+    :func:`weak_reason` unless its index is in ``priced``) and no end that crossed its own
+    segment is carried over a strand later (``n_segments``: before each move)."""
+    return not plan_problems(moves, n_segments, priced)
 
 
-def plan_problems(moves: Sequence[str], n_segments: Sequence[int]) -> list[tuple[int, str]]:
+def plan_problems(
+    moves: Sequence[str], n_segments: Sequence[int], priced: Collection[int] = ()
+) -> list[tuple[int, str]]:
     """``(index, reason)`` for every move of a plan the simulator cannot be expected to do:
     one with no primitive (:func:`unsupported_reason`), one whose primitive seldom works
-    (:func:`weak_reason`), or an end carried over a strand (``v = U``) after it crossed its
-    own segment (``n_segments``: before each move).
+    (:func:`weak_reason`) unless its index is in ``priced`` (a cost model measured on the
+    arm prices it, so the plan's cost already holds how seldom), or an end carried over a
+    strand (``v = U``) after it crossed its own segment (``n_segments``: before each move).
 
     >>> plan_problems(["R_I+(1,l,+,ccw)", "R_I-(2)"], [1, 3])
     []
@@ -202,7 +207,7 @@ def plan_problems(moves: Sequence[str], n_segments: Sequence[int]) -> list[tuple
         if (missing := unsupported_reason(move, n)) is not None:
             problems.append((i, missing))
             continue
-        if (weak := weak_reason(move, n)) is not None:
+        if i not in priced and (weak := weak_reason(move, n)) is not None:
             problems.append((i, weak))
         spec = stand_in(as_move(move), n)
         carried = spec.kind[2] if spec.kind in ("C_I+", "C_T+") and spec.mark == "U" else None

@@ -107,6 +107,44 @@ def test_plan_problems_name_each_move_the_arm_cannot_do() -> None:
     assert "not a move" in unsupported_reason("X(1)", 3)
 
 
+def test_a_measured_price_replaces_the_weak_filter_but_not_the_history_rule() -> None:
+    from knotplan.sim.primitives import plan_problems
+
+    twist = ["R_I+(1,l,+,ccw)", "R_I+(2,r,+,cw)"]
+    assert [i for i, _ in plan_problems(twist, [1, 3])] == [1]
+    assert plan_problems(twist, [1, 3], priced={1}) == []
+    kinked = ["R_I+(1,r,+,cw)", "C_I+(2,l,U,cw)", "C_T+(2,l,U)"]
+    assert [i for i, _ in plan_problems(kinked, [1, 3, 5], priced={0, 1, 2})] == [1]
+    assert "not a move" in plan_problems(["R_II+(1,l,2,r,U)"], [1], priced={0})[0][1]
+
+
+def test_the_models_inner_key_is_the_arms_inner_kink() -> None:
+    """``cost_key`` refines a kink move to ``:inner`` exactly where the arm twists or
+    untwists an inner segment (or has no motion: the inner round kink), on every legal kink
+    move of every state the paper's and inverse moves reach within two crossings."""
+    from knotplan.core.diagram import Diagram
+    from knotplan.core.moves import apply_move, candidate_moves, cost_key, legal_steps
+    from knotplan.sim.primitives import stand_in, unsupported_reason
+    from knotplan.sim.primitives.common import as_move
+
+    kinds = ("R_I+", "C_I+", "C_T+", "R_I-")
+    level, seen = [Diagram.straight()], set()
+    for _ in range(2):
+        level = [st.state for d in level for st in legal_steps(d, kinds[:3])]
+        seen.update(level)
+    checked = 0
+    for d in seen:
+        for m in candidate_moves(d, ("R_I+", "R_I-")):
+            key = cost_key(d, m, apply_move(d, m).cost_class)
+            spec = stand_in(as_move(str(m)), d.nsegments)
+            inner = spec.kind in ("R_I+", "R_I-") and 1 < spec.segs[0] < d.nsegments
+            if spec.kind == "R_I+" and unsupported_reason(str(m), d.nsegments):
+                assert key == "RM_I+(out):inner"
+            assert key.endswith(":inner") == inner, (d, m, key)
+            checked += 1
+    assert checked > 100
+
+
 @pytest.mark.slow  # a real-physics run of 10-15 s: the slow step
 def test_the_lift_follows_an_approach_only_if_that_kept_the_crossings(monkeypatch) -> None:
     import knotplan.sim.primitives.dispatch as prim
