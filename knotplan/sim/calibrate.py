@@ -571,13 +571,14 @@ def run_calibration(
     run_fn: Callable[[Trial], dict] = run_trial,
 ) -> Calibration:
     """Plan the trials, run the missing ones (:func:`calibrate`, with ``run_fn``), derive the
-    costs and write the cost model TOML to ``output`` (atomically; never onto ``results``)."""
+    costs and write the cost model TOML to ``output`` (atomically; never onto ``results``),
+    named after the file (``rv6sl-calibrated.toml``: ``name = "rv6sl-calibrated"``)."""
     check_not_input(output, (results,))
     planned = plan_trials(classes, trials, seeds)
     before = len(read_results(results))
     records = calibrate(planned, results, jobs=jobs, run_fn=run_fn, on_result=on_result)
     estimates, unit = derive_costs(estimate(classes, records))
-    text = calibrated_toml(estimates, unit, command=command)
+    text = calibrated_toml(estimates, unit, command=command, name=Path(output).stem)
     with atomic_output(output, inputs=(results,)) as f:
         f.write(text)
     new = len(read_results(results)) - before

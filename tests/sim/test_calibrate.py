@@ -165,7 +165,7 @@ def test_run_calibration_writes_the_cost_model_from_the_named_trials(tmp_path) -
     assert [e.name for e in cal.estimates] == ["CR+(U,out)", "CR-(L,in)"]
     assert all((e.trials, e.successes) == (2, 1) for e in cal.estimates)  # even seeds succeed
     assert set(tomllib.loads(out.read_text("utf-8"))["costs"]) == {"CR+(U,out)", "CR-(L,in)"}
-    assert load_costs(out)("CR+(U,out)") == 1.0
+    assert load_costs(out)("CR+(U,out)") == 1.0 and load_costs(out).name == "c"
 
 
 def test_a_failing_worker_stops_with_the_trial_named(tmp_path) -> None:
