@@ -72,16 +72,21 @@ class Step:
     cost_class: str
 
 
-#: The refinement :func:`cost_key` adds to a kink move's class away from the ends.
-INNER = "inner"
+#: The refinements :func:`cost_key` adds: a kink move away from the ends, an end's Cross of its
+#: own end segment.
+INNER, OWN = "inner", "own"
 
 
 def cost_key(d: Diagram, m: Move, cost_class: str) -> str:
     """The key a cost model prices ``m`` on ``d`` by: ``cost_class``, refined to
-    ``cost_class:inner`` for a kink made on an inner segment (``R_I+(k)``, ``1 < k < n``) or
-    removed with its loop between two inner crossings (``R_I-(k)``, ``2 < k < n - 1``), where
-    ``n`` is the number of segments. A model that does not price the refinement prices it as
-    the class (``docs/planner.md``).
+
+    * ``cost_class:inner`` for a kink made on an inner segment (``R_I+(k)``, ``1 < k < n``) or
+      removed with its loop between two inner crossings (``R_I-(k)``, ``2 < k < n - 1``), where
+      ``n`` is the number of segments;
+    * ``cost_class:own`` for an end's Cross over or under its own end segment (``C_I+(1)``,
+      ``C_T+(n)``: a kink made by crossing).
+
+    A model that does not price a refinement prices it as the class (``docs/planner.md``).
 
     >>> from knotplan.core.notation import parse_move
     >>> kinked = apply_move(Diagram.straight(), parse_move("R_I+(1,l,-,ccw)")).state
@@ -89,11 +94,16 @@ def cost_key(d: Diagram, m: Move, cost_class: str) -> str:
     'RM_I+(in):inner'
     >>> cost_key(kinked, parse_move("R_I+(1,r,+,cw)"), "RM_I+(in)")
     'RM_I+(in)'
+    >>> cost_key(Diagram.straight(), parse_move("C_T+(1,r,U,ccw)"), "CR+(U,out)")
+    'CR+(U,out):own'
     """
     n = d.nsegments
     seg = m.segs[0] if m.segs else 0
-    inner = (m.kind == "R_I+" and 1 < seg < n) or (m.kind == "R_I-" and 2 < seg < n - 1)
-    return f"{cost_class}:{INNER}" if inner else cost_class
+    if (m.kind == "R_I+" and 1 < seg < n) or (m.kind == "R_I-" and 2 < seg < n - 1):
+        return f"{cost_class}:{INNER}"
+    if (m.kind == "C_I+" and seg == 1) or (m.kind == "C_T+" and seg == n):
+        return f"{cost_class}:{OWN}"
+    return cost_class
 
 
 # -- building blocks ------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
-from knotplan.core.moves import INNER
+from knotplan.core.moves import INNER, OWN
 from knotplan.errors import CostError
 from knotplan.inputs import clip, read_text_bounded
 from knotplan.limits import MAX_COST, MAX_COSTS_BYTES
@@ -47,7 +47,7 @@ CLASSES: tuple[str, ...] = (
 #: class; a table that does not prices each as its class.
 VARIANTS: tuple[str, ...] = tuple(
     f"{c}:{INNER}" for c in ("RM_I+(in)", "RM_I+(out)", "RM_I-(in)", "RM_I-(out)")
-)
+) + tuple(f"CR+({v},{w}):{OWN}" for w in ("in", "out") for v in "UL")
 
 #: Every key a ``[costs]`` table may set.
 KEYS: tuple[str, ...] = CLASSES + VARIANTS
