@@ -499,7 +499,8 @@ class _KnotHeuristic(_Heuristic):
                     for t in ("ccw", "cw") if where == "out" else (None,):
                         for v in ("U", "L"):
                             cls = f"CR+({v},{where})"
-                            yield Move(kind, (seg,), (side,), v, t), cls, priced(cls), he
+                            m = Move(kind, (seg,), (side,), v, t)
+                            yield m, cls, priced(cost_key(d, m, cls)), he
 
     def estimator(self, d: Diagram):
         j = kinks(d)

@@ -229,3 +229,13 @@ def test_a_knot_search_prices_refined_keys_and_stays_exact(inner, best):
     (p,) = plan(Diagram.straight(), knot_goal("4_1"), cost=cost)
     assert p.total == _paid(p, cost) == best
     assert ("RM_I+(in):inner" in _keys(p)) == (inner != 50.0)
+
+
+def test_the_knot_search_prices_an_own_segment_cross_by_its_key():
+    """With kinks dear (20), Table I's cheapest trefoil makes its first kink as a Cross over the
+    end's own segment; with that key priced at 50 the kink is made as a kink instead."""
+    dear_kinks = load_costs().with_costs({"RM_I+(in)": 20.0})
+    own = {f"CR+({v},out):own": 50.0 for v in "UL"}
+    for cost, first in ((dear_kinks, "CR+(U,out):own"), (dear_kinks.with_costs(own), "RM_I+(in)")):
+        (p,) = plan(Diagram.straight(), knot_goal("3_1"), cost=cost)
+        assert _keys(p)[0] == first and p.total == _paid(p, cost)

@@ -120,11 +120,12 @@ def test_a_measured_price_replaces_the_weak_filter_but_not_the_history_rule() ->
 
 def test_the_models_inner_key_is_the_arms_inner_kink() -> None:
     """``cost_key`` refines a kink move to ``:inner`` exactly where the arm twists or
-    untwists an inner segment (or has no motion: the inner round kink), on every legal kink
-    move of every state the paper's and inverse moves reach within two crossings."""
+    untwists an inner segment (or has no motion: the inner round kink), and a Cross to
+    ``:own`` exactly where the arm lays an end across its own segment, on every legal kink and
+    Cross of every state the paper's moves reach within two crossings."""
     from knotplan.core.diagram import Diagram
     from knotplan.core.moves import apply_move, candidate_moves, cost_key, legal_steps
-    from knotplan.sim.primitives import stand_in, unsupported_reason
+    from knotplan.sim.primitives import self_crossing_end, stand_in, unsupported_reason
     from knotplan.sim.primitives.common import as_move
 
     kinds = ("R_I+", "C_I+", "C_T+", "R_I-")
@@ -142,7 +143,11 @@ def test_the_models_inner_key_is_the_arms_inner_kink() -> None:
                 assert key == "RM_I+(out):inner"
             assert key.endswith(":inner") == inner, (d, m, key)
             checked += 1
-    assert checked > 100
+        for m in candidate_moves(d, ("C_I+", "C_T+")):
+            key = cost_key(d, m, apply_move(d, m).cost_class)
+            assert key.endswith(":own") == bool(self_crossing_end(str(m), d.nsegments)), (d, m)
+            checked += 1
+    assert checked > 500
 
 
 @pytest.mark.slow  # a real-physics run of 10-15 s: the slow step
