@@ -202,6 +202,9 @@ def load_costs(path: str | Path | None = None) -> CostModel:
         return parse_costs(_shipped(str(path)), str(path))
     try:
         text = read_text_bounded(p, MAX_COSTS_BYTES, "cost file")
+    except FileNotFoundError:
+        names = ", ".join(cost_names())
+        raise CostError(f"no cost file {p}, nor a shipped cost model named so ({names})") from None
     except OSError as exc:
         raise CostError(f"cannot read cost file {p}: {exc.strerror}") from None
     return parse_costs(text, str(p))

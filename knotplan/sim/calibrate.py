@@ -475,7 +475,8 @@ METHOD = (
     "expected time (which so costs 1, as RM_I+(in) does in Table I); success rate p with a "
     f"Wilson 95% interval; p = 0 gives {MAX_COST:g} (unmeasurable). One attempt per trial "
     "(max_retries = 0), no replanning; a refused move is a failure. A refined key "
-    "(class:inner) is priced apart from its class; classes not measured come from base."
+    "(class:inner, class:own) is priced apart from its class; classes not measured come "
+    "from base."
 )
 
 

@@ -60,7 +60,7 @@ def test_bad_cost_files(text, message):
 
 
 def test_missing_file():
-    with pytest.raises(CostError, match="cannot read"):
+    with pytest.raises(CostError, match="no cost file .*, nor a shipped cost model named so"):
         load_costs("/nonexistent/costs.toml")
 
 
