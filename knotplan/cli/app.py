@@ -62,6 +62,7 @@ for command in (
     state.apply,
     state.moves_cmd,
     plan.plan_cmd,
+    plan.costs_cmd,
     state.targets,
     catalogue.build,
     catalogue.stats,

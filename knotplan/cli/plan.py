@@ -14,11 +14,11 @@ from knotplan.cli.options import (
     layout_limit,
     surface_option,
 )
-from knotplan.cli.render import render_plan, render_tree
+from knotplan.cli.render import render_costs, render_plan, render_tree
 from knotplan.errors import KnotplanError, SearchLimitError
 from knotplan.files import check_not_input
 from knotplan.limits import PLAN_MAX_EXPANSIONS, PLAN_TIMEOUT_S
-from knotplan.planning.costs import load_costs
+from knotplan.planning.costs import cost_report, load_costs
 from knotplan.planning.search import knot_goal, plan, search_tree
 from knotplan.planning.targets import resolve_state
 
@@ -140,3 +140,23 @@ def plan_cmd(
         render_plan(rec, f"plan {i} of {len(recs)}" if k > 1 else "cheapest plan")
     if tree_rec is not None:
         render_tree(tree_rec)
+
+
+@click.command(name="costs")
+@click.argument("model", required=False)
+@json_option
+@domain_errors
+def costs_cmd(model: str | None, as_json: bool) -> None:
+    """Every cost key of MODEL (a cost TOML or a shipped model's name; default: Table I) with
+    its cost, Table I's, and for a calibrated model the rate measured on the arm.
+
+    \b
+    Example:
+        knotplan costs rv6sl-calibrated
+        knotplan costs cal.toml --json
+    """
+    rec = cost_report(model)
+    if as_json:
+        emit_json(rec)
+        return
+    render_costs(rec)

@@ -91,6 +91,22 @@ def render_targets(rows: list[dict]) -> None:
     console.print(table)
 
 
+def render_costs(rec: dict) -> None:
+    table = Table("key", "cost", "Table I", "measured", "rate (95%)")
+    for r in rec["keys"]:
+        rate = ""
+        if all(f in r for f in ("successes", "trials", "rate", "ci_low", "ci_high")):
+            rate = f"{r['successes']}/{r['trials']} = {r['rate']:.0%}"
+            rate += f" ({r['ci_low']:.0%}-{r['ci_high']:.0%})"
+        table.add_row(
+            r["key"], str(r["cost"]), str(r["paper_cost"]), "yes" if r["measured"] else "", rate
+        )
+    console.print(table)
+    console.print(f"cost model {rec['name']} ({rec['source']})")
+    if "command" in rec:
+        console.print(f"measured {rec.get('date', '')} by: {rec['command']}")
+
+
 def render_stats(rec: dict) -> None:
     s = rec["settings"]
     console.print(

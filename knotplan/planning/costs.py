@@ -192,19 +192,61 @@ def cost_names() -> list[str]:
     return sorted(p.name[:-5] for p in shipped("costs").iterdir() if p.name.endswith(".toml"))
 
 
-def load_costs(path: str | Path | None = None) -> CostModel:
-    """Load a cost model from a TOML file, or the shipped model of that name (no such file,
-    no suffix: ``rv6sl-calibrated``), or the shipped Table I model when ``path`` is None."""
+def _text_of(path: str | Path | None) -> tuple[str, str]:
+    """(TOML text, source name) of a cost file, a shipped model's name, or Table I (None)."""
     if path is None:
-        return parse_costs(_shipped(DEFAULT_NAME), DEFAULT_NAME)
+        return _shipped(DEFAULT_NAME), DEFAULT_NAME
     p = Path(path)
     if not p.exists() and str(path) in cost_names():
-        return parse_costs(_shipped(str(path)), str(path))
+        return _shipped(str(path)), str(path)
     try:
-        text = read_text_bounded(p, MAX_COSTS_BYTES, "cost file")
+        return read_text_bounded(p, MAX_COSTS_BYTES, "cost file"), str(p)
     except FileNotFoundError:
         names = ", ".join(cost_names())
         raise CostError(f"no cost file {p}, nor a shipped cost model named so ({names})") from None
     except OSError as exc:
         raise CostError(f"cannot read cost file {p}: {exc.strerror}") from None
-    return parse_costs(text, str(p))
+
+
+def load_costs(path: str | Path | None = None) -> CostModel:
+    """Load a cost model from a TOML file, or the shipped model of that name (no such file,
+    no suffix: ``rv6sl-calibrated``), or the shipped Table I model when ``path`` is None."""
+    return parse_costs(*_text_of(path))
+
+
+#: What :func:`cost_report` keeps of a key's ``[calibration.classes]`` record (numbers only).
+MEASUREMENT_FIELDS = ("successes", "trials", "rate", "ci_low", "ci_high", "cost_low", "cost_high")
+
+
+def cost_report(path: str | Path | None = None) -> dict:
+    """A cost model as a record (``knotplan costs``): its name, the calibration command and
+    date when it has them, and per key its cost, Table I's, and what was measured.
+
+    >>> row = cost_report("rv6sl-calibrated")["keys"][0]
+    >>> row["key"], row["measured"], row["trials"], row["paper_cost"]
+    ('RM_I+(in)', True, 8, 1.0)
+    """
+    text, source = _text_of(path)
+    model = parse_costs(text, source)
+    table1 = load_costs()
+    cal = tomllib.loads(text).get("calibration")
+    cal = cal if isinstance(cal, dict) else {}
+    classes = cal.get("classes") if isinstance(cal.get("classes"), dict) else {}
+    rows = []
+    for key, cost in model.table:
+        got = classes.get(key) if isinstance(classes.get(key), dict) else {}
+        rows.append(
+            {
+                "key": key,
+                "cost": cost_json(cost),
+                "paper_cost": cost_json(table1(key)),
+                "measured": key in model.measured,
+                **{f: got[f] for f in MEASUREMENT_FIELDS if _number(got.get(f))},
+            }
+        )
+    about = {k: clip(cal[k], 300) for k in ("command", "date") if isinstance(cal.get(k), str)}
+    return {"name": model.name, "source": source, **about, "keys": rows}
+
+
+def _number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
