@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import random
+from collections.abc import Sequence
+from functools import cache
 
 import numpy as np
 
@@ -11,17 +13,20 @@ from knotplan.core.moves import apply_moves, legal_steps
 from knotplan.core.notation import parse_moves
 
 
-def levels(nmax: int) -> list[list[Diagram]]:
-    """All plane oriented states with 0..nmax crossings (the C_I+ construction tree)."""
-    lev = [Diagram.straight()]
+@cache
+def levels(nmax: int) -> tuple[tuple[Diagram, ...], ...]:
+    """All plane oriented states with 0..nmax crossings (the C_I+ construction tree). Computed
+    once per process (3 s through 4 crossings) and shared by the modules that import it, so
+    immutable."""
+    lev = (Diagram.straight(),)
     out = [lev]
     for _ in range(nmax):
-        lev = [s.state for d in lev for s in legal_steps(d, ["C_I+"])]
+        lev = tuple(s.state for d in lev for s in legal_steps(d, ["C_I+"]))
         out.append(lev)
-    return out
+    return tuple(out)
 
 
-def shadows(states: list[Diagram]) -> list[Diagram]:
+def shadows(states: Sequence[Diagram]) -> list[Diagram]:
     """One state per shadow (word, eps, outer): the layout depends only on the shadow."""
     seen: dict[tuple, Diagram] = {}
     for d in states:
@@ -29,7 +34,7 @@ def shadows(states: list[Diagram]) -> list[Diagram]:
     return list(seen.values())
 
 
-def sample(states: list[Diagram], k: int, seed: int = 0) -> list[Diagram]:
+def sample(states: Sequence[Diagram], k: int, seed: int = 0) -> list[Diagram]:
     return random.Random(seed).sample(states, min(k, len(states)))
 
 
