@@ -10,6 +10,7 @@ from click.testing import CliRunner
 from knotplan.cli import main
 
 KINK = "po:1U1L:-:1"
+ONE_STEP = pytest.mark.xdist_group("one-step-log")  # one worker: the fixture's run once, not twice
 
 
 @pytest.fixture(scope="module")
@@ -23,6 +24,7 @@ def one_step(tmp_path_factory) -> tuple[object, object]:
     return res, log
 
 
+@ONE_STEP
 def test_execute_one_step_json(one_step) -> None:
     res, log = one_step
     assert res.exit_code == 0, res.output
@@ -33,6 +35,7 @@ def test_execute_one_step_json(one_step) -> None:
     assert step["expected"] == step["recognized"] == KINK and step["ok"]
 
 
+@ONE_STEP
 def test_replay_re_recognises(one_step, tmp_path) -> None:
     _, log = one_step
     res = CliRunner().invoke(main, ["replay", str(log), "--json", "--frames", str(tmp_path)])
@@ -46,6 +49,7 @@ def test_replay_re_recognises(one_step, tmp_path) -> None:
     assert table.exit_code == 0 and "R_I+" in table.output
 
 
+@ONE_STEP
 def test_replay_damaged_log_reports_and_fails(one_step, tmp_path) -> None:
     _, log = one_step
     data = log.read_bytes()

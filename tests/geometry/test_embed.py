@@ -79,6 +79,7 @@ def test_rope_size_and_shape():
     assert m["clearance"] > 0.004 and m["bend_radius"] > 0.006
 
 
+@pytest.mark.xdist_group("shadow-12332441")  # one worker lays this shadow out (15 s) once
 def test_default_reports_unmet_bounds():
     """Where the rope bounds are missed the default is still correct and says so; --rope fails."""
     d = next(
