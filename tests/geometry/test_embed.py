@@ -41,23 +41,25 @@ def test_every_state_through_two_crossings(n):
 
 
 def test_three_and_four_crossings_sample():
-    """Fast version of the sweep: 40 shadows at 3 and 4 crossings, 2 masks each."""
+    """Fast version of the sweep (``test_plain_sweep_sample``): 12 shadows at 3 and 4
+    crossings, 2 masks each."""
     for n, seed in ((3, 3), (4, 4)):
-        picked = {(d.word, d.eps, d.outer) for d in sample(shadows(LEVELS[n]), 40, seed=seed)}
+        picked = {(d.word, d.eps, d.outer) for d in sample(shadows(LEVELS[n]), 12, seed=seed)}
         states = [d for d in LEVELS[n] if (d.word, d.eps, d.outer) in picked]
         for d in _masks(states, 2, seed):
             _check(d)
 
 
 def test_formerly_failing_shadows():
-    """Chains of kinks: Tutte's drawing has features ~1e-11 of its size; must still embed."""
-    bad = [
-        d
-        for d in LEVELS[3]
-        if d.word in ((0, 0, 1, 1, 2, 2), (0, 1, 1, 0, 2, 2), (0, 0, 1, 2, 2, 1))
-    ]
+    """Chains of kinks: Tutte's drawing has features ~1e-11 of its size; must still embed.
+    A quarter of the 96 shadows of these words, one mask each (all of them, every mask, in
+    ``test_plain_sweep_sample``)."""
+    words = ((0, 0, 1, 1, 2, 2), (0, 1, 1, 0, 2, 2), (0, 0, 1, 2, 2, 1))
+    bad = [d for d in LEVELS[3] if d.word in words]
     assert len(bad) > 20
-    for d in _masks(bad, 1, 0):
+    picked = _masks(bad, 1, 0)[::4]
+    assert {d.word for d in picked} == set(words)
+    for d in picked:
         _check(d)
 
 
