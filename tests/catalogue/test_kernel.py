@@ -107,13 +107,16 @@ def kernel4():
     return _kernel_states(4)
 
 
-def _check_states(states: dict, minimal) -> None:
-    """The recorded move takes the recorded predecessor to the state with the recorded class
-    at the recorded cost; for states where ``minimal(d)``, the cost is also the minimum over
-    every predecessor the model finds (``predecessors``: inverse moves, then forward moves)."""
+def _check_states(states: dict, checked, minimal) -> None:
+    """For states where ``checked(d)``: the recorded move takes the recorded predecessor to the
+    state with the recorded class at the recorded cost; where also ``minimal(d)``, the cost is
+    the minimum over every predecessor the model finds (``predecessors``: inverse moves, then
+    forward moves)."""
     costs = load_costs()
     kinds = ("R_I+", "C_I+", "C_T+")
     for d, (cost, pred, move, cls) in states.items():
+        if not checked(d):
+            continue
         if pred is None:
             assert d.n == 0 and cost == 0
             continue
@@ -124,16 +127,21 @@ def _check_states(states: dict, minimal) -> None:
             assert cost == min(states[p][0] + c for _st, p, c in predecessors(d, kinds, costs))
 
 
-def test_every_state_through_4_checked_on_the_model(kernel4):
-    """All 42,081 states through 4 crossings; minimality for every state through 3 and a
-    fixed sample of level 4 (all of level 4 in the slow test below)."""
+def test_states_through_4_checked_on_the_model(kernel4):
+    """All 42,081 states through 4 crossings are there; every state through 3 and a fixed
+    eighth of level 4 checked, minimality for every state through 3 and a fixed 32nd of level
+    4 (every state through 4, each minimal, in the slow test below)."""
     assert len(kernel4) == 42081
-    _check_states(kernel4, lambda d: d.n <= 3 or hash(d.word) % 32 == 0)
+    _check_states(
+        kernel4,
+        lambda d: d.n <= 3 or hash(d.word) % 8 == 0,
+        lambda d: d.n <= 3 or hash(d.word) % 32 == 0,
+    )
 
 
 @pytest.mark.slow
 def test_every_state_through_4_minimal(kernel4):
-    _check_states(kernel4, lambda d: True)
+    _check_states(kernel4, lambda d: True, lambda d: True)
 
 
 def test_knot_kernel_equals_knot_type_through_4():
