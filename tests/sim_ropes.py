@@ -21,3 +21,14 @@ def embedded(code: str) -> np.ndarray:
     from knotplan.sim.run import start_points
 
     return start_points(from_code(code)[0])
+
+
+def arm_world(client: int):
+    """Table, arm and a straight rope of 8 links, as long as the default 60: for tests of the
+    arm alone (the hand kept off the rope), at a twentieth of the physics time per step."""
+    from knotplan.sim.execute import straight_rope
+    from knotplan.sim.rope import RopeParams
+    from knotplan.sim.world import SimConfig, create_world
+
+    coarse = RopeParams(n_links=8, pitch=RopeParams().length / 8)
+    return create_world(client, straight_rope(coarse), SimConfig(rope=coarse))

@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pybullet as p
 import pytest
+from sim_ropes import arm_world
 
 from knotplan.sim import rv6sl
-from knotplan.sim.execute import PARK, straight_rope
+from knotplan.sim.execute import PARK
 from knotplan.sim.motion import (
     HandPose,
     MotionError,
@@ -17,7 +18,7 @@ from knotplan.sim.motion import (
     move_hand,
     park,
 )
-from knotplan.sim.world import connect, create_world, down_pose
+from knotplan.sim.world import connect, down_pose
 
 
 def test_fk_zero_pose_is_arm_straight_up() -> None:
@@ -132,7 +133,7 @@ def test_time_parameterization_respects_rated_speeds() -> None:
 def test_park_unwinds_the_wrist() -> None:
     cid = connect()
     try:
-        sim = create_world(cid, straight_rope())
+        sim = arm_world(cid)
         for yaw in (1.0, 2.0, 3.0):  # each turn follows the last: J6 winds up
             move_hand(sim, [HandPose(0.5, 0.0, 0.2, yaw)])
         assert sim.q_cmd[5] < -math.radians(340)

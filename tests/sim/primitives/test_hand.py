@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pybullet as p
 import pytest
+from sim_ropes import arm_world
 
 from knotplan.sim import rv6sl
-from knotplan.sim.execute import straight_rope
 from knotplan.sim.motion import HandPose, MotionError, hand_path, move_hand
-from knotplan.sim.world import connect, create_world
+from knotplan.sim.world import connect
 
 
 def test_retreat_slides_off_the_tip_only_when_asked() -> None:
@@ -36,7 +36,7 @@ def test_a_wound_up_wrist_grasps_with_the_yaw_half_a_turn_back() -> None:
 
     cid = connect()
     try:
-        sim = create_world(cid, straight_rope())
+        sim = arm_world(cid)
         for yaw in (1.0, 2.0, 3.0):  # J6 winds up towards its -360 deg limit
             move_hand(sim, [HandPose(0.5, 0.0, 0.2, yaw)])
         approach = [HandPose(0.55, 0.05, 0.10, 4.0), HandPose(0.55, 0.05, 0.008, 4.0)]
