@@ -15,6 +15,9 @@ from knotplan.knots.fastknot import closure_knots
 from knotplan.planning.costs import load_costs
 from knotplan.planning.search import predecessors
 
+# On one xdist worker: a fresh checkout compiles the numba kernels (about a minute) once.
+pytestmark = pytest.mark.xdist_group("numba-kernels")
+
 SHADOWS = [1, 4, 30, 264, 2490, 24432]
 A054993 = [1, 2, 8, 42, 260, 1796, 13396]
 

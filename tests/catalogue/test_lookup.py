@@ -1,5 +1,7 @@
 """Tests for knotplan.catalogue.lookup: a catalogue never changes a plan's answer."""
 
+import pytest
+
 from knotplan.catalogue.build import build_catalogue
 from knotplan.catalogue.lookup import plan_with_catalogue
 from knotplan.catalogue.read import query
@@ -8,6 +10,9 @@ from knotplan.core.diagram import Diagram
 from knotplan.core.notation import parse_code
 from knotplan.planning.costs import load_costs
 from knotplan.planning.search import knot_goal, plan
+
+# On one xdist worker: a fresh checkout compiles the numba kernels (about a minute) once.
+pytestmark = pytest.mark.xdist_group("numba-kernels")
 
 
 def test_catalogue_never_changes_the_answer(tmp_path):

@@ -10,6 +10,9 @@ from knotplan.catalogue import reidemeister as R
 from knotplan.core.diagram import Diagram, over_of_mask
 from knotplan.core.moves import apply_move, candidate_moves
 
+# On one xdist worker: a fresh checkout compiles the numba kernels (about a minute) once.
+pytestmark = pytest.mark.xdist_group("numba-kernels")
+
 KINDS = {R.R2_ADD: "R_II+", R.R2_REMOVE: "R_II-", R.R3: "R_III"}
 
 

@@ -38,6 +38,9 @@ from knotplan.core.moves import ALL_KINDS, apply_move
 from knotplan.core.notation import parse_code, parse_move
 from knotplan.errors import CatalogueError
 
+# On one xdist worker: a fresh checkout compiles the numba kernels (about a minute) once.
+pytestmark = pytest.mark.xdist_group("numba-kernels")
+
 SHADOWS = [1, 4, 30, 264, 2490]
 A054993 = [1, 2, 8, 42, 260]
 KEYS = tuple(k for k in STATE_COLS if not k.startswith("pred"))
