@@ -1,5 +1,9 @@
 """Cost models: the price of each move class, read from TOML (Table I of the paper by default).
 
+A table may also price refined keys (``class:inner``, ``class:own``: :data:`VARIANTS`, computed
+per move by :func:`knotplan.core.moves.cost_key`) apart from their class; shipped tables
+(``catalog/costs``) load by name (:func:`cost_names`).
+
 >>> model = load_costs()
 >>> model("CR+(U,out)")
 8.0
