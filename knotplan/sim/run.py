@@ -23,7 +23,7 @@ import numpy as np
 
 from knotplan.core.canonical import canonical_code, from_code
 from knotplan.core.diagram import Diagram
-from knotplan.core.moves import apply_move, cost_key
+from knotplan.core.moves import apply_moves, cost_key
 from knotplan.core.notation import parse_move
 from knotplan.errors import KnotplanError, NoPlanError
 from knotplan.geometry.recognize import recognize_code
@@ -120,13 +120,19 @@ def measured_steps(cost: CostModel | None, start: Diagram, moves: Sequence[str])
     in the plan's cost, so :func:`~knotplan.sim.primitives.plan_problems` does not filter it."""
     if cost is None or not cost.measured:
         return set()
-    found, d = set(), start
-    for i, text in enumerate(moves):
-        step = apply_move(d, parse_move(text))
-        if cost_key(d, step.move, step.cost_class) in cost.measured:
-            found.add(i)
-        d = step.state
-    return found
+    return _measured(cost, start, apply_moves(start, [parse_move(t) for t in moves]))
+
+
+def _measured(cost: CostModel | None, start: Diagram, steps: Sequence) -> set[int]:
+    """:func:`measured_steps` of steps already applied (``move``, ``cost_class``, ``state``)."""
+    if cost is None or not cost.measured:
+        return set()
+    befores = [start, *(st.state for st in steps[:-1])]
+    return {
+        i
+        for i, (d, st) in enumerate(zip(befores, steps, strict=True))
+        if cost_key(d, st.move, st.cost_class) in cost.measured
+    }
 
 
 def _executable(cost: CostModel | None, start: Diagram, moves: Sequence[str], segs) -> bool:
@@ -138,7 +144,8 @@ def feasible(p: Plan, cost: CostModel | None = None) -> bool:
     moves ``cost`` measured are priced, not filtered)."""
     states = [p.start, *(st.state for st in p.steps)]
     moves = [str(st.move) for st in p.steps]
-    return _executable(cost, p.start, moves, [d.nsegments for d in states[:-1]])
+    segs = [d.nsegments for d in states[:-1]]
+    return plan_is_executable(moves, segs, _measured(cost, p.start, p.steps))
 
 
 def planned_problems(

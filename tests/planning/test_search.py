@@ -184,19 +184,15 @@ def test_knot_bound_too_low():
         plan(Diagram.straight(), knot_goal("4_1"), max_crossings=3)
 
 
-def _paid(p, cost) -> float:
-    from knotplan.core.moves import cost_key
-
-    states = [p.start, *(s.state for s in p.steps)]
-    pairs = zip(states, p.steps, strict=False)
-    return sum(cost(cost_key(d, s.move, s.cost_class)) for d, s in pairs)
-
-
 def _keys(p) -> list[str]:
     from knotplan.core.moves import cost_key
 
     states = [p.start, *(s.state for s in p.steps)]
     return [cost_key(d, s.move, s.cost_class) for d, s in zip(states, p.steps, strict=False)]
+
+
+def _paid(p, cost) -> float:
+    return sum(cost(key) for key in _keys(p))
 
 
 #: Table I's cheapest 4_1 state and plan (cost 18) twist an inner segment at step 2.

@@ -134,8 +134,9 @@ def unsupported_reason(move: str, n_segments: int) -> str | None:
 
 def weak_reason(move: str, n_segments: int) -> str | None:
     """Why ``move``, which has a primitive, seldom comes out on the arm (None: it is not
-    one of those). Plans for ``--to`` and ``--knot`` avoid such moves; a user's plan runs
-    them (docs/performance.md: how each was measured).
+    one of those). Plans for ``--to`` and ``--knot`` avoid such moves unless a calibrated cost
+    model prices them (:func:`plan_problems`); a user's plan runs them (docs/performance.md:
+    how each was measured).
 
     >>> weak_reason("R_I-(3)", 5)
     'an inner kink, untwisted by one held point (came out 3 of 16 times)'
