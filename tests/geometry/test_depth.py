@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pybullet as p
@@ -13,6 +14,7 @@ from depth_scenes import Scene, camera_for_noise, capture, placed_chain
 from geom_states import OVERHAND, kink_chain, state
 
 from knotplan.cli import main
+from knotplan.core.canonical import canonical_code
 from knotplan.geometry.capture import CaptureError, load_capture, save_capture
 from knotplan.geometry.depth import recognize_depth
 from knotplan.geometry.recognize import RecognitionError, find_passages, recognize
@@ -308,3 +310,14 @@ def test_under_strand_pressed_down_beside_the_over_strand(scene) -> None:
     chain = np.c_[xy, z]
     frame = capture(scene, chain, CAM, np.random.default_rng(9))
     assert _read(frame, initial_end=tuple(chain[0, :2])).state == recognize(chain)
+
+
+def test_tail_folded_back_on_itself() -> None:
+    # a frame of the closed loop's camera (seed 270, after C_T+(2,r,U,ccw); millimetres, as
+    # real cameras save them, cropped round the rope with the principal point moved): the T
+    # tail is folded into a hairpin whose arms touch near the bend, so its skeleton forks into
+    # the arm to the tip and a spur to the bend. One rope has two ends: the spur is cut
+    data = np.load(Path(__file__).parent / "data" / "folded_tail.npz")
+    res = recognize_depth(data["depth_mm"] / 1000.0, data["K"], data["pose"])
+    codes = {canonical_code(res.state), canonical_code(res.state.reversed())}
+    assert "po:1U2L1L2U:--:1" in codes  # the link centres' reading (no hint: either way round)

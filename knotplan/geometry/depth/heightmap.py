@@ -87,14 +87,15 @@ def _validate(depth, K, pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return depth, K, pose
 
 
-def _table_frame(depth: np.ndarray, K: np.ndarray, pose: np.ndarray, rows, cols):
-    """Table-frame x, y, z images of the window ``rows`` x ``cols`` (written out per component:
-    a matrix product would start BLAS threads, which cost more than the arithmetic)."""
+def _table_frame(depth: np.ndarray, K: np.ndarray, pose: np.ndarray, rows, cols, axes=(0, 1, 2)):
+    """Table-frame coordinate images (``axes`` of x, y, z) of the window ``rows`` x ``cols``
+    (written out per component: a matrix product would start BLAS threads, which cost more
+    than the arithmetic)."""
     zc = depth[rows, cols]
     xc = ((np.arange(cols.start, cols.stop) - K[0, 2]) / K[0, 0])[None, :] * zc
     yc = ((np.arange(rows.start, rows.stop) - K[1, 2]) / K[1, 1])[:, None] * zc
     r, t = pose[:3, :3], pose[:3, 3]
-    return [r[k, 0] * xc + r[k, 1] * yc + r[k, 2] * zc + t[k] for k in range(3)]
+    return [r[k, 0] * xc + r[k, 1] * yc + r[k, 2] * zc + t[k] for k in axes]
 
 
 def height_map(depth, K, pose, params: DepthParams = DepthParams()) -> HeightMap:
@@ -104,15 +105,17 @@ def height_map(depth, K, pose, params: DepthParams = DepthParams()) -> HeightMap
     if not valid.any():
         raise RecognitionError("the depth image has no returns")
     full = (slice(0, depth.shape[0]), slice(0, depth.shape[1]))
-    height = _table_frame(depth, K, pose, *full)[2]
+    (height,) = _table_frame(depth, K, pose, *full, axes=(2,))
     table_z = height[valid & (np.abs(height) < 0.01)][::7]  # every 7th: as good a median
     offset = float(np.median(table_z)) if len(table_z) > 100 else 0.0
     thr = params.level * 2 * params.radius
     above = height - offset
-    rows, cols = np.nonzero(valid & (above > 0.5 * thr))
+    rows, cols = np.nonzero(valid & (above > thr))
     if len(rows) == 0:
-        raise RecognitionError(f"no rope in view: no return higher than {0.5 * thr * 1e3:.1f} mm")
-    tall = ndimage.binary_dilation(valid & (above >= params.max_height), iterations=8)
+        raise RecognitionError(f"no rope in view: no return higher than {thr * 1e3:.1f} mm")
+    tall = valid & (above >= params.max_height)
+    if tall.any():
+        tall = ndimage.binary_dilation(tall, iterations=8)
     _check_border(valid & (above > thr) & ~tall)
     dist = max(float(pose[2, 3]) - offset, 0.05)
     cell = float(np.clip(dist / K[0, 0], params.min_cell, params.max_cell))

@@ -142,11 +142,42 @@ def _prune(nodes, edges, spur_cells: float) -> set[int]:
     return alive
 
 
+def _prune_folds(hm: HeightMap, nodes, edges, alive: set[int], params: DepthParams) -> set[int]:
+    """Edge ids kept after cutting the spurs of folded tails.
+
+    A rope tail folded back on itself (a hairpin whose arms touch near the bend) skeletonises
+    as a fork: the arm to the tip and a spur to the bend both end at the same three-way
+    junction. One rope has two ends, so where there are more and a three-way junction has two
+    end paths with nothing raised on them or at the junction (no crossing there to read), the
+    shorter end path is the spur: it is cut, and the junction becomes a pass.
+    """
+    alive = set(alive)
+    low = params.stacked * 2 * params.radius
+    while True:
+        deg = _degrees(nodes, edges, alive)
+        if int((deg == 1).sum()) <= 2:
+            return alive
+        forks = [n for n in range(len(nodes)) if deg[n] == 3]
+        for n in forks:
+            here = [k for k in alive if n in (edges[k].a, edges[k].b)]
+            tails = [k for k in here if 1 in (deg[edges[k].a], deg[edges[k].b])]
+            if len(tails) != 2:
+                continue
+            cells = np.vstack([np.asarray(edges[k].path) for k in tails] + [np.asarray(nodes[n])])
+            if (z_path(hm, cells) > low).any():
+                continue
+            alive.discard(min(tails, key=lambda k: edges[k].length))
+            break
+        else:
+            return alive
+
+
 def build_graph(hm: HeightMap, mask: np.ndarray, params: DepthParams) -> SkeletonGraph:
     skel = skeletonize(mask)
     nodes, edges = _trace(_pixel_graph(skel))
     diam = 2 * params.radius / hm.cell
     alive = _prune(nodes, edges, params.spur * diam)
+    alive = _prune_folds(hm, nodes, edges, alive, params)
     deg = _degrees(nodes, edges, alive)
     ends = [n for n in range(len(nodes)) if deg[n] == 1]
     junctions = [n for n in range(len(nodes)) if deg[n] >= 2]
