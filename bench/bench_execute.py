@@ -10,6 +10,7 @@ Usage::
     python bench/bench_execute.py --target overhand --range held   # seeds 270..299
     python bench/bench_execute.py --target overhand --range held \
         --costs catalog/costs/rv6sl-calibrated.toml               # the measured costs
+    python bench/bench_execute.py --target overhand --range held --perception camera
 
 Seed ranges: ``--range tune`` is seeds 0..9, the range the motions were developed on;
 ``--range held`` is seeds 270..299, which nothing is tuned on. Success rates are printed with
@@ -18,7 +19,8 @@ Seed ranges: ``--range tune`` is seeds 0..9, the range the motions were develope
 Each run is :func:`knotplan.sim.run.run` (straight start, the planner's cheapest executable
 plan, the real recogniser after every step compared by canonical code, replanning on a
 mismatch, ``--max-retries`` failed attempts allowed, refusals not counted); ``--moves`` runs
-the given plan from straight instead (one target; replanning as usual). Seeds vary the
+the given plan from straight instead (one target; replanning as usual); ``--perception
+camera`` reads every state from the simulated overhead depth camera. Seeds vary the
 rope/table friction by +-10% and the start pose by up to 5 mm / 1 degree. Runs are headless
 and write no camera images unless ``--log-dir`` is given. ``--stop-after N`` ends every run
 after N executed moves: the rates of those first attempts are exactly what full runs give
@@ -69,6 +71,12 @@ def main() -> None:
     ap.add_argument("--moves", help="run this plan (space-separated moves) from straight")
     ap.add_argument("--stop-after", type=int, help="end each run after this many moves")
     ap.add_argument("--costs", help="cost model TOML (default: Table I)")
+    ap.add_argument(
+        "--perception",
+        choices=("truth", "camera"),
+        default="truth",
+        help="read each state from the link centres (default) or the overhead depth camera",
+    )
     args = ap.parse_args()
     if args.range:
         args.first_seed, args.seeds = RANGES[args.range]
@@ -99,6 +107,7 @@ def main() -> None:
                 planned=_planned(args.moves, target) if args.moves else None,
                 stop_after=args.stop_after,
                 costs=args.costs,
+                perception=args.perception,
             )
             walls.append(time.perf_counter() - t0)
             ok += res.success

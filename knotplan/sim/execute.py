@@ -30,7 +30,9 @@ from knotplan.sim.motion import HandPose, MotionError, move_hand, park
 from knotplan.sim.primitives import (
     MoveRefused,
     PrimitiveError,
+    moved_end,
     perform_move,
+    unfold_tip,
     withdraw_touching_tip,
 )
 from knotplan.sim.rope import RopeParams, rope_chain, rope_points
@@ -271,6 +273,14 @@ def _observe(sim: Sim, recognize_fn: RecognizeFn, observe: ObserveFn | None = No
     return pts, code, None
 
 
+def _moved_end(sim: Sim, move: str) -> str | None:
+    """The end ``move`` carries (None: none, or the move has no primitive)."""
+    try:
+        return moved_end(sim, move)
+    except (KnotplanError, ValueError):  # not a move the arm has
+        return None
+
+
 def _attempt(sim: Sim, move: str, rest: Sequence[str]) -> tuple[str, bool]:
     """Perform ``move`` and park; (error text or "", whether it was refused before moving)."""
     try:
@@ -288,6 +298,21 @@ def _untouch(sim: Sim, seen: np.ndarray) -> bool:
     the state can be read again; whether the hand moved. A failed motion parks safely."""
     try:
         if withdraw_touching_tip(sim, seen) is None:
+            return False
+        _park(sim)
+    except (PrimitiveError, GraspError, IKError, MotionError):
+        _safe_park(sim)
+    return True
+
+
+def _unfold(sim: Sim, end: str | None) -> bool:
+    """After a camera frame that was refused: lay the tip of the ``end`` the move carried out
+    straight and park (:func:`~knotplan.sim.primitives.unfold_tip`), so the state can be read
+    again; whether the hand moved. A failed motion parks safely."""
+    if end is None:
+        return False
+    try:
+        if unfold_tip(sim, end) is None:
             return False
         _park(sim)
     except (PrimitiveError, GraspError, IKError, MotionError):
@@ -354,9 +379,13 @@ def _run_loop(sim, loop: _Loop, recognize_fn, replan_fn, settings, logger, wall0
     steps: list[StepResult] = []
     while loop.i < len(loop.plan):
         move, exp = loop.plan[loop.i], loop.expected[loop.i]
+        end = _moved_end(sim, move)
         error, refusal = _attempt(sim, move, loop.plan[loop.i + 1 :])
         seen, loop.final, cap = _observe(sim, recognize_fn, settings.observe)
         if not loop.final and seen is not None and _untouch(sim, seen):
+            seen, loop.final, cap = _observe(sim, recognize_fn, settings.observe)
+        elif not loop.final and seen is None and not refusal and _unfold(sim, end):
+            # a camera frame refused: the tip the move carried is often folded (docs/perception.md)
             seen, loop.final, cap = _observe(sim, recognize_fn, settings.observe)
         pts = rope_chain(sim.rope)  # the truth is logged beside what the camera saw
         ok = not error and loop.final == exp

@@ -22,6 +22,7 @@ assumed.
 
 from knotplan.sim.primitives.common import HandPlan, MoveRefused, PrimitiveError
 from knotplan.sim.primitives.dispatch import (
+    moved_end,
     perform_move,
     plan_is_executable,
     plan_move,
@@ -29,6 +30,7 @@ from knotplan.sim.primitives.dispatch import (
     self_crossing_end,
     stand_in,
     supported,
+    unfold_tip,
     unsupported_reason,
     weak_reason,
     withdraw_touching_tip,
@@ -41,6 +43,7 @@ __all__ = [
     "PrimitiveError",
     "execute_hand_plan",
     "hand_paths",
+    "moved_end",
     "perform_move",
     "plan_is_executable",
     "plan_move",
@@ -49,6 +52,7 @@ __all__ = [
     "self_crossing_end",
     "stand_in",
     "supported",
+    "unfold_tip",
     "unsupported_reason",
     "weak_reason",
     "withdraw_touching_tip",

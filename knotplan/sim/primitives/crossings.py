@@ -57,6 +57,7 @@ __all__ = [
     "plan_lift_other",
     "plan_retract",
     "plan_straighten_tip",
+    "plan_unfold_tip",
     "plan_withdraw_tip",
     "retract_reaches",
     "touching_tip",
@@ -91,6 +92,10 @@ LIFT_OTHER_APPROACH = 0.035
 TIP_TOUCH = 0.004
 #: How far a tip resting on a strand is drawn back (:func:`plan_withdraw_tip`).
 WITHDRAW = 0.025
+#: How many end links a fold at a tip takes in, at most (:func:`plan_unfold_tip`).
+FOLD_LINKS = 5
+#: Least distance (m, link centre to link centre) from a tip laid out to the rest of the rope.
+UNFOLD_CLEAR = 0.025
 #: How far along the upper strand from the crossing a retract of an end lying under it grasps
 #: that strand (on the side clearer of other rope): grasped at the crossing, the 2 cm wide
 #: fingers pinch the end's tail under it as well and carry it along.
@@ -550,6 +555,37 @@ def plan_straighten_tip(points: np.ndarray, end: str) -> HandPlan:
     second, back = (1, 3) if end == "I" else (len(points) - 2, -4)
     along = points[second, :2] - points[back, :2]  # outwards, towards the tip
     return _lay_end_link(points, end, points[second, :2], along, 0.05, 0.03, "straighten")
+
+
+def plan_unfold_tip(points: np.ndarray, end: str) -> HandPlan | None:
+    """Lay a tip folded back on itself out straight: held by its end link, the last
+    :data:`FOLD_LINKS` links are laid on straight from the link before them, as far as they
+    reach (5 mm more, so they lie taut), along the direction the tail has there, or the
+    direction nearest to it (15-degree steps, up to 90 degrees either way) along which the laid
+    tip keeps :data:`UNFOLD_CLEAR` from the rest of the rope. None when no direction is clear:
+    laying the tip across a strand would make a crossing.
+
+    The arm's own releases leave the tip it carried folded now and then (a hairpin whose arms
+    touch, or the tip curled over its own rope); from above that is two strands side by side,
+    which a depth camera cannot read (``docs/perception.md``). Laying the tip out undoes such a
+    fold and crosses no other strand."""
+    n = len(points)
+    if end == "I":
+        k, back, moved = FOLD_LINKS, FOLD_LINKS + 3, np.arange(0, FOLD_LINKS + 3)
+    else:
+        k, back, moved = n - 1 - FOLD_LINKS, n - 4 - FOLD_LINKS, np.arange(n - 3 - FOLD_LINKS, n)
+    tip = points[: k + 1] if end == "I" else points[k:]
+    reach = float(np.hypot(*np.diff(tip[:, :2], axis=0).T).sum()) + 0.005
+    rest = np.delete(points[:, :2], moved, axis=0)
+    dx, dy = points[k, :2] - points[back, :2]  # outwards, the tail before the fold
+    for turn in (0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90):
+        a = math.atan2(dy, dx) + math.radians(turn)
+        along = np.array([math.cos(a), math.sin(a)])
+        laid = points[k, :2] + np.linspace(0.0, reach, 12)[:, None] * along
+        gap = np.hypot(*(laid[:, None, :] - rest[None, :, :]).transpose(2, 0, 1)).min()
+        if gap >= UNFOLD_CLEAR:
+            return _lay_end_link(points, end, points[k, :2], along, reach, 0.03, "unfold")
+    return None
 
 
 def touching_tip(chain: np.ndarray) -> str | None:

@@ -25,6 +25,7 @@ from knotplan.sim.primitives.crossings import (
     plan_lift_other,
     plan_retract,
     plan_straighten_tip,
+    plan_unfold_tip,
     plan_withdraw_tip,
     touching_tip,
 )
@@ -44,6 +45,7 @@ from knotplan.sim.rv6sl import IKError
 from knotplan.sim.world import Sim
 
 __all__ = [
+    "moved_end",
     "perform_move",
     "plan_is_executable",
     "plan_move",
@@ -51,6 +53,7 @@ __all__ = [
     "self_crossing_end",
     "stand_in",
     "supported",
+    "unfold_tip",
     "unsupported_reason",
     "weak_reason",
     "withdraw_touching_tip",
@@ -307,6 +310,27 @@ def perform_move(
         paths = hand_paths(sim, first)
     run_hand_plan(sim, first, paths, speed_scale=speed_scale)
     return [*done, first]
+
+
+def moved_end(sim: Sim, move: Move | str) -> str | None:
+    """The end (``"I"``/``"T"``) that ``move``'s motion carries on the rope as it lies now
+    (its :func:`stand_in`'s), or None (an inner segment's twist or untwist)."""
+    n_seg = len(segment_bounds(rope_chain(sim.rope)))
+    spec = stand_in(as_move(move), n_seg)
+    if spec.kind in ("C_I+", "C_I-", "C_T+", "C_T-"):
+        return spec.kind[2]
+    return kink_end(spec, n_seg) if spec.kind == "R_I+" else None
+
+
+def unfold_tip(sim: Sim, end: str, *, speed_scale: float = 0.15) -> HandPlan | None:
+    """Lay ``end``'s tip out straight (:func:`~knotplan.sim.primitives.crossings.plan_unfold_tip`);
+    the hand plan run, or None when no way to lay it is clear of the rope. Planning and
+    motion errors propagate."""
+    plan = plan_unfold_tip(rope_points(sim.rope), end)
+    if plan is None:
+        return None
+    run_hand_plan(sim, plan, hand_paths(sim, plan), speed_scale=speed_scale)
+    return plan
 
 
 def withdraw_touching_tip(

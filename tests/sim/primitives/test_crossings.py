@@ -3,6 +3,8 @@ and run on the simulated arm."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pybullet as p
 import pytest
@@ -251,3 +253,34 @@ def test_a_tip_resting_on_a_strand_is_drawn_back_off_it() -> None:
     assert hp.grasp_index == 0
     laid = np.array([hp.carry[-1].x, hp.carry[-1].y])
     assert laid == pytest.approx(pts[0, :2] + [-WITHDRAW, 0.0])  # back along the tail
+
+
+def test_a_folded_tip_is_laid_out_along_its_tail() -> None:
+    """The T tail runs along x and its last three links fold back into a hairpin 13 mm
+    across: held by its end link, the tip is laid on along the tail's direction before the
+    fold, as far as the folded links reach (a taut, straight tip), whichever end it is."""
+    from knotplan.sim.primitives.crossings import FOLD_LINKS, plan_unfold_tip
+
+    xs = np.arange(57) * 0.016
+    tail = np.stack([xs, np.zeros(57), np.full(57, 0.006)], axis=1)
+    fold = [[xs[-1] + 0.008, 0.0065, 0.006], [xs[-1], 0.013, 0.006], [xs[-1] - 0.016, 0.013, 0.006]]
+    pts = np.concatenate([tail, fold])
+    hp = plan_unfold_tip(pts, "T")
+    k = len(pts) - 1 - FOLD_LINKS
+    reach = np.hypot(*np.diff(pts[k:, :2], axis=0).T).sum()
+    assert hp.grasp_index == len(pts) - 1
+    assert [hp.carry[-1].x, hp.carry[-1].y] == pytest.approx([pts[k, 0] + reach + 0.005, 0.0])
+    hp = plan_unfold_tip(pts[::-1].copy(), "I")
+    assert hp.grasp_index == 0
+    assert [hp.carry[-1].x, hp.carry[-1].y] == pytest.approx([pts[k, 0] + reach + 0.005, 0.0])
+    # a strand across the way, 3 cm beyond link k: the tip is laid at the nearest clear turn
+    wall = np.stack([np.full(21, pts[k, 0] + 0.03), np.linspace(-0.1, 0.02, 21), np.zeros(21)], 1)
+    hp = plan_unfold_tip(np.concatenate([wall, pts]), "T")
+    laid = np.array([hp.carry[-1].x, hp.carry[-1].y]) - pts[k, :2]
+    assert math.degrees(math.atan2(laid[1], laid[0])) == pytest.approx(90)
+    assert np.hypot(*laid) == pytest.approx(reach + 0.005)
+    # hemmed in on every side it could turn to: not laid (it would cross a strand)
+    ring = pts[k, :2] + 0.03 * np.stack(
+        [np.cos(np.linspace(-2, 2, 30)), np.sin(np.linspace(-2, 2, 30))], 1
+    )
+    assert plan_unfold_tip(np.concatenate([np.c_[ring, np.zeros(30)], pts]), "T") is None
