@@ -374,6 +374,23 @@ def _replan(loop: _Loop, replan_fn: ReplanFn | None) -> bool:
     return True
 
 
+def _read_after(sim: Sim, move: str, end, refusal: bool, recognize_fn, settings, logger):
+    """(chain, code, capture) after ``move``; an unreadable state is looked at once more after
+    tidying: a tip resting on a strand in the link centres is drawn back off it, and after a
+    refused camera frame the tip the move carried (``end``) is laid out straight, being
+    often folded (``docs/perception.md``)."""
+    seen, code, cap = _observe(sim, recognize_fn, settings.observe)
+    if code:
+        return seen, code, cap
+    if seen is not None and _untouch(sim, seen):
+        return _observe(sim, recognize_fn, settings.observe)
+    if seen is None and not refusal and _unfold(sim, end):
+        if logger is not None:
+            logger.log(sim.time, f"camera frame refused after {move}: {end} tip laid out")
+        return _observe(sim, recognize_fn, settings.observe)
+    return seen, code, cap
+
+
 def _run_loop(sim, loop: _Loop, recognize_fn, replan_fn, settings, logger, wall0) -> list:
     """Execute, recognise, retry or replan until the plan is done or the budget is spent."""
     steps: list[StepResult] = []
@@ -381,12 +398,7 @@ def _run_loop(sim, loop: _Loop, recognize_fn, replan_fn, settings, logger, wall0
         move, exp = loop.plan[loop.i], loop.expected[loop.i]
         end = _moved_end(sim, move)
         error, refusal = _attempt(sim, move, loop.plan[loop.i + 1 :])
-        seen, loop.final, cap = _observe(sim, recognize_fn, settings.observe)
-        if not loop.final and seen is not None and _untouch(sim, seen):
-            seen, loop.final, cap = _observe(sim, recognize_fn, settings.observe)
-        elif not loop.final and seen is None and not refusal and _unfold(sim, end):
-            # a camera frame refused: the tip the move carried is often folded (docs/perception.md)
-            seen, loop.final, cap = _observe(sim, recognize_fn, settings.observe)
+        seen, loop.final, cap = _read_after(sim, move, end, refusal, recognize_fn, settings, logger)
         pts = rope_chain(sim.rope)  # the truth is logged beside what the camera saw
         ok = not error and loop.final == exp
         step = StepResult(
