@@ -15,12 +15,11 @@ ONE_STEP = pytest.mark.xdist_group("one-step-log")  # one worker: the fixture's 
 
 @pytest.fixture(scope="module")
 def one_step(tmp_path_factory) -> tuple[object, object]:
-    """One executed step (straight -> one kink) with its log."""
+    """One executed step (straight -> one kink) read by the depth camera, with its log."""
     d = tmp_path_factory.mktemp("exe")
     log = d / "run.mcap"
-    res = CliRunner().invoke(
-        main, ["execute", "--to", KINK, "--log", str(log), "--seed", "1", "--json"]
-    )
+    args = ["execute", "--to", KINK, "--log", str(log), "--seed", "1", "--perception", "camera"]
+    res = CliRunner().invoke(main, [*args, "--json"])
     return res, log
 
 
@@ -43,6 +42,7 @@ def test_replay_re_recognises(one_step, tmp_path) -> None:
     out = json.loads(res.output)
     assert out["complete"] and out["consistent"] and out["start"] == "po:::1"
     assert [s["rerecognized"] for s in out["steps"]] == [KINK]
+    assert [(s["from"], s["links"]) for s in out["steps"]] == [("depth", KINK)]
     assert len(out["frames"]) == 2
     assert (tmp_path / out["frames"][0].split("/")[-1]).read_bytes()[:2] == b"\xff\xd8"
     table = CliRunner().invoke(main, ["replay", str(log)])
