@@ -292,27 +292,12 @@ def _attempt(sim: Sim, move: str, rest: Sequence[str]) -> tuple[str, bool]:
     return "", False
 
 
-def _untouch(sim: Sim, seen: np.ndarray) -> bool:
-    """After an unreadable observation: draw a tip that rests on a strand in the ``seen``
-    chain back off it and park (:func:`~knotplan.sim.primitives.withdraw_touching_tip`), so
-    the state can be read again; whether the hand moved. A failed motion parks safely."""
+def _tidy(sim: Sim, tidy: Callable[[], object]) -> bool:
+    """After an unreadable observation: run the hand motion ``tidy`` (None from it: nothing to
+    do) and park, so the state can be read again; whether the hand moved. A failed motion
+    parks safely."""
     try:
-        if withdraw_touching_tip(sim, seen) is None:
-            return False
-        _park(sim)
-    except (PrimitiveError, GraspError, IKError, MotionError):
-        _safe_park(sim)
-    return True
-
-
-def _unfold(sim: Sim, end: str | None) -> bool:
-    """After a camera frame that was refused: lay the tip of the ``end`` the move carried out
-    straight and park (:func:`~knotplan.sim.primitives.unfold_tip`), so the state can be read
-    again; whether the hand moved. A failed motion parks safely."""
-    if end is None:
-        return False
-    try:
-        if unfold_tip(sim, end) is None:
+        if tidy() is None:
             return False
         _park(sim)
     except (PrimitiveError, GraspError, IKError, MotionError):
@@ -382,9 +367,9 @@ def _read_after(sim: Sim, move: str, end, refusal: bool, recognize_fn, settings,
     seen, code, cap = _observe(sim, recognize_fn, settings.observe)
     if code:
         return seen, code, cap
-    if seen is not None and _untouch(sim, seen):
+    if seen is not None and _tidy(sim, lambda: withdraw_touching_tip(sim, seen)):
         return _observe(sim, recognize_fn, settings.observe)
-    if seen is None and not refusal and _unfold(sim, end):
+    if seen is None and not refusal and end and _tidy(sim, lambda: unfold_tip(sim, end)):
         if logger is not None:
             logger.log(sim.time, f"camera frame refused after {move}: {end} tip laid out")
         return _observe(sim, recognize_fn, settings.observe)
@@ -396,7 +381,7 @@ def _run_loop(sim, loop: _Loop, recognize_fn, replan_fn, settings, logger, wall0
     steps: list[StepResult] = []
     while loop.i < len(loop.plan):
         move, exp = loop.plan[loop.i], loop.expected[loop.i]
-        end = _moved_end(sim, move)
+        end = _moved_end(sim, move) if settings.observe is not None else None  # camera only
         error, refusal = _attempt(sim, move, loop.plan[loop.i + 1 :])
         seen, loop.final, cap = _read_after(sim, move, end, refusal, recognize_fn, settings, logger)
         pts = rope_chain(sim.rope)  # the truth is logged beside what the camera saw

@@ -110,13 +110,14 @@ def height_map(depth, K, pose, params: DepthParams = DepthParams()) -> HeightMap
     offset = float(np.median(table_z)) if len(table_z) > 100 else 0.0
     thr = params.level * 2 * params.radius
     above = height - offset
-    rows, cols = np.nonzero(valid & (above > thr))
+    rope = valid & (above > thr)
+    rows, cols = np.nonzero(rope)
     if len(rows) == 0:
         raise RecognitionError(f"no rope in view: no return higher than {thr * 1e3:.1f} mm")
     tall = valid & (above >= params.max_height)
     if tall.any():
         tall = ndimage.binary_dilation(tall, iterations=8)
-    _check_border(valid & (above > thr) & ~tall)
+    _check_border(rope & ~tall)
     dist = max(float(pose[2, 3]) - offset, 0.05)
     cell = float(np.clip(dist / K[0, 0], params.min_cell, params.max_cell))
     pad = int(math.ceil(0.04 * K[0, 0] / dist)) + 16  # the 3 cm margin below, with parallax
