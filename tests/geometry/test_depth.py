@@ -321,3 +321,27 @@ def test_tail_folded_back_on_itself() -> None:
     res = recognize_depth(data["depth_mm"] / 1000.0, data["K"], data["pose"])
     codes = {canonical_code(res.state), canonical_code(res.state.reversed())}
     assert "po:1U2L1L2U:--:1" in codes  # the link centres' reading (no hint: either way round)
+
+
+def test_tip_against_a_strand_is_refused() -> None:
+    # a frame of the closed loop's camera (held-out seed 287, after a failed R_I+ and the I tip
+    # laid out; millimetres, cropped): the I tip lies in a hairpin beside its other arm, raised
+    # on that arm's flank, 14 mm from where the two merge. From above that is a crossing whose
+    # one strand ends a diameter past it; the link centres read no crossing there. Whether
+    # the end crosses cannot be seen, so the frame is refused, naming the place
+    with pytest.raises(RecognitionError, match=r"rope end 14 mm from the crossing at pixel \("):
+        _loop_frame("tip_by_strand")
+
+
+def _loop_frame(name: str):
+    data = np.load(Path(__file__).parent / "data" / f"{name}.npz")
+    depth = data["depth_mm"] / 1000.0 if "depth_mm" in data else data["depth"]
+    return recognize_depth(depth, data["K"], data["pose"])
+
+
+def test_overhand_whose_tail_bends_under_the_strand() -> None:
+    # the loop's camera after the overhand's last move (tuning seed 6, cropped, metres): the T
+    # tail passes under the strand laid across it and bends by about 100 degrees there. The
+    # over strand passes straight, so the tail's stubs lie on its two sides: a crossing
+    res = _loop_frame("overhand_bent_under")
+    assert canonical_code(res.state.reversed()) == "po:1U2L3U1L2U3L:---:1"  # the link centres'

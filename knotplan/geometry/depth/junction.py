@@ -143,6 +143,11 @@ def read_crossing(g: SkeletonGraph, cid: int, params: DepthParams) -> Crossing:
             raise RecognitionError(f"crossings or ends too close together at {hm.where(c)}")
         exits[b] = k
         far = first_beyond(path, c, r_exit + r)
+        if far is None and _to_end(g, b):
+            raise RecognitionError(
+                f"a rope end {np.hypot(*(path[-1] - c)) * hm.cell * 1e3:.0f} mm from the crossing "
+                f"at {hm.where(c)}: whether it crosses or lies against the strand is unknown"
+            )
         dirs[b] = path[far if far is not None else -1] - c
     order = sorted(br, key=lambda b: math.atan2(dirs[b][1], dirs[b][0]))
     pairs = ((order[0], order[2]), (order[1], order[3]))
@@ -160,12 +165,21 @@ def read_crossing(g: SkeletonGraph, cid: int, params: DepthParams) -> Crossing:
     bent_ok = (
         cos[up] <= 0.5 and np.mean(z_at(hm, ridge) > params.stacked * 2 * params.radius) >= 0.9
     )
-    if cos[down] > -0.5 or (cos[up] > -0.5 and not bent_ok):
+    # under a straight over strand the hidden one enters on one side and leaves on the other,
+    # so it may bend there too (up to 120 degrees)
+    under_ok = cos[down] <= -0.5 or (cos[down] <= 0.5 and cos[up] <= -0.5)
+    if not under_ok or (cos[up] > -0.5 and not bent_ok):
         raise RecognitionError(f"strands do not pass straight through at {hm.where(c)}")
     over = frozenset(up)
     partner = {a: b for a, b in pairs} | {b: a for a, b in pairs}
     z_c = float(hm.z[int(round(c[0])), int(round(c[1]))])
     return Crossing(c, exits, partner, over, z_c, points=((c, z_c),))
+
+
+def _to_end(g: SkeletonGraph, branch: tuple[int, bool]) -> bool:
+    """Whether ``branch`` (edge, leaving from its a end) runs to a free rope end."""
+    e = g.edges[branch[0]]
+    return (e.b if branch[1] else e.a) in g.ends
 
 
 def _over_under(g: SkeletonGraph, paths, exits, pairs, c, r, params: DepthParams):

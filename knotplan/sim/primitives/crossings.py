@@ -92,10 +92,14 @@ LIFT_OTHER_APPROACH = 0.035
 TIP_TOUCH = 0.004
 #: How far a tip resting on a strand is drawn back (:func:`plan_withdraw_tip`).
 WITHDRAW = 0.025
-#: How many end links a fold at a tip takes in, at most (:func:`plan_unfold_tip`).
-FOLD_LINKS = 5
+#: How many end links a fold at a tip takes in, at most (:func:`fold_base`).
+FOLD_LINKS = 7
+#: A fold at a tip: the rope turns by more than this (degrees) at the fold's first link ...
+FOLD_BEND = 40.0
+#: ... and by more than this from there to the tip (it doubles back).
+FOLD_TURN = 90.0
 #: Least distance (m, link centre to link centre) from a tip laid out to the rest of the rope.
-UNFOLD_CLEAR = 0.025
+UNFOLD_CLEAR = 0.020
 #: How far along the upper strand from the crossing a retract of an end lying under it grasps
 #: that strand (on the side clearer of other rope): grasped at the crossing, the 2 cm wide
 #: fingers pinch the end's tail under it as well and carry it along.
@@ -557,34 +561,53 @@ def plan_straighten_tip(points: np.ndarray, end: str) -> HandPlan:
     return _lay_end_link(points, end, points[second, :2], along, 0.05, 0.03, "straighten")
 
 
+def _turn_at(q: np.ndarray, j: int) -> float:
+    """The signed turn (degrees) of the chain ``q`` at its point ``j``."""
+    a, b = q[j, :2] - q[j - 1, :2], q[j + 1, :2] - q[j, :2]
+    return math.degrees(math.atan2(a[0] * b[1] - a[1] * b[0], float(a @ b)))
+
+
+def fold_base(points: np.ndarray, end: str) -> int | None:
+    """Where ``end``'s tip folds back on itself: the index (in ``points``) of the first link,
+    within :data:`FOLD_LINKS` of the end, at which the rope turns by more than
+    :data:`FOLD_BEND` degrees and from which it turns by more than :data:`FOLD_TURN` degrees
+    up to the tip; None if the tip does not double back."""
+    q = points if end == "T" else points[::-1]
+    n = len(q)
+    for j in range(n - 1 - FOLD_LINKS, n - 1):
+        bent = abs(_turn_at(q, j)) > FOLD_BEND
+        if bent and abs(sum(_turn_at(q, i) for i in range(j, n - 1))) > FOLD_TURN:
+            return j if end == "T" else n - 1 - j
+    return None
+
+
 def plan_unfold_tip(points: np.ndarray, end: str) -> HandPlan | None:
-    """Lay a tip folded back on itself out straight: held by its end link, the last
-    :data:`FOLD_LINKS` links are laid on straight from the link before them, as far as they
-    reach (5 mm more, so they lie taut), along the direction the tail has there, or the
-    direction nearest to it (15-degree steps, up to 90 degrees either way) along which the laid
-    tip keeps :data:`UNFOLD_CLEAR` from the rest of the rope. None when no direction is clear:
-    laying the tip across a strand would make a crossing.
+    """Lay a tip folded back on itself (:func:`fold_base`) out straight: held by its end link,
+    the links beyond the fold are laid on straight from the fold's first link, as far as they
+    reach (5 mm more, so they lie taut), along the direction the rope has before the fold, or
+    the direction nearest to it (15-degree steps, up to 60 degrees either way) along which the
+    laid tip keeps :data:`UNFOLD_CLEAR` from the rest of the rope. None when the tip is not
+    folded, or no direction is clear: laying it across a strand would make a crossing.
 
     The arm's own releases leave the tip it carried folded now and then (a hairpin whose arms
     touch, or the tip curled over its own rope); from above that is two strands side by side,
     which a depth camera cannot read (``docs/perception.md``). Laying the tip out undoes such a
     fold and crosses no other strand."""
-    n = len(points)
-    if end == "I":
-        k, back, moved = FOLD_LINKS, FOLD_LINKS + 3, np.arange(0, FOLD_LINKS + 3)
-    else:
-        k, back, moved = n - 1 - FOLD_LINKS, n - 4 - FOLD_LINKS, np.arange(n - 3 - FOLD_LINKS, n)
-    tip = points[: k + 1] if end == "I" else points[k:]
-    reach = float(np.hypot(*np.diff(tip[:, :2], axis=0).T).sum()) + 0.005
-    rest = np.delete(points[:, :2], moved, axis=0)
-    dx, dy = points[k, :2] - points[back, :2]  # outwards, the tail before the fold
-    for turn in (0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90):
+    b = fold_base(points, end)
+    if b is None:
+        return None
+    q = points if end == "T" else points[::-1]
+    j = b if end == "T" else len(points) - 1 - b
+    reach = float(np.hypot(*np.diff(q[j:, :2], axis=0).T).sum()) + 0.005
+    rest = q[: j - 2, :2]  # the links before the fold, but the two that lead into it
+    dx, dy = q[j, :2] - q[j - 2, :2]  # outwards, the rope before the fold
+    for turn in (0, 15, -15, 30, -30, 45, -45, 60, -60):
         a = math.atan2(dy, dx) + math.radians(turn)
         along = np.array([math.cos(a), math.sin(a)])
-        laid = points[k, :2] + np.linspace(0.0, reach, 12)[:, None] * along
+        laid = q[j, :2] + np.linspace(0.0, reach, 12)[:, None] * along
         gap = np.hypot(*(laid[:, None, :] - rest[None, :, :]).transpose(2, 0, 1)).min()
         if gap >= UNFOLD_CLEAR:
-            return _lay_end_link(points, end, points[k, :2], along, reach, 0.03, "unfold")
+            return _lay_end_link(points, end, q[j, :2], along, reach, 0.03, "unfold")
     return None
 
 

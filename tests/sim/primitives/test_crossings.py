@@ -255,32 +255,50 @@ def test_a_tip_resting_on_a_strand_is_drawn_back_off_it() -> None:
     assert laid == pytest.approx(pts[0, :2] + [-WITHDRAW, 0.0])  # back along the tail
 
 
-def test_a_folded_tip_is_laid_out_along_its_tail() -> None:
-    """The T tail runs along x and its last three links fold back into a hairpin 13 mm
-    across: held by its end link, the tip is laid on along the tail's direction before the
-    fold, as far as the folded links reach (a taut, straight tip), whichever end it is."""
-    from knotplan.sim.primitives.crossings import FOLD_LINKS, plan_unfold_tip
+def _tail(turns: tuple[float, ...]) -> np.ndarray:
+    """A T tail along x that turns by ``turns`` (degrees) at links 56, 57, ... in turn."""
+    pts = [np.array([x, 0.0, 0.006]) for x in np.arange(57) * 0.016]
+    heading = 0.0
+    for deg in turns:
+        heading += math.radians(deg)
+        pts.append(pts[-1] + 0.016 * np.array([math.cos(heading), math.sin(heading), 0.0]))
+    return np.array(pts)
 
-    xs = np.arange(57) * 0.016
-    tail = np.stack([xs, np.zeros(57), np.full(57, 0.006)], axis=1)
-    fold = [[xs[-1] + 0.008, 0.0065, 0.006], [xs[-1], 0.013, 0.006], [xs[-1] - 0.016, 0.013, 0.006]]
-    pts = np.concatenate([tail, fold])
+
+def test_a_fold_is_found_where_the_tip_doubles_back() -> None:
+    from knotplan.sim.primitives.crossings import fold_base
+
+    pts = _tail((60, 60, 60))  # a hairpin, 28 mm across
+    assert fold_base(pts, "T") == 56
+    assert fold_base(pts[::-1].copy(), "I") == len(pts) - 1 - 56
+    assert fold_base(pts, "I") is None  # the I end runs straight
+    assert fold_base(_tail((60, 0, 0)), "T") is None  # a bend, not a fold
+    assert fold_base(_tail((20, 20, 20, 20, 20)), "T") is None  # a gentle curve
+
+
+def test_a_folded_tip_is_laid_out_along_its_tail() -> None:
+    """Held by its end link, the links beyond the fold are laid on from the fold's first link
+    along the rope's direction before it, as far as they reach (5 mm more: taut), whichever
+    end it is; turned to the nearest clear direction past a strand; not at all when hemmed in."""
+    from knotplan.sim.primitives.crossings import plan_unfold_tip
+
+    pts = _tail((60, 60, 60))
+    reach = 3 * 0.016 + 0.005
     hp = plan_unfold_tip(pts, "T")
-    k = len(pts) - 1 - FOLD_LINKS
-    reach = np.hypot(*np.diff(pts[k:, :2], axis=0).T).sum()
     assert hp.grasp_index == len(pts) - 1
-    assert [hp.carry[-1].x, hp.carry[-1].y] == pytest.approx([pts[k, 0] + reach + 0.005, 0.0])
+    assert [hp.carry[-1].x, hp.carry[-1].y] == pytest.approx([pts[56, 0] + reach, 0.0])
     hp = plan_unfold_tip(pts[::-1].copy(), "I")
     assert hp.grasp_index == 0
-    assert [hp.carry[-1].x, hp.carry[-1].y] == pytest.approx([pts[k, 0] + reach + 0.005, 0.0])
-    # a strand across the way, 3 cm beyond link k: the tip is laid at the nearest clear turn
-    wall = np.stack([np.full(21, pts[k, 0] + 0.03), np.linspace(-0.1, 0.02, 21), np.zeros(21)], 1)
+    assert [hp.carry[-1].x, hp.carry[-1].y] == pytest.approx([pts[56, 0] + reach, 0.0])
+    assert plan_unfold_tip(pts, "I") is None  # nothing folded there
+    # a strand across the way, 32 mm beyond the fold: laid at the nearest clear turn, 45 degrees
+    wall = np.stack([np.full(21, pts[56, 0] + 0.032), np.linspace(-0.1, 0.0, 21), np.zeros(21)], 1)
     hp = plan_unfold_tip(np.concatenate([wall, pts]), "T")
-    laid = np.array([hp.carry[-1].x, hp.carry[-1].y]) - pts[k, :2]
-    assert math.degrees(math.atan2(laid[1], laid[0])) == pytest.approx(90)
-    assert np.hypot(*laid) == pytest.approx(reach + 0.005)
+    laid = np.array([hp.carry[-1].x, hp.carry[-1].y]) - pts[56, :2]
+    assert math.degrees(math.atan2(laid[1], laid[0])) == pytest.approx(45)
+    assert np.hypot(*laid) == pytest.approx(reach)
     # hemmed in on every side it could turn to: not laid (it would cross a strand)
-    ring = pts[k, :2] + 0.03 * np.stack(
+    ring = pts[56, :2] + 0.03 * np.stack(
         [np.cos(np.linspace(-2, 2, 30)), np.sin(np.linspace(-2, 2, 30))], 1
     )
     assert plan_unfold_tip(np.concatenate([np.c_[ring, np.zeros(30)], pts]), "T") is None
