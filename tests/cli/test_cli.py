@@ -149,7 +149,7 @@ def test_embed_reports_rope_quality(tmp_path):
     assert run("embed", "figure-eight", "-o", out, "--plain", "--rope").exit_code != 0
 
 
-@pytest.mark.xdist_group("shadow-12332441")  # one worker lays this shadow out (15 s) once
+@pytest.mark.slow  # lays out an 8-crossing shadow twice, about 15 s
 def test_embed_max_length(tmp_path):
     """--max-length lets a layout that misses the bounds at 1.0 m grow until they hold."""
     out = str(tmp_path / "o.csv")

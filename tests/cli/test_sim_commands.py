@@ -10,7 +10,12 @@ from click.testing import CliRunner
 from knotplan.cli import main
 
 KINK = "po:1U1L:-:1"
-ONE_STEP = pytest.mark.xdist_group("one-step-log")  # one worker: the fixture's run once, not twice
+
+
+def ONE_STEP(test):  # noqa: N802 - a mark
+    """A test of the executed step: in the slow step (a 30 s simulation with the camera), on
+    one worker (the fixture runs once, not twice)."""
+    return pytest.mark.slow(pytest.mark.xdist_group("one-step-log")(test))
 
 
 @pytest.fixture(scope="module")

@@ -340,6 +340,7 @@ def _run_replanning(points, move: str, expected: str, replan_fn, seed: int = 0, 
     )
 
 
+@pytest.mark.slow  # a full simulated run, about 12 s
 def test_a_refused_move_is_replanned_around_not_retried() -> None:
     """A move that fails before the hand moves is refused (:class:`MoveRefused`): here the
     arm cannot reach the rope laid at the far edge of the table, then the replanned move names
