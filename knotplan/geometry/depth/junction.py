@@ -177,7 +177,8 @@ def read_crossing(g: SkeletonGraph, cid: int, params: DepthParams) -> Crossing:
 
 
 def _to_end(g: SkeletonGraph, branch: tuple[int, bool]) -> bool:
-    """Whether ``branch`` (edge, leaving from its a end) runs to a free rope end."""
+    """Whether ``branch`` (``(edge, is_a)``: the edge leaves the cluster from its a end if
+    ``is_a``) runs to a free rope end."""
     e = g.edges[branch[0]]
     return (e.b if branch[1] else e.a) in g.ends
 
