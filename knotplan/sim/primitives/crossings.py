@@ -567,18 +567,22 @@ def _turn_at(q: np.ndarray, j: int) -> float:
     return math.degrees(math.atan2(a[0] * b[1] - a[1] * b[0], float(a @ b)))
 
 
+def _fold_at(q: np.ndarray) -> int | None:
+    """:func:`fold_base` of the chain ``q`` whose tip is its last point, indexed in ``q``."""
+    first = len(q) - 1 - FOLD_LINKS
+    turns = np.array([_turn_at(q, i) for i in range(first, len(q) - 1)])
+    to_tip = np.cumsum(turns[::-1])[::-1]  # the turn from each link on to the tip
+    folds = np.flatnonzero((np.abs(turns) > FOLD_BEND) & (np.abs(to_tip) > FOLD_TURN))
+    return first + int(folds[0]) if len(folds) else None
+
+
 def fold_base(points: np.ndarray, end: str) -> int | None:
     """Where ``end``'s tip folds back on itself: the index (in ``points``) of the first link,
     within :data:`FOLD_LINKS` of the end, at which the rope turns by more than
     :data:`FOLD_BEND` degrees and from which it turns by more than :data:`FOLD_TURN` degrees
     up to the tip; None if the tip does not double back."""
-    q = points if end == "T" else points[::-1]
-    n = len(q)
-    for j in range(n - 1 - FOLD_LINKS, n - 1):
-        bent = abs(_turn_at(q, j)) > FOLD_BEND
-        if bent and abs(sum(_turn_at(q, i) for i in range(j, n - 1))) > FOLD_TURN:
-            return j if end == "T" else n - 1 - j
-    return None
+    j = _fold_at(points if end == "T" else points[::-1])
+    return j if j is None or end == "T" else len(points) - 1 - j
 
 
 def plan_unfold_tip(points: np.ndarray, end: str) -> HandPlan | None:
@@ -593,11 +597,10 @@ def plan_unfold_tip(points: np.ndarray, end: str) -> HandPlan | None:
     touch, or the tip curled over its own rope); from above that is two strands side by side,
     which a depth camera cannot read (``docs/perception.md``). Laying the tip out undoes such a
     fold and crosses no other strand."""
-    b = fold_base(points, end)
-    if b is None:
+    q = points if end == "T" else points[::-1]  # tip last
+    j = _fold_at(q)
+    if j is None:
         return None
-    q = points if end == "T" else points[::-1]
-    j = b if end == "T" else len(points) - 1 - b
     reach = float(np.hypot(*np.diff(q[j:, :2], axis=0).T).sum()) + 0.005
     rest = q[: j - 2, :2]  # the links before the fold, but the two that lead into it
     dx, dy = q[j, :2] - q[j - 2, :2]  # outwards, the rope before the fold
