@@ -312,13 +312,19 @@ def test_under_strand_pressed_down_beside_the_over_strand(scene) -> None:
     assert _read(frame, initial_end=tuple(chain[0, :2])).state == recognize(chain)
 
 
+def _loop_frame(name: str):
+    """Recognise the loop camera frame ``tests/geometry/data/NAME.npz`` (depth in m or mm)."""
+    data = np.load(Path(__file__).parent / "data" / f"{name}.npz")
+    depth = data["depth_mm"] / 1000.0 if "depth_mm" in data else data["depth"]
+    return recognize_depth(depth, data["K"], data["pose"])
+
+
 def test_tail_folded_back_on_itself() -> None:
     # a frame of the closed loop's camera (seed 270, after C_T+(2,r,U,ccw); millimetres, as
     # real cameras save them, cropped round the rope with the principal point moved): the T
     # tail is folded into a hairpin whose arms touch near the bend, so its skeleton forks into
     # the arm to the tip and a spur to the bend. One rope has two ends: the spur is cut
-    data = np.load(Path(__file__).parent / "data" / "folded_tail.npz")
-    res = recognize_depth(data["depth_mm"] / 1000.0, data["K"], data["pose"])
+    res = _loop_frame("folded_tail")
     codes = {canonical_code(res.state), canonical_code(res.state.reversed())}
     assert "po:1U2L1L2U:--:1" in codes  # the link centres' reading (no hint: either way round)
 
@@ -331,12 +337,6 @@ def test_tip_against_a_strand_is_refused() -> None:
     # the end crosses cannot be seen, so the frame is refused, naming the place
     with pytest.raises(RecognitionError, match=r"rope end 14 mm from the crossing at pixel \("):
         _loop_frame("tip_by_strand")
-
-
-def _loop_frame(name: str):
-    data = np.load(Path(__file__).parent / "data" / f"{name}.npz")
-    depth = data["depth_mm"] / 1000.0 if "depth_mm" in data else data["depth"]
-    return recognize_depth(depth, data["K"], data["pose"])
 
 
 def test_overhand_whose_tail_bends_under_the_strand() -> None:
