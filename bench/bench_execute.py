@@ -11,6 +11,7 @@ Usage::
     python bench/bench_execute.py --target overhand --range held \
         --costs catalog/costs/rv6sl-calibrated.toml               # the measured costs
     python bench/bench_execute.py --target overhand --range held --perception camera
+    python bench/bench_execute.py --target overhand --first-seed 300 --seeds 20 --rehearse
 
 Seed ranges: ``--range tune`` is seeds 0..9, the range the motions were developed on;
 ``--range held`` is seeds 270..299, which nothing is tuned on. Success rates are printed with
@@ -20,7 +21,8 @@ Each run is :func:`knotplan.sim.run.run` (straight start, the planner's cheapest
 plan, the real recogniser after every step compared by canonical code, replanning on a
 mismatch, ``--max-retries`` failed attempts allowed, refusals not counted); ``--moves`` runs
 the given plan from straight instead (one target; replanning as usual); ``--perception
-camera`` reads every state from the simulated overhead depth camera. Seeds vary the
+camera`` reads every state from the simulated overhead depth camera; ``--rehearse`` tries
+each under-crossing's variants on a model rope first (:mod:`knotplan.sim.rehearse`). Seeds vary the
 rope/table friction by +-10% and the start pose by up to 5 mm / 1 degree. Runs are headless
 and write no camera images unless ``--log-dir`` is given. ``--stop-after N`` ends every run
 after N executed moves: the rates of those first attempts are exactly what full runs give
@@ -77,6 +79,9 @@ def main() -> None:
         default="truth",
         help="read each state from the link centres (default) or the overhead depth camera",
     )
+    ap.add_argument(
+        "--rehearse", action="store_true", help="rehearse under-crossings on a model rope first"
+    )
     args = ap.parse_args()
     if args.range:
         args.first_seed, args.seeds = RANGES[args.range]
@@ -108,6 +113,7 @@ def main() -> None:
                 stop_after=args.stop_after,
                 costs=args.costs,
                 perception=args.perception,
+                rehearse=args.rehearse,
             )
             walls.append(time.perf_counter() - t0)
             ok += res.success

@@ -6,6 +6,7 @@ Usage::
     python bench/bench_step.py runs/ --move "C_I+(5,r,L)" --retries 3
     python bench/bench_step.py runs/ --move C_T- --every-attempt --retries 0
     python bench/bench_step.py --from po:1U2U2L1L:-+:1 --cases 4 --move "R_I-(3)" --retries 0
+    python bench/bench_step.py runs/ --move "C_T+(3,l,L)" --retries 0 --rehearse --log-out steps/
 
 Full runs are chaotic: a change to one primitive changes every later step of every seed, so
 20 seeds resolve about +-2 runs per 10. This screens a primitive on fixed rope states
@@ -110,6 +111,10 @@ def main() -> None:
     ap.add_argument("--retries", type=int, default=3, help="retries on an unchanged rope")
     ap.add_argument("--seed-base", type=int, default=200)
     ap.add_argument(
+        "--rehearse", action="store_true", help="rehearse the move's variants on a model first"
+    )
+    ap.add_argument("--log-out", dest="log_dir_out", type=Path, default=None, help="log each case")
+    ap.add_argument(
         "--every-attempt", action="store_true", help="every logged attempt of the move is a case"
     )
     args = ap.parse_args()
@@ -126,6 +131,8 @@ def main() -> None:
         cases = start_states(args.log_dir, args.move)
     if not cases:
         raise SystemExit(f"no case for {args.move}")
+    if args.log_dir_out:
+        args.log_dir_out.mkdir(parents=True, exist_ok=True)
     ok = first = attempts = 0
     walls = []
     for i, (name, points, expected) in enumerate(cases):
@@ -135,8 +142,13 @@ def main() -> None:
             points,
             PlannedRun(tuple([args.move]), tuple([expected])),
             recognize_code,
-            settings=RunSettings(seed=args.seed_base + i, max_retries=args.retries, images=False),
-            log_path=None,
+            settings=RunSettings(
+                seed=args.seed_base + i,
+                max_retries=args.retries,
+                images=False,
+                rehearse=args.rehearse,
+            ),
+            log_path=args.log_dir_out / f"case-{i}.mcap" if args.log_dir_out else None,
         )
         walls.append(time.perf_counter() - t0)
         ok += res.success

@@ -38,6 +38,12 @@ from knotplan.files import atomic_path, check_not_input
     help="Read each state from the rope's link centres, or from the simulated depth camera "
     "(docs/perception.md; not yet the default: it refuses too many frames).",
 )
+@click.option(
+    "--rehearse",
+    is_flag=True,
+    help="Before each under-crossing, try its variants on a model of the rope and make the "
+    "first that comes out there (docs/simulation.md).",
+)
 @json_option
 @domain_errors
 def execute_cmd(
@@ -51,6 +57,7 @@ def execute_cmd(
     costs_path,
     max_retries,
     perception,
+    rehearse,
     as_json,
 ) -> None:
     """Execute a plan on the simulated RV-6SL, recognising the rope after every step.
@@ -59,6 +66,7 @@ def execute_cmd(
     Example:
         knotplan execute --to overhand --seed 0 --log run.mcap
         knotplan execute --to overhand --seed 1 --perception camera --log camera.mcap
+        knotplan execute --to overhand --seed 2 --rehearse --log rehearsed.mcap
         knotplan plan --to overhand --json > p.json && knotplan execute --plan p.json --log p.mcap
     """
     from knotplan.planning.costs import load_costs
@@ -77,7 +85,7 @@ def execute_cmd(
     with atomic_path(log_path, inputs=(plan_path, costs_path)) as tmp_log:
         res = run(
             start, target, knot=knot, seed=seed, log_path=tmp_log, costs=costs_path, gui=gui,
-            max_retries=max_retries, planned=planned, perception=perception,
+            max_retries=max_retries, planned=planned, perception=perception, rehearse=rehearse,
         )  # fmt: skip
     rec = {**res.to_dict(), "log": log_path}
     if as_json:

@@ -28,13 +28,17 @@ from knotplan.sim.camera import render_jpeg
 from knotplan.sim.gripper import GraspError
 from knotplan.sim.motion import HandPose, MotionError, move_hand, park
 from knotplan.sim.primitives import (
+    DEFAULT_VARIANT,
     MoveRefused,
     PrimitiveError,
+    Variant,
+    has_variants,
     moved_end,
     perform_move,
     unfold_tip,
     withdraw_touching_tip,
 )
+from knotplan.sim.rehearse import rehearse
 from knotplan.sim.rope import RopeParams, rope_chain, rope_points
 from knotplan.sim.rv6sl import IKError
 from knotplan.sim.world import Sim, connect, create_world
@@ -208,6 +212,9 @@ class RunSettings:
             are those of the full run: the first steps of a plan can be validated alone.
         observe: perception after each move instead of ``recognize_fn`` on the link centres,
             e.g. :class:`knotplan.sim.perception.CameraObserver` (None: the link centres).
+        rehearse: before each move that has variants (an under-crossing), rehearse them on
+            a model of the rope and make the first that gives the expected state
+            (:mod:`knotplan.sim.rehearse`).
     """
 
     seed: int = 0
@@ -216,6 +223,7 @@ class RunSettings:
     images: bool = True
     stop_after: int | None = None
     observe: ObserveFn | None = None
+    rehearse: bool = False
 
 
 @dataclass
@@ -281,15 +289,36 @@ def _moved_end(sim: Sim, move: str) -> str | None:
         return None
 
 
-def _attempt(sim: Sim, move: str, rest: Sequence[str]) -> tuple[str, bool]:
-    """Perform ``move`` and park; (error text or "", whether it was refused before moving)."""
+def _attempt(
+    sim: Sim, move: str, rest: Sequence[str], variant: Variant = DEFAULT_VARIANT
+) -> tuple[str, bool]:
+    """Perform ``move`` (its ``variant``) and park; (error text or "", whether it was refused
+    before moving)."""
     try:
-        perform_move(sim, move, rest)
+        perform_move(sim, move, rest, variant=variant)
         _park(sim)
     except (PrimitiveError, GraspError, IKError, MotionError) as exc:
         _safe_park(sim)
         return f"{type(exc).__name__}: {exc}", isinstance(exc, MoveRefused)
     return "", False
+
+
+def _variant(sim: Sim, move: str, rest, exp: str, recognize_fn, settings, logger) -> Variant:
+    """The variant of ``move`` to make: the first that a rehearsal on a model of the rope
+    brings to ``exp`` (``settings.rehearse`` and a move with variants), else its own."""
+    if not settings.rehearse or not exp or not _has_variants(sim, move):
+        return DEFAULT_VARIANT
+    got = rehearse(rope_points(sim.rope), sim.q_cmd, move, rest, exp, recognize_fn)
+    if logger is not None:
+        logger.log(sim.time, f"{move}: {got.summary()}")
+    return got.variant or DEFAULT_VARIANT
+
+
+def _has_variants(sim: Sim, move: str) -> bool:
+    try:
+        return has_variants(sim, move)
+    except (KnotplanError, ValueError):  # not a move the arm has: it is refused anyway
+        return False
 
 
 def _tidy(sim: Sim, tidy: Callable[[], object]) -> bool:
@@ -382,7 +411,9 @@ def _run_loop(sim, loop: _Loop, recognize_fn, replan_fn, settings, logger, wall0
     while loop.i < len(loop.plan):
         move, exp = loop.plan[loop.i], loop.expected[loop.i]
         end = _moved_end(sim, move) if settings.observe is not None else None  # camera only
-        error, refusal = _attempt(sim, move, loop.plan[loop.i + 1 :])
+        rest = loop.plan[loop.i + 1 :]
+        variant = _variant(sim, move, rest, exp, recognize_fn, settings, logger)
+        error, refusal = _attempt(sim, move, rest, variant)
         seen, loop.final, cap = _read_after(sim, move, end, refusal, recognize_fn, settings, logger)
         pts = rope_chain(sim.rope)  # the truth is logged beside what the camera saw
         ok = not error and loop.final == exp

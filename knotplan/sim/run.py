@@ -453,6 +453,7 @@ def run(
     replan_seconds: float = REPLAN_SECONDS,
     stop_after: int | None = None,
     perception: str = "truth",
+    rehearse: bool = False,
 ) -> ExecutionResult:
     """Tie the rope from ``start`` (default straight) to ``goal`` (state) or ``knot`` (type).
 
@@ -472,6 +473,8 @@ def run(
             centres; ``"camera"``: from the simulated overhead depth camera with the arm
             parked out of view (``docs/perception.md``). Truth stays the default until the
             camera path meets its recognition targets (``docs/performance.md``).
+        rehearse: rehearse each under-crossing's variants on a model of the rope first and
+            make the first that comes out there (:mod:`knotplan.sim.rehearse`).
 
     Returns the :class:`~knotplan.sim.execute.ExecutionResult` (``success`` when the
     recognised final state is the goal).
@@ -487,7 +490,7 @@ def run(
         start_points(s),
         todo,
         recognize_code,
-        settings=RunSettings(seed, gui, max_retries, images, stop_after, observe),
+        settings=RunSettings(seed, gui, max_retries, images, stop_after, observe, rehearse),
         replan_fn=replan_fn,
         is_goal=_is_goal(g),
         start_code=canonical_code(s),

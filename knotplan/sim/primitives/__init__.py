@@ -20,8 +20,15 @@ makes itself avoid them. The result is judged afterwards from the recognised sta
 assumed.
 """
 
-from knotplan.sim.primitives.common import HandPlan, MoveRefused, PrimitiveError
+from knotplan.sim.primitives.common import (
+    DEFAULT_VARIANT,
+    HandPlan,
+    MoveRefused,
+    PrimitiveError,
+    Variant,
+)
 from knotplan.sim.primitives.dispatch import (
+    has_variants,
     moved_end,
     perform_move,
     plan_is_executable,
@@ -38,11 +45,14 @@ from knotplan.sim.primitives.dispatch import (
 from knotplan.sim.primitives.hand import execute_hand_plan, hand_paths, run_hand_plan
 
 __all__ = [
+    "DEFAULT_VARIANT",
     "HandPlan",
     "MoveRefused",
     "PrimitiveError",
+    "Variant",
     "execute_hand_plan",
     "hand_paths",
+    "has_variants",
     "moved_end",
     "perform_move",
     "plan_is_executable",

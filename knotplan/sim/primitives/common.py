@@ -19,6 +19,7 @@ from knotplan.sim.motion import HandPose
 
 __all__ = [
     "CLEAR_Z",
+    "DEFAULT_VARIANT",
     "GRASP_Z",
     "LIFT",
     "SIM_KINDS",
@@ -26,6 +27,7 @@ __all__ = [
     "HandPlan",
     "MoveRefused",
     "PrimitiveError",
+    "Variant",
     "as_move",
     "carry",
     "end_info",
@@ -75,6 +77,22 @@ def as_move(move: Move | str) -> Move:
     if move.kind not in SIM_KINDS:
         raise PrimitiveError(f"not a move the simulator knows: {str(move)!r}")
     return move
+
+
+@dataclass(frozen=True)
+class Variant:
+    """Which of a primitive's ranked motions to make: the ``rank``-th best placement (0: the
+    one its geometry prefers). Only the under-crossing has variants so far (the lift point
+    and lay point of the strand lifted across the end); other primitives ignore it."""
+
+    rank: int = 0
+
+    def __str__(self) -> str:
+        return f"placement {self.rank + 1}"
+
+
+#: The primitive's own motion.
+DEFAULT_VARIANT = Variant()
 
 
 @dataclass(frozen=True)

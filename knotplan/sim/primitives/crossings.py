@@ -32,10 +32,12 @@ import numpy as np
 from knotplan.sim.geometry import arclength, find_crossings, point_at, segment_bounds
 from knotplan.sim.motion import HandPose
 from knotplan.sim.primitives.common import (
+    DEFAULT_VARIANT,
     LIFT,
     SLIDE_OFF,
     HandPlan,
     PrimitiveError,
+    Variant,
     carry,
     end_info,
     free_width,
@@ -50,6 +52,7 @@ from knotplan.sim.primitives.common import (
 
 __all__ = [
     "LIFT_OTHER_APPROACH",
+    "LIFT_OTHER_DISTINCT",
     "carry_tip_first",
     "curled_tip",
     "nearest_crossing",
@@ -85,6 +88,9 @@ LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
 #: lifting a strand that rope rests on drags that rope along (e.g. the end's own tail, when
 #: it rests on segment k a few centimetres from the lifted point).
 LIFT_OTHER_UNDER_CLEAR = 0.06
+#: Lift-other choices closer than this in both the lift point and the lay point are one
+#: choice when ranking them (:class:`~knotplan.sim.primitives.common.Variant`).
+LIFT_OTHER_DISTINCT = 0.01
 #: How far short of segment k an end too far for lift-other is laid first.
 LIFT_OTHER_APPROACH = 0.035
 #: A crossing this close to an end (m, along the rope) is the tip resting on a strand: too
@@ -364,7 +370,12 @@ class _Tail:
 
 
 def plan_lift_other(
-    points: np.ndarray, end: str, k: int, tip: bool = False, own_clear: float = OWN_CLEAR
+    points: np.ndarray,
+    end: str,
+    k: int,
+    tip: bool = False,
+    own_clear: float = OWN_CLEAR,
+    variant: Variant = DEFAULT_VARIANT,
 ) -> HandPlan:
     """Lift a point X of segment k and lay it across the end's tail so the end changes side.
 
@@ -379,7 +390,8 @@ def plan_lift_other(
     approach can leave a hook at the tip that no point of the tail clears, and the approach
     would then have been made for nothing. On the end's own
     segment X is at least ``own_clear`` along the string from the end: not a point of the
-    tail itself.
+    tail itself. ``variant`` picks the ``rank``-th cheapest of the distinct (X, L) choices
+    (:data:`LIFT_OTHER_DISTINCT` apart); :class:`PrimitiveError` if there are not that many.
     """
     bounds = segment_bounds(points)
     if not 1 <= k <= len(bounds):
@@ -399,19 +411,21 @@ def plan_lift_other(
     if k == (1 if end == "I" else len(bounds)):
         # the end's own segment (a kink under the end): not the tail that was brought round
         xs = xs[np.abs(xs - e_s) > own_clear]
-    best: tuple[float, np.ndarray, np.ndarray, float] | None = None
+    options: list[tuple[float, np.ndarray, np.ndarray, float]] = []
     for tip_based in (False, True) if tip else (False,):
         for sx in xs:
             # a point with rope resting near it only when nothing else sweeps cleanly
             penalty = 1.0 if np.min(np.abs(under - sx)) < LIFT_OTHER_UNDER_CLEAR else 0.0
             for cost, x, lay in _lift_lays(points, view, float(sx), tip_based, penalty):
-                if best is None or cost < best[0]:
-                    best = (cost, x, lay, float(sx))
-        if best is not None:
+                options.append((cost, x, lay, float(sx)))
+        if options:
             break
-    if best is None:
+    if not options:
         raise PrimitiveError(f"no clean sweep of segment {k} across end {end}")
-    _, x, lay, sx = best
+    ranked = _distinct(sorted(options, key=lambda o: o[0]))
+    if variant.rank >= len(ranked):
+        raise PrimitiveError(f"segment {k} has {len(ranked)} distinct lifts across end {end}")
+    _, x, lay, sx = ranked[variant.rank]
     gi = index_at(points, sx)
     yaw = yaw_at(points, gi)
     return HandPlan(
@@ -420,6 +434,20 @@ def plan_lift_other(
         carry([x, lay], yaw, LIFT_OTHER_Z, LIFT_OTHER_LAY_Z),
         f"lift segment {k} across end {end}",
     )
+
+
+def _distinct(options: list) -> list:
+    """``(cost, X, L, sx)`` options (cheapest first) without those whose lift point X and lay
+    point L are both within :data:`LIFT_OTHER_DISTINCT` of a cheaper one's."""
+    kept: list = []
+    for o in options:
+        if all(
+            np.linalg.norm(o[1] - q[1]) >= LIFT_OTHER_DISTINCT
+            or np.linalg.norm(o[2] - q[2]) >= LIFT_OTHER_DISTINCT
+            for q in kept
+        ):
+            kept.append(o)
+    return kept
 
 
 def _lift_lays(

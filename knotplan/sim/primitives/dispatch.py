@@ -17,7 +17,14 @@ import numpy as np
 from knotplan.core.moves import Move
 from knotplan.sim.geometry import passage_code, segment_bounds
 from knotplan.sim.motion import MotionError
-from knotplan.sim.primitives.common import HandPlan, MoveRefused, PrimitiveError, as_move
+from knotplan.sim.primitives.common import (
+    DEFAULT_VARIANT,
+    HandPlan,
+    MoveRefused,
+    PrimitiveError,
+    Variant,
+    as_move,
+)
 from knotplan.sim.primitives.crossings import (
     LIFT_OTHER_APPROACH,
     curled_tip,
@@ -228,8 +235,14 @@ def plan_problems(
     return problems
 
 
-def plan_move(points: np.ndarray, move: Move | str, later: Sequence[str] = ()) -> HandPlan:
-    """The hand plan realising ``move`` on the rope whose link centres are ``points``.
+def plan_move(
+    points: np.ndarray,
+    move: Move | str,
+    later: Sequence[str] = (),
+    variant: Variant = DEFAULT_VARIANT,
+) -> HandPlan:
+    """The hand plan realising ``move`` on the rope whose link centres are ``points``
+    (``variant``: which of its ranked motions, see :class:`Variant`).
 
     ``later``: the plan's moves after this one. A self-cross whose end crosses again later
     (always by lifting another strand across it, see :func:`plan_is_executable`) ends with
@@ -243,7 +256,7 @@ def plan_move(points: np.ndarray, move: Move | str, later: Sequence[str] = ()) -
         end = spec.kind[2]
         if spec.mark == "U":
             return plan_endpoint_over(pts, end, spec.segs[0], spec.sides[0], spec.t or "")
-        return plan_lift_other(pts, end, spec.segs[0])
+        return plan_lift_other(pts, end, spec.segs[0], variant=variant)
     if spec.kind == "R_I+":
         end = kink_end(spec, n_seg)
         if end:
@@ -260,7 +273,12 @@ def plan_move(points: np.ndarray, move: Move | str, later: Sequence[str] = ()) -
 
 
 def perform_move(
-    sim: Sim, move: Move | str, later: Sequence[str] = (), *, speed_scale: float = 0.15
+    sim: Sim,
+    move: Move | str,
+    later: Sequence[str] = (),
+    *,
+    speed_scale: float = 0.15,
+    variant: Variant = DEFAULT_VARIANT,
 ) -> list[HandPlan]:
     """Plan and execute ``move`` on the simulated rope, in one or two hand motions.
 
@@ -269,8 +287,8 @@ def perform_move(
     the route an over-crossing would take but held by its end link, to
     :data:`~knotplan.sim.primitives.crossings.LIFT_OTHER_APPROACH` short of the segment (no
     crossing made), then the strand is lifted across it; if the approach changed the rope's
-    crossings anyway, :class:`PrimitiveError` is raised instead of lifting. ``later`` as in
-    :func:`plan_move`. Returns the hand plans executed.
+    crossings anyway, :class:`PrimitiveError` is raised instead of lifting. ``later`` and
+    ``variant`` as in :func:`plan_move`. Returns the hand plans executed.
 
     The move is done by its :func:`stand_in`, counting segments on the recogniser's chain
     (with tips); a kink under an end is always made in two (the self-cross path stopped
@@ -301,15 +319,23 @@ def perform_move(
             return [first]
     done: list[HandPlan] = []
     if spec.kind in ("C_I+", "C_T+") and spec.mark == "L":
-        done, first = _under_crossing(sim, text, named, spec, speed_scale)
+        done, first = _under_crossing(sim, text, named, spec, speed_scale, variant)
     else:
         with _refusal(text):
-            first = plan_move(rope_points(sim.rope), spec, later)
+            first = plan_move(rope_points(sim.rope), spec, later, variant)
     # after an approach the hand has moved: a failure to plan the lift is no refusal
     with contextlib.nullcontext() if done else _refusal(text):
         paths = hand_paths(sim, first)
     run_hand_plan(sim, first, paths, speed_scale=speed_scale)
     return [*done, first]
+
+
+def has_variants(sim: Sim, move: Move | str) -> bool:
+    """Whether ``move``'s motion on the rope as it lies has ranked variants
+    (:class:`Variant`): an under-crossing, by lifting the other strand."""
+    n_seg = len(segment_bounds(rope_chain(sim.rope)))
+    spec = stand_in(as_move(move), n_seg)
+    return spec.kind in ("C_I+", "C_T+") and spec.mark == "L"
 
 
 def moved_end(sim: Sim, move: Move | str) -> str | None:
@@ -348,7 +374,7 @@ def withdraw_touching_tip(
 
 
 def _under_crossing(
-    sim: Sim, text: str, named: Move, spec: Move, speed_scale: float
+    sim: Sim, text: str, named: Move, spec: Move, speed_scale: float, variant: Variant
 ) -> tuple[list[HandPlan], HandPlan]:
     """The under-crossing ``spec`` (the stand-in of ``named``): the hand plans already run
     (the approach, if one was needed) and the lift still to run. A kink under the end
@@ -356,7 +382,7 @@ def _under_crossing(
     brings the end round beside the segment, making the loop."""
     if named.kind != "R_I+":
         with contextlib.suppress(PrimitiveError):
-            return [], plan_move(rope_points(sim.rope), spec)
+            return [], plan_move(rope_points(sim.rope), spec, variant=variant)
     end, k, d = spec.kind[2], spec.segs[0], spec.sides[0]
     pts = rope_points(sim.rope)
     with _refusal(text):
@@ -374,11 +400,13 @@ def _under_crossing(
         # other strand across (e.g. when the approach pulled a tail out of its crossing)
         raise PrimitiveError(f"the approach to segment {k} changed the crossings") from None
     if named.kind != "R_I+":
-        return [approach], plan_lift_other(after, end, k, tip=True)
+        return [approach], plan_lift_other(after, end, k, tip=True, variant=variant)
     # the strand the end now lies beside, not the tail dragged round into the loop
     s0, s1 = segment_bounds(pts)[0 if end == "I" else -1]
     reach = s1 - s0 - ROUND_REST if is_round(named) else self_cross_reach(pts, end)
-    return [approach], plan_lift_other(after, end, k, tip=True, own_clear=0.6 * reach)
+    return [approach], plan_lift_other(
+        after, end, k, tip=True, own_clear=0.6 * reach, variant=variant
+    )
 
 
 @contextlib.contextmanager

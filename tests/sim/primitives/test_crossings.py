@@ -302,3 +302,24 @@ def test_a_folded_tip_is_laid_out_along_its_tail() -> None:
         [np.cos(np.linspace(-2, 2, 30)), np.sin(np.linspace(-2, 2, 30))], 1
     )
     assert plan_unfold_tip(np.concatenate([np.c_[ring, np.zeros(30)], pts]), "T") is None
+
+
+def test_lift_other_variants_are_ranked_and_distinct() -> None:
+    from knotplan.sim.primitives import Variant
+    from knotplan.sim.primitives.crossings import LIFT_OTHER_DISTINCT, plan_lift_other
+
+    pts = recorded("overhand-seed9-after-step2.json")
+    plans = [plan_lift_other(pts, "T", 3, variant=Variant(r)) for r in range(5)]
+    assert plans[0] == plan_move(pts, "C_T+(3,l,L)")  # rank 0 is the primitive's own motion
+
+    def ends(hp) -> tuple[np.ndarray, np.ndarray]:  # lift point X and lay point L
+        return np.array([hp.carry[0].x, hp.carry[0].y]), np.array([hp.carry[-1].x, hp.carry[-1].y])
+
+    for i, later in enumerate(plans[1:], start=1):
+        x, lay = ends(later)
+        for earlier in plans[:i]:
+            x0, lay0 = ends(earlier)
+            apart = max(np.linalg.norm(x - x0), np.linalg.norm(lay - lay0))
+            assert apart >= LIFT_OTHER_DISTINCT
+    with pytest.raises(PrimitiveError, match="distinct lifts"):
+        plan_lift_other(pts, "T", 3, variant=Variant(10_000))
