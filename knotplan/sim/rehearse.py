@@ -2,15 +2,15 @@
 
 A primitive's motion is computed from the rope's geometry, and for the under-crossing that
 geometry does not decide the outcome: the same lift comes out on one rope and leaves the
-next unchanged, but on one rope it comes out (or not) nearly every time, whatever the
-friction (``docs/simulation.md``). So before an under-crossing the loop can try its ranked
-variants (:class:`~knotplan.sim.primitives.Variant`) on a model: a fresh physics world with
-the rope laid along the link centres the arm plans from, nominal friction, the arm where it
-is. The first variant whose rehearsal gives the expected state is made on the real rope;
-if none does, the primitive's own motion is. The model is the simulator's own rope model,
-so on this simulated cell it differs from the rope it stands for only in friction, the
-start pose's seeded offsets and what the rope's history left in it (its rest shape, its
-motion); on a real cell its worth is that of the rope model.
+next unchanged, but on one rope it mostly comes out (or not) whatever the friction
+(``docs/simulation.md``). So before an under-crossing the loop can try its ranked variants
+(:class:`~knotplan.sim.primitives.Variant`) on models: fresh physics worlds with the rope
+laid along the link centres the arm plans from and the arm where it is, one with nominal
+friction and one varied. The first variant that gives the expected state on every model is
+made on the real rope; if none does, the primitive's own motion is. The models are the
+simulator's own rope model, so on this simulated cell they differ from the rope they stand
+for only in friction, the seeded start offsets and what the rope's history left in it (its
+rest shape, its motion); on a real cell a rehearsal is worth what the rope model is worth.
 """
 
 from __future__ import annotations
