@@ -74,6 +74,8 @@ def rehearse(
     each of ``models`` models: the nominal one, then ones whose friction and pose are varied
     as the simulated cell's seeds vary them (a variant stops at its first model that fails).
     ``deadline`` (:func:`time.monotonic` seconds): no variant is started after it."""
+    if models < 1:
+        raise ValueError(f"a rehearsal needs at least one model, not {models}")
     tried: list[tuple[Variant, str]] = []
     for v in variants:
         if deadline is not None and time.monotonic() > deadline:

@@ -35,6 +35,12 @@ def test_a_past_deadline_rehearses_nothing() -> None:
     assert got == Rehearsal(None, ())
 
 
+def test_a_rehearsal_without_models_is_refused() -> None:
+    pts = recorded("overhand-seed9-after-step2.json")
+    with pytest.raises(ValueError, match="at least one model"):
+        rehearse(pts, Q_HOME, "C_T+(3,l,L)", (), OVERHAND, recognize_code, models=0)
+
+
 @pytest.mark.slow
 def test_rehearsal_runs_on_its_own_world_and_reports_what_each_variant_gave() -> None:
     """Two variants rehearsed on the rope before the overhand's last move (seed 9): each gives a
