@@ -330,19 +330,24 @@ def perform_move(
     return [*done, first]
 
 
+def _stand_in_on(sim: Sim, move: Move | str) -> tuple[Move, int]:
+    """(:func:`stand_in` of ``move`` on the rope as it lies, its number of segments), counted
+    on the recogniser's chain as :func:`perform_move` counts them."""
+    n_seg = len(segment_bounds(rope_chain(sim.rope)))
+    return stand_in(as_move(move), n_seg), n_seg
+
+
 def has_variants(sim: Sim, move: Move | str) -> bool:
     """Whether ``move``'s motion on the rope as it lies has ranked variants
     (:class:`Variant`): an under-crossing, by lifting the other strand."""
-    n_seg = len(segment_bounds(rope_chain(sim.rope)))
-    spec = stand_in(as_move(move), n_seg)
+    spec, _ = _stand_in_on(sim, move)
     return spec.kind in ("C_I+", "C_T+") and spec.mark == "L"
 
 
 def moved_end(sim: Sim, move: Move | str) -> str | None:
     """The end (``"I"``/``"T"``) that ``move``'s motion carries on the rope as it lies now
     (its :func:`stand_in`'s), or None (an inner segment's twist or untwist)."""
-    n_seg = len(segment_bounds(rope_chain(sim.rope)))
-    spec = stand_in(as_move(move), n_seg)
+    spec, n_seg = _stand_in_on(sim, move)
     if spec.kind in ("C_I+", "C_I-", "C_T+", "C_T-"):
         return spec.kind[2]
     return kink_end(spec, n_seg) if spec.kind == "R_I+" else None
