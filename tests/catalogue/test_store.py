@@ -446,13 +446,18 @@ base = "paper-table1"
 """
 
 
+def _slow(*values):
+    return pytest.param(*values, marks=pytest.mark.slow)
+
+
 @pytest.mark.parametrize(
     "surface,ends,moves",
     [
         ("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
-        ("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
+        # the two largest plane sets (about 8 s each) run in the slow step
+        _slow("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
         ("sphere", "oriented", ("R_I+", "C_I+", "C_T+", "C_I-")),
-        ("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_II-", "R_III")),
+        _slow("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_II-", "R_III")),
         ("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_III", "C_I-", "C_T-")),
         ("sphere", "unoriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_II-", "R_III")),
     ],

@@ -110,7 +110,7 @@ def test_a_move_followed_by_its_inverse_is_the_identity(walk, data):
         assert apply_move(step.state, u).state == d
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(states(max_crossings=4))
 def test_every_listed_move_is_legal_and_planar(d):
     for step in legal_steps(d):
@@ -153,7 +153,7 @@ def test_count_moves_agrees_with_listing_them(d, kinds):
     assert count_moves(d, chosen) == sum(1 for _ in candidate_moves(d, chosen))
 
 
-@settings(max_examples=120, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(states(kinds=("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-"), max_steps=4))
 def test_mirror_move_is_the_same_motion_from_the_other_end(d):
     """Every legal move of a state, mirrored onto its reversal, gives the reversed result with

@@ -74,7 +74,8 @@ def test_with_no_rope_candidate_read_back_every_polyline_is_refined(monkeypatch)
         clear_layout_cache()
 
 
-@pytest.mark.xdist_group("shadow-12332441")  # one worker lays this shadow out (15 s) once
+@pytest.mark.slow  # lays a 4-crossing shadow out at three lengths: 12-15 s
+@pytest.mark.xdist_group("shadow-12332441")
 def test_max_length_grows_until_the_bounds_hold():
     """With a longer rope allowed, a 4-crossing shadow that misses the bounds at 1.0 m is laid
     out at the length it needs (measured 1.097 m), meets both and reads back; a state that meets
