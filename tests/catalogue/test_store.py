@@ -453,12 +453,12 @@ def _slow(*values):
 @pytest.mark.parametrize(
     "surface,ends,moves",
     [
-        ("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
-        # the two largest plane sets (about 8 s each) run in the slow step
+        # the plane sets (6-8 s each) run in the slow step, the sphere sets (2-3 s) in both
+        _slow("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
         _slow("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
         ("sphere", "oriented", ("R_I+", "C_I+", "C_T+", "C_I-")),
         _slow("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_II-", "R_III")),
-        ("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_III", "C_I-", "C_T-")),
+        _slow("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_III", "C_I-", "C_T-")),
         ("sphere", "unoriented", ("R_I+", "C_I+", "C_T+", "R_II+", "R_II-", "R_III")),
     ],
 )

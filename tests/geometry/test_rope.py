@@ -32,6 +32,7 @@ def test_rope_bounds_through_two_crossings():
             assert q.rope_like and q.length <= ROPE_MAX_LENGTH + 0.01, (d, q)
 
 
+@pytest.mark.slow  # lays one shadow out twice: about 8 s
 def test_constraint_repair_meets_bounds(monkeypatch):
     """A 3-crossing shadow that the fairing alone leaves at 11.4 mm clearance (even at 1.0 m)
     meets both bounds at 0.9 m after the constraint repair, and still reads back."""
