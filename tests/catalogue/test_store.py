@@ -453,7 +453,7 @@ def _slow(*values):
 @pytest.mark.parametrize(
     "surface,ends,moves",
     [
-        # the plane sets (6-8 s each) run in the slow step, the sphere sets (2-3 s) in both
+        # the plane sets (6-8 s each) run in the slow step, the sphere sets (2-3 s) by default
         _slow("plane", "oriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
         _slow("plane", "unoriented", ("R_I+", "C_I+", "C_T+", "R_I-", "C_I-", "C_T-")),
         ("sphere", "oriented", ("R_I+", "C_I+", "C_T+", "C_I-")),
