@@ -66,15 +66,17 @@ def wrist_paths(q: np.ndarray, legs: Sequence[Sequence[HandPose]]) -> list[np.nd
     The grasp yaw is free up to half turns (the gripper is symmetric). J6 winds up over many
     moves (every yaw follows the previous one), and near its +-360 deg limit a path needs a
     2 pi jump: so when the paths with the plain yaw fail, the yaw half a turn towards J6 = 0,
-    then the other way, is tried (without it every retry fails the same way, before the
-    rope is touched).
+    then the other way, then a whole turn each way, is tried (without it every retry fails
+    the same way, before the rope is touched). The whole turns are for a hand that turns the
+    held end round the string: that sweeps J6 through about 340 degrees, which fits the
+    720 degrees of J6 only when the grasp starts it near one end of its range.
 
     Raises:
         knotplan.sim.rv6sl.IKError, knotplan.sim.motion.MotionError: no turn works.
     """
     unwind = -1 if q[5] > 0 else 1
     err: Exception | None = None
-    for turn in (0, unwind, -unwind):
+    for turn in (0, unwind, -unwind, 2 * unwind, -2 * unwind):
         try:
             paths = [hand_path(q, legs[0], turn=turn)]
             for leg in legs[1:]:

@@ -55,3 +55,34 @@ def test_a_wound_up_wrist_grasps_with_the_yaw_half_a_turn_back() -> None:
         assert math.isclose(math.cos(2 * (yaw - 4.2)), 1.0, abs_tol=1e-4)
     finally:
         p.disconnect(cid)
+
+
+def test_a_hand_turning_an_end_round_the_string_grasps_a_whole_wrist_turn_back() -> None:
+    """The approach of the overhand's second move carries the T end tip first round the
+    string (rope of tuning seed 19 after its kink): J6 sweeps through more than 300 degrees,
+    which from the home pose fits its 720 only with the grasp a whole turn of J6 back."""
+    from sim_ropes import recorded
+
+    from knotplan.sim.primitives.crossings import OVER_APPROACH, plan_endpoint_over
+    from knotplan.sim.primitives.hand import hand_paths
+    from knotplan.sim.rope import rope_points
+    from knotplan.sim.world import create_world
+
+    pts = recorded("overhand-seed19-after-step1.json")
+    plan = plan_endpoint_over(pts, "T", 2, "r", "ccw", stop=OVER_APPROACH)
+    cid = connect()
+    try:
+        sim = create_world(cid, pts, rng=np.random.default_rng(0))
+        g = rope_points(sim.rope)[plan.grasp_index]
+        approach = [HandPose(g[0], g[1], 0.10, plan.yaw), HandPose(g[0], g[1], 0.008, plan.yaw)]
+        for turn in (0, 1, -1):  # the plain yaw and half a turn either way
+            with pytest.raises(MotionError):
+                paths = [hand_path(sim.q_cmd, approach, turn=turn)]
+                paths.append(hand_path(paths[-1][-1], list(plan.carry)))
+        joints = np.vstack(hand_paths(sim, plan))
+    finally:
+        p.disconnect(cid)
+    assert np.max(np.abs(np.diff(joints, axis=0))) <= 0.5
+    assert np.ptp(joints[:, 5]) > math.radians(300)
+    assert np.all(joints[:, 5] >= rv6sl.JOINT_LOWER[5] - 1e-9)
+    assert np.all(joints[:, 5] <= rv6sl.JOINT_UPPER[5] + 1e-9)
