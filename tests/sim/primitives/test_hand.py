@@ -86,3 +86,32 @@ def test_a_hand_turning_an_end_round_the_string_grasps_a_whole_wrist_turn_back()
     assert np.ptp(joints[:, 5]) > math.radians(300)
     assert np.all(joints[:, 5] >= rv6sl.JOINT_LOWER[5] - 1e-9)
     assert np.all(joints[:, 5] <= rv6sl.JOINT_UPPER[5] + 1e-9)
+
+
+def test_the_wrist_keeps_j6_a_quarter_turn_off_its_limits_where_a_grasp_allows() -> None:
+    """The same approach on the rope of tuning seed 10: with the plain yaw the joint paths
+    plan but end with J6 within a few degrees of its limit (the retreat after it would need
+    a 2 pi jump); another grasp keeps it a quarter turn off all along."""
+    from sim_ropes import recorded
+
+    from knotplan.sim.primitives.crossings import OVER_APPROACH, plan_endpoint_over
+    from knotplan.sim.primitives.hand import WRIST_MARGIN, hand_paths
+    from knotplan.sim.rope import rope_points
+    from knotplan.sim.world import create_world
+
+    pts = recorded("overhand-seed10-after-step1.json")
+    plan = plan_endpoint_over(pts, "T", 2, "r", "ccw", stop=OVER_APPROACH)
+    cid = connect()
+    try:
+        sim = create_world(cid, pts, rng=np.random.default_rng(0))
+        g = rope_points(sim.rope)[plan.grasp_index]
+        approach = [HandPose(g[0], g[1], 0.10, plan.yaw), HandPose(g[0], g[1], 0.008, plan.yaw)]
+        plain = [hand_path(sim.q_cmd, approach)]
+        plain.append(hand_path(plain[-1][-1], list(plan.carry)))
+        joints = np.vstack(hand_paths(sim, plan))
+    finally:
+        p.disconnect(cid)
+    lo, hi = rv6sl.JOINT_LOWER[5], rv6sl.JOINT_UPPER[5]
+    end = plain[-1][-1, 5]
+    assert min(end - lo, hi - end) < math.radians(10)
+    assert np.min(joints[:, 5] - lo) >= WRIST_MARGIN and np.min(hi - joints[:, 5]) >= WRIST_MARGIN
