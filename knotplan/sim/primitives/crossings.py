@@ -53,6 +53,7 @@ from knotplan.sim.primitives.common import (
 __all__ = [
     "LIFT_OTHER_APPROACH",
     "LIFT_OTHER_DISTINCT",
+    "OVER_APPROACH",
     "carry_tip_first",
     "curled_tip",
     "nearest_crossing",
@@ -106,6 +107,9 @@ FOLD_BEND = 40.0
 FOLD_TURN = 90.0
 #: Least distance (m, link centre to link centre) from a tip laid out to the rest of the rope.
 UNFOLD_CLEAR = 0.020
+#: How far short of segment k the approach of an over-crossing round the string lays the end
+#: (m) before it is carried across (see :func:`knotplan.sim.primitives.dispatch.perform_move`).
+OVER_APPROACH = 0.06
 #: How far along the upper strand from the crossing a retract of an end lying under it grasps
 #: that strand (on the side clearer of other rope): grasped at the crossing, the 2 cm wide
 #: fingers pinch the end's tail under it as well and carry it along.

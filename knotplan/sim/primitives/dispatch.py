@@ -27,6 +27,7 @@ from knotplan.sim.primitives.common import (
 )
 from knotplan.sim.primitives.crossings import (
     LIFT_OTHER_APPROACH,
+    OVER_APPROACH,
     curled_tip,
     plan_endpoint_over,
     plan_lift_other,
@@ -287,7 +288,9 @@ def perform_move(
     the route an over-crossing would take but held by its end link, to
     :data:`~knotplan.sim.primitives.crossings.LIFT_OTHER_APPROACH` short of the segment (no
     crossing made), then the strand is lifted across it; if the approach changed the rope's
-    crossings anyway, :class:`PrimitiveError` is raised instead of lifting. ``later`` and
+    crossings anyway, :class:`PrimitiveError` is raised instead of lifting. An over-crossing
+    round the string (``v = U`` with ``t``) is done in two the same way, the second motion
+    carrying the end across (:func:`_routed_over_crossing`). ``later`` and
     ``variant`` as in :func:`plan_move`. Returns the hand plans executed.
 
     The move is done by its :func:`stand_in`, counting segments on the recogniser's chain
@@ -320,6 +323,8 @@ def perform_move(
     done: list[HandPlan] = []
     if spec.kind in ("C_I+", "C_T+") and spec.mark == "L":
         done, first = _under_crossing(sim, text, named, spec, speed_scale, variant)
+    elif spec.kind in ("C_I+", "C_T+") and spec.t and n_seg > 1:
+        done, first = _routed_over_crossing(sim, text, spec, speed_scale)
     else:
         with _refusal(text):
             first = plan_move(rope_points(sim.rope), spec, later, variant)
@@ -412,6 +417,34 @@ def _under_crossing(
     return [approach], plan_lift_other(
         after, end, k, tip=True, own_clear=0.6 * reach, variant=variant
     )
+
+
+def _routed_over_crossing(
+    sim: Sim, text: str, spec: Move, speed_scale: float
+) -> tuple[list[HandPlan], HandPlan]:
+    """The over-crossing ``spec`` round the string (``t`` given): the approach already run and
+    the carry across segment ``k`` still to run.
+
+    The end is first carried round, held by its end link and turned tip first, to
+    :data:`~knotplan.sim.primitives.crossings.OVER_APPROACH` short of segment ``k`` (the
+    approach of an under-crossing); then it is grasped again by its second link and carried
+    straight across. Carried round in one motion by its second link at the grasp yaw, the
+    end link arrives pointing back the way it came and the tip is laid in a loop over its
+    own rope. Where there is no room to lay the end short of ``k``, or no joint path for the
+    approach, it is carried round in that one motion."""
+    end, k, d, t = spec.kind[2], spec.segs[0], spec.sides[0], spec.t or ""
+    pts = rope_points(sim.rope)
+    with _refusal(text):
+        try:
+            approach = plan_endpoint_over(pts, end, k, d, t, stop=OVER_APPROACH)
+            paths = hand_paths(sim, approach)
+        except (PrimitiveError, IKError, MotionError):  # carry it in one motion instead
+            return [], plan_endpoint_over(pts, end, k, d, t)
+    run_hand_plan(sim, approach, paths, speed_scale=speed_scale)
+    after = rope_points(sim.rope)
+    if passage_code(after) != passage_code(pts):
+        raise PrimitiveError(f"the approach to segment {k} changed the crossings") from None
+    return [approach], plan_endpoint_over(after, end, k, d, "")
 
 
 @contextlib.contextmanager

@@ -10,10 +10,14 @@ from knotplan.sim.gripper import close_on_link, open_fingers, release
 from knotplan.sim.motion import HandPose, MotionError, hand_path, move_hand, run_joint_path
 from knotplan.sim.primitives.common import CLEAR_Z, GRASP_Z, HandPlan
 from knotplan.sim.rope import relax_bending, rope_points
-from knotplan.sim.rv6sl import IKError
+from knotplan.sim.rv6sl import JOINT_LOWER, JOINT_UPPER, IKError
 from knotplan.sim.world import Sim
 
 __all__ = ["execute_hand_plan", "hand_paths", "retreat", "run_hand_plan", "wrist_paths"]
+
+#: J6 this far (rad) off its limits all along a hand motion leaves room for the retreat and
+#: the next motion (a quarter turn): :func:`wrist_paths` takes the first grasp that keeps it.
+WRIST_MARGIN = np.pi / 2
 
 
 def execute_hand_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None:
@@ -63,27 +67,45 @@ def wrist_paths(q: np.ndarray, legs: Sequence[Sequence[HandPose]]) -> list[np.nd
     """Joint paths of the hand motion's ``legs`` (approach, then the held legs), all planned
     before the hand moves.
 
-    The grasp yaw is free up to half turns (the gripper is symmetric). J6 winds up over many
-    moves (every yaw follows the previous one), and near its +-360 deg limit a path needs a
-    2 pi jump: so when the paths with the plain yaw fail, the yaw half a turn towards J6 = 0,
-    then the other way, is tried (without it every retry fails the same way, before the
-    rope is touched).
+    The grasp yaw is free up to half turns (the gripper is symmetric), and J6 has two whole
+    turns of travel: the same grasp can be made with J6 at five places (the plain yaw, half a
+    turn towards J6 = 0 and the other way, a whole turn either way). They are tried in that
+    order, and the first whose J6 stays :data:`WRIST_MARGIN` off its limits all along is
+    taken, else the one that keeps farthest off them. J6 winds up over many moves (every yaw
+    follows the previous one), and a path that needs it past a limit fails with a 2 pi jump;
+    one that ends next to a limit plans, but the retreat after it then fails with the rope
+    laid. The whole turns are for a hand that turns the held end round the string: that
+    sweeps J6 through about 340 degrees.
 
     Raises:
         knotplan.sim.rv6sl.IKError, knotplan.sim.motion.MotionError: no turn works.
     """
     unwind = -1 if q[5] > 0 else 1
     err: Exception | None = None
-    for turn in (0, unwind, -unwind):
+    best: tuple[float, list[np.ndarray]] | None = None
+    for turn in (0, unwind, -unwind, 2 * unwind, -2 * unwind):
         try:
             paths = [hand_path(q, legs[0], turn=turn)]
             for leg in legs[1:]:
                 paths.append(hand_path(paths[-1][-1], leg))
-            return paths
         except (IKError, MotionError) as exc:
             err = exc
+            continue
+        margin = _wrist_margin(paths)
+        if margin >= WRIST_MARGIN:
+            return paths
+        if best is None or margin > best[0]:
+            best = (margin, paths)
+    if best is not None:
+        return best[1]
     assert err is not None
     raise err
+
+
+def _wrist_margin(paths: Sequence[np.ndarray]) -> float:
+    """Least distance (rad) of J6 from its limits along ``paths``."""
+    j6 = np.concatenate([path[:, 5] for path in paths])
+    return float(min(np.min(j6 - JOINT_LOWER[5]), np.min(JOINT_UPPER[5] - j6)))
 
 
 def retreat(points: np.ndarray, plan: HandPlan) -> list[HandPose]:

@@ -192,3 +192,29 @@ def test_the_lift_follows_an_approach_only_if_that_kept_the_crossings(monkeypatc
                 assert passage_code(rope_points(sim.rope)) != before
         finally:
             p.disconnect(cid)
+
+
+@pytest.mark.slow  # a real-physics run of about 30 s: the slow step
+def test_an_over_crossing_round_the_string_lays_the_end_short_of_the_segment_first() -> None:
+    """``C_T+(2,r,U,ccw)``, the overhand's second move, on the rope of tuning seed 19 after
+    its kink: the T end is carried round by its end link to beside segment 2, then by its
+    second link across it; the crossing is made and no other."""
+    import knotplan.sim.primitives.dispatch as prim
+
+    cid = connect()
+    try:
+        sim = create_world(
+            cid, recorded("overhand-seed19-after-step1.json"), rng=np.random.default_rng(209)
+        )
+        sim.settle(1.0)
+        n = len(rope_points(sim.rope))
+        plans = prim.perform_move(sim, "C_T+(2,r,U,ccw)")
+        after = passage_code(rope_points(sim.rope))
+    finally:
+        p.disconnect(cid)
+    assert [h.grasp_index for h in plans] == [n - 1, n - 2]
+    assert [h.strategy for h in plans] == [
+        "carry end T next to segment 2",
+        "carry end T over segment 2",
+    ]
+    assert after == "1U- 2L- 1L- 2U-"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pybullet as p
@@ -55,3 +56,58 @@ def test_a_wound_up_wrist_grasps_with_the_yaw_half_a_turn_back() -> None:
         assert math.isclose(math.cos(2 * (yaw - 4.2)), 1.0, abs_tol=1e-4)
     finally:
         p.disconnect(cid)
+
+
+def _round_the_string(name: str, turns: Sequence[int]) -> tuple[list, np.ndarray]:
+    """The approach of the overhand's second move (the T end carried tip first round the
+    string to beside segment 2) on the recorded rope ``name``, the arm at home: for each of
+    ``turns`` the joint paths with the grasp that many half turns round (or the MotionError
+    they fail with), and the joints :func:`hand_paths` chooses."""
+    from sim_ropes import recorded
+
+    from knotplan.sim.primitives.crossings import OVER_APPROACH, plan_endpoint_over
+    from knotplan.sim.primitives.hand import hand_paths
+    from knotplan.sim.rope import rope_points
+    from knotplan.sim.world import create_world
+
+    pts = recorded(name)
+    plan = plan_endpoint_over(pts, "T", 2, "r", "ccw", stop=OVER_APPROACH)
+    cid = connect()
+    try:
+        sim = create_world(cid, pts, rng=np.random.default_rng(0))
+        g = rope_points(sim.rope)[plan.grasp_index]
+        approach = [HandPose(g[0], g[1], 0.10, plan.yaw), HandPose(g[0], g[1], 0.008, plan.yaw)]
+        tried: list = []
+        for turn in turns:
+            try:
+                path = hand_path(sim.q_cmd, approach, turn=turn)
+                tried.append(np.vstack([path, hand_path(path[-1], list(plan.carry))]))
+            except MotionError as exc:
+                tried.append(exc)
+        return tried, np.vstack(hand_paths(sim, plan))
+    finally:
+        p.disconnect(cid)
+
+
+def test_a_hand_turning_an_end_round_the_string_grasps_a_whole_wrist_turn_back() -> None:
+    """On the rope of tuning seed 19 after its kink J6 sweeps through more than 300 degrees,
+    which from the home pose fits its 720 only with the grasp a whole turn of J6 back: the
+    plain yaw and half a turn either way need a 2 pi jump."""
+    tried, joints = _round_the_string("overhand-seed19-after-step1.json", (0, 1, -1))
+    assert all(isinstance(t, MotionError) for t in tried)
+    assert np.max(np.abs(np.diff(joints, axis=0))) <= 0.5
+    assert np.ptp(joints[:, 5]) > math.radians(300)
+    assert np.all(joints[:, 5] >= rv6sl.JOINT_LOWER[5] - 1e-9)
+    assert np.all(joints[:, 5] <= rv6sl.JOINT_UPPER[5] + 1e-9)
+
+
+def test_the_wrist_keeps_j6_a_quarter_turn_off_its_limits_where_a_grasp_allows() -> None:
+    """On the rope of tuning seed 10 the plain yaw's joint paths plan but end with J6 within
+    a few degrees of its limit (the retreat after it would need a 2 pi jump); another grasp
+    keeps it a quarter turn off all along."""
+    from knotplan.sim.primitives.hand import WRIST_MARGIN
+
+    (plain,), joints = _round_the_string("overhand-seed10-after-step1.json", (0,))
+    lo, hi = rv6sl.JOINT_LOWER[5], rv6sl.JOINT_UPPER[5]
+    assert min(plain[-1, 5] - lo, hi - plain[-1, 5]) < math.radians(10)
+    assert np.min(joints[:, 5] - lo) >= WRIST_MARGIN and np.min(hi - joints[:, 5]) >= WRIST_MARGIN
