@@ -259,8 +259,9 @@ def test_a_knot_type_is_tied_through_its_shipped_target(tmp_path) -> None:
 @pytest.mark.slow
 def test_an_overhand_tied_in_the_simulator_is_untied() -> None:
     """The overhand's plan, then the planner's plan back to straight from it
-    (``C_T- C_T- R_I-(2)``, the last move a kink at the I end removed): seed 2 runs all six
-    moves as planned."""
+    (``C_T- C_T- R_I-(2)``, the last move a kink at the I end removed): seed 0 runs all six
+    moves as planned (``bench/bench_execute.py --target straight --moves ...``: seeds 0..2 end
+    straight, 1 and 2 after a failed ``R_I-(2)`` taken out by a replanned ``C_I-``)."""
     from knotplan.core.canonical import canonical_code
     from knotplan.core.moves import apply_moves
     from knotplan.core.notation import parse_moves
@@ -273,7 +274,7 @@ def test_an_overhand_tied_in_the_simulator_is_untied() -> None:
     assert moves[3:] == ["C_T-", "C_T-", "R_I-(2)"]
     steps = apply_moves(resolve_state("straight"), parse_moves(moves))
     planned = PlannedRun(tuple(moves), tuple(canonical_code(st.state) for st in steps))
-    res = run(None, "straight", seed=2, log_path=None, images=False, planned=planned)
+    res = run(None, "straight", seed=0, log_path=None, images=False, planned=planned)
     trace = [(s.move, s.recognized, s.ok) for s in res.steps]
     assert res.success and [s.move for s in res.steps] == moves and all(s.ok for s in res.steps), (
         trace

@@ -15,9 +15,11 @@ from knotplan.sim.world import Sim
 
 __all__ = ["execute_hand_plan", "hand_paths", "retreat", "run_hand_plan", "wrist_paths"]
 
-#: J6 this far (rad) off its limits all along a hand motion leaves room for the retreat and
-#: the next motion (a quarter turn): :func:`wrist_paths` takes the first grasp that keeps it.
-WRIST_MARGIN = np.pi / 2
+#: J6 this far (rad) off its limits all along a hand motion leaves room for the retreat after
+#: it (30 degrees): :func:`wrist_paths` takes the first grasp that keeps it. A larger margin
+#: changes the grasp of moves that plan and work with the plain yaw (a kink made with J6 51
+#: degrees off, then missed half a turn round).
+WRIST_MARGIN = np.pi / 6
 
 
 def execute_hand_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None:

@@ -101,10 +101,10 @@ def test_a_hand_turning_an_end_round_the_string_grasps_a_whole_wrist_turn_back()
     assert np.all(joints[:, 5] <= rv6sl.JOINT_UPPER[5] + 1e-9)
 
 
-def test_the_wrist_keeps_j6_a_quarter_turn_off_its_limits_where_a_grasp_allows() -> None:
+def test_the_wrist_keeps_j6_off_its_limits_where_a_grasp_allows() -> None:
     """On the rope of tuning seed 10 the plain yaw's joint paths plan but end with J6 within
     a few degrees of its limit (the retreat after it would need a 2 pi jump); another grasp
-    keeps it a quarter turn off all along."""
+    keeps it :data:`WRIST_MARGIN` off all along."""
     from knotplan.sim.primitives.hand import WRIST_MARGIN
 
     (plain,), joints = _round_the_string("overhand-seed10-after-step1.json", (0,))
