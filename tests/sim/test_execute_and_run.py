@@ -260,8 +260,8 @@ def test_a_knot_type_is_tied_through_its_shipped_target(tmp_path) -> None:
 def test_an_overhand_tied_in_the_simulator_is_untied() -> None:
     """The overhand's plan, then the planner's plan back to straight from it
     (``C_T- C_T- R_I-(2)``, the last move a kink at the I end removed): seed 0 runs all six
-    moves as planned (``bench/bench_execute.py --target straight --moves ...``: seeds 0..2 end
-    straight, 1 and 2 after a failed ``R_I-(2)`` taken out by a replanned ``C_I-``)."""
+    moves as planned (``bench/bench_execute.py --target straight --moves ... --seeds 6``: 4 of
+    seeds 0..5 end straight, 1..3 after a failed ``R_I-(2)`` taken out by a replanned ``C_I-``)."""
     from knotplan.core.canonical import canonical_code
     from knotplan.core.moves import apply_moves
     from knotplan.core.notation import parse_moves
