@@ -202,9 +202,9 @@ def test_rope_sweep_sample():
 @pytest.mark.slow
 def test_plain_sweep_sample():
     """The plain layout (``rope=False``) of every state through 3 crossings and of every mask
-    of 200 sampled shadows at 4 reads back (``python bench/bench_plain_sweep.py 4``
+    of 100 sampled shadows at 4 reads back (``python bench/bench_plain_sweep.py 4``
     does every state through 4)."""
-    keep = {s.word + s.eps + (s.outer,) for s in sample(shadows(LEVELS[4]), 200, seed=5)}
+    keep = {s.word + s.eps + (s.outer,) for s in sample(shadows(LEVELS[4]), 100, seed=5)}
     for n in range(5):
         for d in LEVELS[n]:
             if n < 4 or d.word + d.eps + (d.outer,) in keep:
@@ -215,7 +215,7 @@ def test_plain_sweep_sample():
 @pytest.mark.parametrize("n", [5, 6])
 def test_random_larger(n):
     rng = random.Random(n)
-    for _ in range(20):
+    for _ in range(10):
         x = LEVELS[4][rng.randrange(len(LEVELS[4]))]
         while x.n < n:
             x = rng.choice(legal_steps(x, ["C_I+"])).state

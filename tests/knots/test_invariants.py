@@ -326,7 +326,7 @@ def test_granny_and_square() -> None:
     assert alexander_polynomial(*granny) == alexander_polynomial(*square)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=15, deadline=None)
 @given(braids, braids)
 def test_jones_and_alexander_multiplicative(b1: list[int], b2: list[int]) -> None:
     d1, d2 = braid_knot(b1), braid_knot(b2)

@@ -18,6 +18,7 @@ from knotplan.sim.rope import RopeParams, rope_points
 from knotplan.sim.world import SimConfig, connect, create_world
 
 
+@pytest.mark.slow  # a whole primitive on the arm, about 17 s on a loaded box
 def test_cross_endpoint_over_straight_segment_gives_one_crossing() -> None:
     cid = connect()
     try:

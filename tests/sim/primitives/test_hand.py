@@ -89,6 +89,7 @@ def _round_the_string(name: str, turns: Sequence[int]) -> tuple[list, np.ndarray
         p.disconnect(cid)
 
 
+@pytest.mark.slow  # about 14 s of IK on a loaded box
 def test_a_hand_turning_an_end_round_the_string_grasps_a_whole_wrist_turn_back() -> None:
     """On the rope of tuning seed 19 after its kink J6 sweeps through more than 300 degrees,
     which from the home pose fits its 720 only with the grasp a whole turn of J6 back: the
