@@ -70,19 +70,19 @@ def _depth_codes(log: LogReadResult) -> dict[int, str]:
     """Step -> code re-recognised from the logged depth frame, I/T oriented by the chain the
     run recovered from it (or, where that frame was refused, the last one before)."""
     from knotplan.core.canonical import canonical_code
-    from knotplan.geometry.depth import orient, recognize_depth
+    from knotplan.geometry.depth import orient_like, recognize_depth
 
     codes: dict[int, str] = {}
-    ends = None
+    previous = None
     for step, depth, K, pose, chain in log.depth_frames:
         if chain is not None and len(chain):
-            ends = (chain[0], chain[-1])
+            previous = chain
         try:
             res = recognize_depth(depth, K, pose)
         except KnotplanError:
             codes[step] = ""  # refused, as the run's "" (unrecognised)
             continue
-        codes[step] = canonical_code(orient(res, ends)[1])
+        codes[step] = canonical_code(orient_like(res, previous)[1])
     return codes
 
 

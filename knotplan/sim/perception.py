@@ -3,8 +3,8 @@
 The loop's default perception (``docs/perception.md``): the arm is parked to the side, away
 from the fixed overhead camera's view (:data:`VIEW_PARK`), a depth frame is rendered with the
 simulated camera and read by :func:`knotplan.geometry.depth.recognize_depth`. One image cannot
-tell the I end from the T end; :func:`orient` takes the labelling closest to the ends' previous
-positions (every primitive moves at most one end, so the end that stayed fixes the other).
+tell the I end from the T end; :func:`orient_like` takes the way the chain seen before runs
+(every primitive moves at most one end and the rope it carries; the rest stays).
 """
 
 from __future__ import annotations
@@ -15,13 +15,13 @@ import numpy as np
 
 from knotplan.core.canonical import canonical_code
 from knotplan.geometry.capture import Capture
-from knotplan.geometry.depth import orient, recognize_depth
+from knotplan.geometry.depth import orient_like, recognize_depth
 from knotplan.sim.camera import REALSENSE_D415, DepthCamera, look_down_pose, render_depth
 from knotplan.sim.motion import HandPose, MotionError, park
 from knotplan.sim.rv6sl import IKError
 from knotplan.sim.world import Sim
 
-__all__ = ["VIEW_PARK", "CameraObserver", "Perception", "Observation", "observe", "orient"]
+__all__ = ["VIEW_PARK", "CameraObserver", "Perception", "Observation", "observe", "orient_like"]
 
 #: The TCP parked beside the robot (x = 0), out of the overhead camera's view.
 VIEW_PARK = HandPose(0.0, 0.35, 0.35, 0.0)
@@ -54,10 +54,11 @@ def observe(
     sim: Sim,
     perception: Perception,
     rng: np.random.Generator | None,
-    ends: tuple[np.ndarray, np.ndarray] | None,
+    previous: np.ndarray | None,
     back: HandPose | None = None,
 ) -> Observation:
-    """Park out of view, capture, recognise, and park back at ``back`` (if given)."""
+    """Park out of view, capture, recognise (I/T as in the ``previous`` chain, if given),
+    and park back at ``back`` (if given)."""
     try:
         park(sim, VIEW_PARK)
     except (MotionError, IKError):
@@ -75,7 +76,7 @@ def observe(
         res = recognize_depth(cap.depth, cap.K, cap.pose)
     except RecognitionError as exc:
         return Observation(cap, None, "", str(exc))
-    chain, state = orient(res, ends)
+    chain, state = orient_like(res, previous)
     return Observation(cap, chain, canonical_code(state))
 
 
@@ -94,16 +95,15 @@ class CameraObserver:
         rng: np.random.Generator | None = None,
         back: HandPose | None = None,
     ):
-        start = np.asarray(start, dtype=float)
-        self.ends = (start[0].copy(), start[-1].copy())
+        self.previous = np.asarray(start, dtype=float).copy()
         self.perception = perception
         self.rng = rng
         self.back = back
         self.frames: list[Observation] = []
 
     def __call__(self, sim: Sim) -> tuple[np.ndarray | None, str, Capture]:
-        ob = observe(sim, self.perception, self.rng, self.ends, self.back)
+        ob = observe(sim, self.perception, self.rng, self.previous, self.back)
         self.frames.append(ob)
         if ob.chain is not None:
-            self.ends = (ob.chain[0].copy(), ob.chain[-1].copy())
+            self.previous = ob.chain.copy()
         return ob.chain, ob.code, ob.capture

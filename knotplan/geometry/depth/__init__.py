@@ -50,6 +50,7 @@ __all__ = [
     "RecognitionError",
     "height_map",
     "orient",
+    "orient_like",
     "recognize_depth",
 ]
 
@@ -145,3 +146,30 @@ def orient(res: DepthResult, ends: tuple[np.ndarray, np.ndarray] | None):
     d = [np.hypot(*(a - pi)), np.hypot(*(a - pt)), np.hypot(*(b - pi)), np.hypot(*(b - pt))]
     swap = int(np.argmin(d)) in (1, 2)  # the closest match labels both ends
     return (res.chain[::-1].copy(), res.state.reversed()) if swap else (res.chain, res.state)
+
+
+def orient_like(res: DepthResult, previous: np.ndarray | None):
+    """(chain, state) with I chosen so that the chain runs as ``previous`` (the last chain
+    seen of this rope) does, else as is.
+
+    The two ways are scored by the mean distance between points at equal fractions of the
+    two chains' lengths. A primitive moves one end and the rope it carries, and the rest lies
+    where it lay, so this holds where the two ends lie close together or both shifted, which
+    the ends alone (:func:`orient`) cannot tell apart: after the overhand's second move the
+    ends are about 5 cm apart, and an under-crossing that drags the rope moves both."""
+    if previous is None or len(previous) < 2:
+        return res.chain, res.state
+    a, b = _fractions(res.chain), _fractions(np.asarray(previous, dtype=float))
+    ahead = np.linalg.norm(a - b, axis=1).mean()
+    back = np.linalg.norm(a[::-1] - b, axis=1).mean()
+    return (
+        (res.chain[::-1].copy(), res.state.reversed()) if back < ahead else (res.chain, res.state)
+    )
+
+
+def _fractions(chain: np.ndarray, n: int = 64) -> np.ndarray:
+    """xy of ``chain`` at ``n`` equal fractions of its projected length."""
+    xy = np.asarray(chain, dtype=float)[:, :2]
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))]
+    q = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(q, s, xy[:, 0]), np.interp(q, s, xy[:, 1])], axis=1)
