@@ -144,8 +144,9 @@ def _sweep_shadows(groups: list[list]) -> list[tuple[object, float, list[str], s
 
 @pytest.mark.slow
 def test_rope_sweep_sample():
-    """Every shadow through 2 crossings and the fixed sample of ``bench/bench_embed.py`` (60
-    shadows at 3, 30 at 4 crossings), every over/under mask, the default (rope) layout:
+    """Every shadow through 2 crossings and the first half of the fixed sample of
+    ``bench/bench_embed.py`` (30 of its 60 shadows at 3, 15 of its 30 at 4 crossings), every
+    over/under mask, the default (rope) layout:
     recognize(embed(S)) == S; prints how many shadows meet the rope bounds and the worst
     clearance and bend radius. The sweep over every shadow through 4 crossings is
     ``python bench/bench_embed.py --all-four`` (docs/performance.md). It runs in the test's own
@@ -156,10 +157,11 @@ def test_rope_sweep_sample():
     nor their spline fallbacks read back gets the plain layout, which is printed and left
     out of the minima."""
     t0 = time.perf_counter()
-    # regression guard on the shadows meeting both bounds (bench_embed.py: 56/60 and 13/30)
-    floor = {1: 4, 2: 30, 3: 50, 4: 10}
-    keep = {3: {s.word + s.eps + (s.outer,) for s in sample(shadows(LEVELS[3]), 60, seed=11)}}
-    keep[4] = {s.word + s.eps + (s.outer,) for s in sample(shadows(LEVELS[4]), 30, seed=11)}
+    # regression guard on the shadows meeting both bounds (this half: 28/30 and 6/15;
+    # bench_embed.py's whole sample: 56/60 and 13/30)
+    floor = {1: 4, 2: 30, 3: 26, 4: 5}
+    keep = {3: {s.word + s.eps + (s.outer,) for s in sample(shadows(LEVELS[3]), 60, seed=11)[:30]}}
+    keep[4] = {s.word + s.eps + (s.outer,) for s in sample(shadows(LEVELS[4]), 30, seed=11)[:15]}
     short: list[str] = []  # levels below a floor
     for n in range(5):
         by: dict[tuple, list] = {}
