@@ -316,7 +316,16 @@ def bspline(poly: np.ndarray, per: int) -> np.ndarray:
 def resample(curve: np.ndarray, spacing: float) -> np.ndarray:
     """Points evenly spaced along the polyline ``curve`` (ends kept), at most ``spacing`` apart."""
     arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(curve, axis=0).T))]
-    m = max(2, int(math.ceil(arc[-1] / spacing)) + 1)
+    return _evenly(curve, arc, max(2, int(math.ceil(arc[-1] / spacing)) + 1))
+
+
+def resample_count(curve: np.ndarray, m: int) -> np.ndarray:
+    """``m`` points evenly spaced along the polyline ``curve`` (xy; ends kept)."""
+    xy = np.asarray(curve, dtype=float)[:, :2]
+    return _evenly(xy, np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))], m)
+
+
+def _evenly(curve: np.ndarray, arc: np.ndarray, m: int) -> np.ndarray:
     s = np.linspace(0.0, arc[-1], m)
     return np.c_[np.interp(s, arc, curve[:, 0]), np.interp(s, arc, curve[:, 1])]
 

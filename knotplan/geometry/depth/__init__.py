@@ -41,6 +41,7 @@ from knotplan.geometry.depth.junction import detach_end, end_readings, read_cros
 from knotplan.geometry.depth.ridge import bridge_gaps
 from knotplan.geometry.depth.skeleton import build_graph
 from knotplan.geometry.depth.walk import choose_end, extend_tip, smooth, walk
+from knotplan.geometry.layout import resample_count
 from knotplan.geometry.recognize import RecognitionError, recognize
 
 __all__ = [
@@ -144,8 +145,7 @@ def orient(res: DepthResult, ends: tuple[np.ndarray, np.ndarray] | None):
     a, b = res.chain[0, :2], res.chain[-1, :2]
     pi, pt = (np.asarray(e, dtype=float)[:2] for e in ends)
     d = [np.hypot(*(a - pi)), np.hypot(*(a - pt)), np.hypot(*(b - pi)), np.hypot(*(b - pt))]
-    swap = int(np.argmin(d)) in (1, 2)  # the closest match labels both ends
-    return (res.chain[::-1].copy(), res.state.reversed()) if swap else (res.chain, res.state)
+    return _oriented(res, int(np.argmin(d)) in (1, 2))  # the closest match labels both ends
 
 
 def orient_like(res: DepthResult, previous: np.ndarray | None):
@@ -159,17 +159,12 @@ def orient_like(res: DepthResult, previous: np.ndarray | None):
     ends are about 5 cm apart, and an under-crossing that drags the rope moves both."""
     if previous is None or len(previous) < 2:
         return res.chain, res.state
-    a, b = _fractions(res.chain), _fractions(np.asarray(previous, dtype=float))
+    a, b = resample_count(res.chain, 64), resample_count(previous, 64)
     ahead = np.linalg.norm(a - b, axis=1).mean()
     back = np.linalg.norm(a[::-1] - b, axis=1).mean()
-    return (
-        (res.chain[::-1].copy(), res.state.reversed()) if back < ahead else (res.chain, res.state)
-    )
+    return _oriented(res, back < ahead)
 
 
-def _fractions(chain: np.ndarray, n: int = 64) -> np.ndarray:
-    """xy of ``chain`` at ``n`` equal fractions of its projected length."""
-    xy = np.asarray(chain, dtype=float)[:, :2]
-    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))]
-    q = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(q, s, xy[:, 0]), np.interp(q, s, xy[:, 1])], axis=1)
+def _oriented(res: DepthResult, swap: bool):
+    """(chain, state) of ``res``, both reversed if ``swap``."""
+    return (res.chain[::-1].copy(), res.state.reversed()) if swap else (res.chain, res.state)
