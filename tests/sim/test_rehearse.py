@@ -44,8 +44,9 @@ def test_a_rehearsal_without_models_is_refused() -> None:
 @pytest.mark.slow
 def test_rehearsal_runs_on_its_own_world_and_reports_what_each_variant_gave() -> None:
     """Two variants rehearsed on the rope before the overhand's last move (seed 9): each gives a
-    state code or the error that stopped it, the choice is one that gave the expected state,
-    and the caller's world is not touched."""
+    state code, ``""`` for a model rope the recogniser cannot read, or the error that stopped
+    it; the choice is one that gave the expected state, and the caller's world is not
+    touched."""
     pts = recorded("overhand-seed9-after-step2.json")
     cid = connect()
     try:
@@ -58,7 +59,7 @@ def test_rehearsal_runs_on_its_own_world_and_reports_what_each_variant_gave() ->
         assert 1 <= len(got.tried) <= 2
         assert [v for v, _ in got.tried] == list(variants[: len(got.tried)])
         for _, out in got.tried:
-            assert out.startswith("po:") or "Error" in out
+            assert out == "" or out.startswith("po:") or "Error" in out
         if got.variant is not None:
             assert dict(got.tried)[got.variant] == OVERHAND
         else:

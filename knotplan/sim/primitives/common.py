@@ -30,6 +30,7 @@ __all__ = [
     "Variant",
     "as_move",
     "carry",
+    "crossed_links",
     "end_info",
     "free_width",
     "hull_path",
@@ -120,6 +121,12 @@ def left(t: np.ndarray) -> np.ndarray:
 
 def segments_cross(p1: np.ndarray, p2: np.ndarray, pts: np.ndarray) -> bool:
     """Does the 2D segment p1-p2 cross the polyline ``pts`` (N,2)?"""
+    return bool(crossed_links(p1, p2, pts).any())
+
+
+def crossed_links(p1: np.ndarray, p2: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Which links ``pts[i]-pts[i+1]`` of the 2D polyline ``pts`` (N,2) the segment p1-p2
+    crosses: a boolean array of N-1."""
     a, b = pts[:-1], pts[1:]
     d = p2 - p1
     e = b - a
@@ -128,7 +135,7 @@ def segments_cross(p1: np.ndarray, p2: np.ndarray, pts: np.ndarray) -> bool:
     with np.errstate(divide="ignore", invalid="ignore"):
         u = (r[:, 0] * e[:, 1] - r[:, 1] * e[:, 0]) / den
         v = (r[:, 0] * d[1] - r[:, 1] * d[0]) / den
-    return bool(np.any((np.abs(den) > 1e-12) & (u > 0) & (u < 1) & (v >= 0) & (v <= 1)))
+    return (np.abs(den) > 1e-12) & (u > 0) & (u < 1) & (v >= 0) & (v <= 1)
 
 
 def free_width(

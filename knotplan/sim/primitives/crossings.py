@@ -39,6 +39,7 @@ from knotplan.sim.primitives.common import (
     PrimitiveError,
     Variant,
     carry,
+    crossed_links,
     end_info,
     free_width,
     hull_path,
@@ -89,6 +90,13 @@ LIFT_OTHER_DELTAS = (0.02, 0.028, 0.036, 0.045, 0.015)
 #: lifting a strand that rope rests on drags that rope along (e.g. the end's own tail, when
 #: it rests on segment k a few centimetres from the lifted point).
 LIFT_OTHER_UNDER_CLEAR = 0.06
+#: A lifted strand laid along the end's tail rather than across it more often leaves the
+#: rope in another state: lays whose swept arm crosses the tail (its first
+#: :data:`LIFT_SQUARE_TAIL` from the tip) at less than :data:`LIFT_SQUARE` degrees cost up to
+#: :data:`LIFT_SQUARE_WEIGHT` more, in proportion to the shortfall (:func:`_arm_angle`).
+LIFT_SQUARE = 60.0
+LIFT_SQUARE_WEIGHT = 0.04
+LIFT_SQUARE_TAIL = 0.08
 #: Lift-other choices closer than this in both the lift point and the lay point are one
 #: choice when ranking them (:class:`~knotplan.sim.primitives.common.Variant`).
 LIFT_OTHER_DISTINCT = 0.01
@@ -386,7 +394,8 @@ def plan_lift_other(
     The strand near X is dragged along into a V whose tip is the lay point L; the V sweeps
     roughly the triangle (X - 5 cm, X + 5 cm along the strand, L). X and L are chosen so
     that this triangle holds the endpoint and no rope other than the end's tail tip and the
-    strand at X itself (:func:`_lift_lays`); X is kept :data:`LIFT_OTHER_UNDER_CLEAR` from
+    strand at X itself (:func:`_lift_lays`), preferring arms that cross the tail squarely
+    (:data:`LIFT_SQUARE`); X is kept :data:`LIFT_OTHER_UNDER_CLEAR` from
     where segment k lies under other rope unless no such X sweeps cleanly. L lies beyond a
     point of the tail near the tip (:data:`LIFT_OTHER_DELTAS`); with ``tip`` (after an
     approach), when none of those sweeps cleanly, beyond the tip itself, the tail then
@@ -461,11 +470,13 @@ def _lift_lays(
     swept triangle holds the end and sweeps cleanly: beyond a point of the tail
     (:data:`LIFT_OTHER_DELTAS` from the tip) or, ``tip_based``, beyond the tip itself, by each
     of :data:`LIFT_OTHER_BEYOND`. The cost prefers a lift of about :data:`LIFT_OTHER_REACH`,
-    near the tip, laid far beyond, and adds ``penalty``."""
+    near the tip, laid far beyond, across the tail rather than along it
+    (:data:`LIFT_SQUARE_WEIGHT`), and adds ``penalty``."""
     dense, sd, e_s = view.dense, view.sd, view.e_s
     x3, tan = point_at(points, sx)
     x = x3[:2]
     out = []
+    tail = _tail_from_tip(view)
     for delta in (0.0,) if tip_based else LIFT_OTHER_DELTAS:
         if delta > view.tail_len - 0.008:
             continue
@@ -488,8 +499,31 @@ def _lift_lays(
             if not clean:
                 continue
             cost = abs(dist - LIFT_OTHER_REACH) + 0.5 * delta - 0.5 * beyond + penalty
-            out.append((cost, x, lay))
+            shortfall = max(0.0, LIFT_SQUARE - _arm_angle(tri, tail)) / LIFT_SQUARE
+            out.append((cost + LIFT_SQUARE_WEIGHT * shortfall, x, lay))
     return out
+
+
+def _tail_from_tip(view: _Tail) -> np.ndarray:
+    """The xy of the end's tail, tip first, up to :data:`LIFT_SQUARE_TAIL` along the rope."""
+    order = view.from_tip[np.abs(view.sd[view.from_tip] - view.e_s) <= LIFT_SQUARE_TAIL]
+    return view.dense[order, :2]
+
+
+def _arm_angle(tri: tuple[np.ndarray, np.ndarray, np.ndarray], tail: np.ndarray) -> float:
+    """The angle (degrees, 0-90) at which the swept triangle's arms (from the strand's two
+    ends to the lay point) first cross the ``tail`` walking back from the tip; 0 when the
+    tail does not leave the triangle by an arm there (the strand would lie along it)."""
+    first, arm = len(tail), None
+    for start in tri[:2]:
+        hits = np.flatnonzero(crossed_links(start, tri[2], tail))
+        if hits.size and hits[0] < first:
+            first, arm = int(hits[0]), tri[2] - start
+    if arm is None:
+        return 0.0
+    link = tail[first + 1] - tail[first]
+    cos = abs(float(arm @ link)) / (np.linalg.norm(arm) * np.linalg.norm(link) + 1e-12)
+    return math.degrees(math.acos(min(1.0, cos)))
 
 
 def _tip_sweeps(inside: np.ndarray, from_tip: np.ndarray) -> bool:

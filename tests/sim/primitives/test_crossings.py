@@ -83,7 +83,46 @@ def test_lift_other_keeps_clear_of_rope_resting_on_the_strand(monkeypatch) -> No
 
     assert clearance() >= prim.LIFT_OTHER_UNDER_CLEAR - 0.008  # within half a link
     monkeypatch.setattr(prim, "LIFT_OTHER_UNDER_CLEAR", 0.0)
+    monkeypatch.setattr(prim, "LIFT_SQUARE_WEIGHT", 0.0)  # the square lay also moves it off
     assert clearance() < 0.06  # without the rule the lift starts next to the tail
+
+
+def _lay_angle(pts: np.ndarray, plan) -> float:
+    """The angle (degrees) at which the strand's V, from 5 cm either side of the grasp to the
+    lay point, first crosses the T end's tail walking back from the tip."""
+    from knotplan.sim.geometry import arclength, point_at
+
+    s = arclength(pts)
+    x, tan = point_at(pts, float(s[plan.grasp_index]))
+    lay = np.array([plan.carry[-1].x, plan.carry[-1].y])
+    tail = pts[::-1][: np.count_nonzero(s >= s[-1] - 0.08) + 1, :2]  # and the link past 8 cm
+    for i in range(len(tail) - 1):
+        a, b = tail[i], tail[i + 1]
+        for start in (x[:2] - 0.05 * tan[:2], x[:2] + 0.05 * tan[:2]):
+            m = np.column_stack([lay - start, a - b])
+            if abs(np.linalg.det(m)) < 1e-12:
+                continue
+            u, v = np.linalg.solve(m, a - start)
+            if 0 <= u <= 1 and 0 <= v <= 1:
+                cos = (
+                    abs((lay - start) @ (b - a))
+                    / np.linalg.norm(lay - start)
+                    / np.linalg.norm(b - a)
+                )
+                return math.degrees(math.acos(min(1.0, cos)))
+    return 0.0
+
+
+def test_lift_other_lays_the_strand_across_the_tail_not_along_it(monkeypatch) -> None:
+    import knotplan.sim.primitives.crossings as prim
+
+    # the figure-eight's under-crossing C_T+(2,r,L,cw) after its approach: the T tip lies
+    # by segment 2, which can be laid over the tail at several angles
+    pts = recorded("figure-eight-seed12-after-approach.json")
+    square = _lay_angle(pts, prim.plan_lift_other(pts, "T", 2, tip=True))
+    monkeypatch.setattr(prim, "LIFT_SQUARE_WEIGHT", 0.0)
+    shallow = _lay_angle(pts, prim.plan_lift_other(pts, "T", 2, tip=True))
+    assert square > shallow
 
 
 def test_approach_in_a_cramped_face_accepts_less_room(monkeypatch) -> None:
