@@ -32,6 +32,7 @@ from knotplan.sim.primitives import (
     MoveRefused,
     PrimitiveError,
     Variant,
+    draw_on_tip,
     has_variants,
     moved_end,
     perform_move,
@@ -391,17 +392,20 @@ def _replan(loop: _Loop, replan_fn: ReplanFn | None) -> bool:
 def _read_after(sim: Sim, move: str, end, refusal: bool, recognize_fn, settings, logger):
     """(chain, code, capture) after ``move``; an unreadable state is looked at once more after
     tidying: a tip resting on a strand in the link centres is drawn back off it, and after a
-    refused camera frame the tip the move carried (``end``) is laid out straight, being
-    often folded (``docs/perception.md``)."""
+    refused camera frame the tip the move carried (``end``) is laid out straight if folded,
+    else drawn on if it reaches just past its crossing (``docs/perception.md``)."""
     seen, code, cap = _observe(sim, recognize_fn, settings.observe)
     if code:
         return seen, code, cap
     if seen is not None and _tidy(sim, lambda: withdraw_touching_tip(sim, seen)):
         return _observe(sim, recognize_fn, settings.observe)
-    if seen is None and not refusal and end and _tidy(sim, lambda: unfold_tip(sim, end)):
-        if logger is not None:
-            logger.log(sim.time, f"camera frame refused after {move}: {end} tip laid out")
-        return _observe(sim, recognize_fn, settings.observe)
+    if seen is not None or refusal or not end:
+        return seen, code, cap
+    for tidy, what in ((unfold_tip, "laid out"), (draw_on_tip, "drawn on past its crossing")):
+        if _tidy(sim, lambda tidy=tidy: tidy(sim, end)):
+            if logger is not None:
+                logger.log(sim.time, f"camera frame refused after {move}: {end} tip {what}")
+            return _observe(sim, recognize_fn, settings.observe)
     return seen, code, cap
 
 

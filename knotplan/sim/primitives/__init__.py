@@ -28,6 +28,7 @@ from knotplan.sim.primitives.common import (
     Variant,
 )
 from knotplan.sim.primitives.dispatch import (
+    draw_on_tip,
     has_variants,
     moved_end,
     perform_move,
@@ -50,6 +51,7 @@ __all__ = [
     "MoveRefused",
     "PrimitiveError",
     "Variant",
+    "draw_on_tip",
     "execute_hand_plan",
     "hand_paths",
     "has_variants",

@@ -58,6 +58,7 @@ __all__ = [
     "carry_tip_first",
     "curled_tip",
     "nearest_crossing",
+    "plan_draw_on",
     "plan_endpoint_over",
     "plan_lift_other",
     "plan_retract",
@@ -115,6 +116,10 @@ FOLD_BEND = 40.0
 FOLD_TURN = 90.0
 #: Least distance (m, link centre to link centre) from a tip laid out to the rest of the rope.
 UNFOLD_CLEAR = 0.020
+#: A tip less than this (m, along the rope) past its nearest crossing is drawn on to it
+#: after a refused camera frame (:func:`plan_draw_on`): from above, an end that reaches just
+#: past a strand looks the same whether it crosses it or lies against its side.
+DRAW_ON_PAST = 0.04
 #: How far short of segment k the approach of an over-crossing round the string lays the end
 #: (m) before it is carried across (see :func:`knotplan.sim.primitives.dispatch.perform_move`).
 OVER_APPROACH = 0.06
@@ -678,6 +683,29 @@ def plan_unfold_tip(points: np.ndarray, end: str) -> HandPlan | None:
         if gap >= UNFOLD_CLEAR:
             return _lay_end_link(points, end, q[j, :2], along, reach, 0.03, "unfold")
     return None
+
+
+def plan_draw_on(points: np.ndarray, end: str) -> HandPlan | None:
+    """Draw a tip that reaches just past its nearest crossing (less than :data:`DRAW_ON_PAST`,
+    more than :data:`TIP_TOUCH`) on along its own direction until it is that far past: held by
+    its end link, slid at lay height, so the strands over and under it are not lifted. The
+    end keeps every crossing it has. None when the tip is already far enough past, rests on
+    the strand, or its way on crosses other rope or ends within :data:`UNFOLD_CLEAR` of it
+    (it would make a crossing or lie against a strand)."""
+    c, past = nearest_crossing(points, end)
+    if c is None or not TIP_TOUCH <= past < DRAW_ON_PAST:
+        return None
+    q = points if end == "T" else points[::-1]  # tip last
+    along = q[-1, :2] - q[-3, :2]
+    along = along / (np.linalg.norm(along) + 1e-12)
+    reach = DRAW_ON_PAST - past
+    target = q[-1, :2] + reach * along
+    rest = q[: -FOLD_LINKS - 1, :2]  # the rope but the end's last links
+    if segments_cross(q[-1, :2], target, rest):
+        return None
+    if np.hypot(*(rest - target).T).min() < UNFOLD_CLEAR:
+        return None
+    return _lay_end_link(points, end, q[-1, :2], along, reach, 0.012, "draw on")
 
 
 def touching_tip(chain: np.ndarray) -> str | None:

@@ -29,6 +29,7 @@ from knotplan.sim.primitives.crossings import (
     LIFT_OTHER_APPROACH,
     OVER_APPROACH,
     curled_tip,
+    plan_draw_on,
     plan_endpoint_over,
     plan_lift_other,
     plan_retract,
@@ -53,6 +54,7 @@ from knotplan.sim.rv6sl import IKError
 from knotplan.sim.world import Sim
 
 __all__ = [
+    "draw_on_tip",
     "moved_end",
     "perform_move",
     "plan_is_executable",
@@ -363,6 +365,17 @@ def unfold_tip(sim: Sim, end: str, *, speed_scale: float = 0.15) -> HandPlan | N
     the hand plan run, or None when no way to lay it is clear of the rope. Planning and
     motion errors propagate."""
     plan = plan_unfold_tip(rope_points(sim.rope), end)
+    if plan is None:
+        return None
+    run_hand_plan(sim, plan, hand_paths(sim, plan), speed_scale=speed_scale)
+    return plan
+
+
+def draw_on_tip(sim: Sim, end: str, *, speed_scale: float = 0.15) -> HandPlan | None:
+    """Draw ``end``'s tip on past its nearest crossing
+    (:func:`~knotplan.sim.primitives.crossings.plan_draw_on`); the hand plan run, or None when
+    it is far enough past or its way on is not clear. Planning and motion errors propagate."""
+    plan = plan_draw_on(rope_points(sim.rope), end)
     if plan is None:
         return None
     run_hand_plan(sim, plan, hand_paths(sim, plan), speed_scale=speed_scale)

@@ -363,3 +363,37 @@ def test_lift_other_variants_are_ranked_and_distinct() -> None:
             assert apart >= LIFT_OTHER_DISTINCT
     with pytest.raises(PrimitiveError, match="distinct lifts"):
         plan_lift_other(pts, "T", 3, variant=Variant(10_000))
+
+
+def _under_and_past(past: float, lead: np.ndarray | None = None) -> np.ndarray:
+    """A rope along x (after ``lead``, if given) that bends round and comes back down across
+    itself at x = 0.44, its T tip ``past`` (m) beyond the strand it crosses."""
+    along = np.column_stack([np.arange(0.30, 0.6, 0.016), np.zeros(19)])
+    t = np.linspace(-math.pi / 2, math.pi / 2, 12)[1:-1]
+    bend = np.column_stack([0.6 + 0.075 * np.cos(t), 0.075 + 0.075 * np.sin(t)])
+    back = np.column_stack([np.arange(0.6, 0.45, -0.016), np.full(10, 0.15)])
+    down = np.arange(0.15, -past + 0.0155, -0.016)
+    down = np.column_stack([np.full(len(down) + 1, 0.44), np.append(down, -past)])
+    xy = np.concatenate([p for p in (lead, along, bend, back, down) if p is not None])
+    return np.column_stack([xy, np.full(len(xy), 0.006)])
+
+
+def test_a_tip_just_past_its_crossing_is_drawn_on_along_its_own_direction() -> None:
+    """Held by its end link and slid at lay height, the tip goes on to DRAW_ON_PAST past the
+    strand; not when it is that far already, nor when its way on ends by other rope."""
+    from knotplan.sim.primitives.crossings import DRAW_ON_PAST, nearest_crossing, plan_draw_on
+
+    pts = _under_and_past(0.012)
+    assert nearest_crossing(pts, "T")[1] == pytest.approx(0.012, abs=1e-6)
+    hp = plan_draw_on(pts, "T")
+    assert hp.grasp_index == len(pts) - 1
+    assert all(pose.z == pytest.approx(0.012) for pose in hp.carry)
+    assert [hp.carry[-1].x, hp.carry[-1].y] == pytest.approx([0.44, -DRAW_ON_PAST])
+    hp = plan_draw_on(pts[::-1].copy(), "I")  # the same rope the other way round
+    assert hp.grasp_index == 0 and [hp.carry[-1].x, hp.carry[-1].y] == pytest.approx(
+        [0.44, -DRAW_ON_PAST]
+    )
+    assert plan_draw_on(_under_and_past(DRAW_ON_PAST + 0.004), "T") is None  # far enough
+    # the rope starts along y = -0.05, 1 cm from where the tip would go: left as it is
+    lead = np.column_stack([np.linspace(0.50, 0.30, 13), np.full(13, -0.05)])
+    assert plan_draw_on(_under_and_past(0.012, lead[:-1]), "T") is None
