@@ -315,14 +315,19 @@ def bspline(poly: np.ndarray, per: int) -> np.ndarray:
 
 def resample(curve: np.ndarray, spacing: float) -> np.ndarray:
     """Points evenly spaced along the polyline ``curve`` (ends kept), at most ``spacing`` apart."""
-    arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(curve, axis=0).T))]
+    arc = _arc(curve)
     return _evenly(curve, arc, max(2, int(math.ceil(arc[-1] / spacing)) + 1))
 
 
 def resample_count(curve: np.ndarray, m: int) -> np.ndarray:
     """``m`` points evenly spaced along the polyline ``curve`` (xy; ends kept)."""
     xy = np.asarray(curve, dtype=float)[:, :2]
-    return _evenly(xy, np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))], m)
+    return _evenly(xy, _arc(xy), m)
+
+
+def _arc(xy: np.ndarray) -> np.ndarray:
+    """Arclength at each point of the polyline ``xy`` (N,2), from 0."""
+    return np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
 
 
 def _evenly(curve: np.ndarray, arc: np.ndarray, m: int) -> np.ndarray:
@@ -416,7 +421,7 @@ def crossing_heights(d: Diagram, lay: Layout, bump: float) -> np.ndarray:
 def chain_metrics(points: np.ndarray, passage_s: np.ndarray) -> dict[str, float]:
     """Least strand clearance away from crossings and least bend radius of the xy curve (m)."""
     xy = np.asarray(points, dtype=float)[:, :2]
-    arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    arc = _arc(xy)
     d1 = np.gradient(xy, arc, axis=0)
     d2 = np.gradient(d1, arc, axis=0)
     curv = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])

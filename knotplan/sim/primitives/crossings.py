@@ -375,7 +375,8 @@ def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> 
 class _Tail:
     """The end whose tail a lifted strand is laid across: the rope resampled densely
     (``dense``, arclengths ``sd``), the end's arclength ``e_s`` and xy, its tail's length, the
-    dense points ordered tip first (``from_tip``) and the end (``"I"``/``"T"``)."""
+    dense points ordered tip first (``from_tip``), the end (``"I"``/``"T"``) and the xy of
+    the tail up to :data:`LIFT_SQUARE_TAIL` from the tip, tip first (``near_tip``)."""
 
     dense: np.ndarray
     sd: np.ndarray
@@ -384,6 +385,7 @@ class _Tail:
     tail_len: float
     from_tip: np.ndarray
     end: str
+    near_tip: np.ndarray
 
 
 def plan_lift_other(
@@ -420,7 +422,8 @@ def plan_lift_other(
     tail = bounds[0] if end == "I" else bounds[-1]
     e_xy = points[0, :2] if end == "I" else points[-1, :2]
     from_tip = np.argsort(np.abs(sd - e_s), kind="stable")  # dense points, tip first
-    view = _Tail(dense, sd, e_s, e_xy, tail[1] - tail[0], from_tip, end)
+    near_tip = dense[from_tip[np.abs(sd[from_tip] - e_s) <= LIFT_SQUARE_TAIL], :2]
+    view = _Tail(dense, sd, e_s, e_xy, tail[1] - tail[0], from_tip, end, near_tip)
     s0, s1 = bounds[k - 1]
     under = np.array(
         [c.s_second if c.first_over else c.s_first for c in find_crossings(points)] or [np.inf]
@@ -481,7 +484,6 @@ def _lift_lays(
     x3, tan = point_at(points, sx)
     x = x3[:2]
     out = []
-    tail = _tail_from_tip(view)
     for delta in (0.0,) if tip_based else LIFT_OTHER_DELTAS:
         if delta > view.tail_len - 0.008:
             continue
@@ -504,15 +506,9 @@ def _lift_lays(
             if not clean:
                 continue
             cost = abs(dist - LIFT_OTHER_REACH) + 0.5 * delta - 0.5 * beyond + penalty
-            shortfall = max(0.0, LIFT_SQUARE - _arm_angle(tri, tail)) / LIFT_SQUARE
+            shortfall = max(0.0, LIFT_SQUARE - _arm_angle(tri, view.near_tip)) / LIFT_SQUARE
             out.append((cost + LIFT_SQUARE_WEIGHT * shortfall, x, lay))
     return out
-
-
-def _tail_from_tip(view: _Tail) -> np.ndarray:
-    """The xy of the end's tail, tip first, up to :data:`LIFT_SQUARE_TAIL` along the rope."""
-    order = view.from_tip[np.abs(view.sd[view.from_tip] - view.e_s) <= LIFT_SQUARE_TAIL]
-    return view.dense[order, :2]
 
 
 def _arm_angle(tri: tuple[np.ndarray, np.ndarray, np.ndarray], tail: np.ndarray) -> float:

@@ -364,22 +364,14 @@ def unfold_tip(sim: Sim, end: str, *, speed_scale: float = 0.15) -> HandPlan | N
     """Lay ``end``'s tip out straight (:func:`~knotplan.sim.primitives.crossings.plan_unfold_tip`);
     the hand plan run, or None when no way to lay it is clear of the rope. Planning and
     motion errors propagate."""
-    plan = plan_unfold_tip(rope_points(sim.rope), end)
-    if plan is None:
-        return None
-    run_hand_plan(sim, plan, hand_paths(sim, plan), speed_scale=speed_scale)
-    return plan
+    return _run_tidy(sim, plan_unfold_tip(rope_points(sim.rope), end), speed_scale)
 
 
 def draw_on_tip(sim: Sim, end: str, *, speed_scale: float = 0.15) -> HandPlan | None:
     """Draw ``end``'s tip on past its nearest crossing
     (:func:`~knotplan.sim.primitives.crossings.plan_draw_on`); the hand plan run, or None when
     it is far enough past or its way on is not clear. Planning and motion errors propagate."""
-    plan = plan_draw_on(rope_points(sim.rope), end)
-    if plan is None:
-        return None
-    run_hand_plan(sim, plan, hand_paths(sim, plan), speed_scale=speed_scale)
-    return plan
+    return _run_tidy(sim, plan_draw_on(rope_points(sim.rope), end), speed_scale)
 
 
 def withdraw_touching_tip(
@@ -391,8 +383,13 @@ def withdraw_touching_tip(
     end = touching_tip(chain)
     if end is None:
         return None
-    plan = plan_withdraw_tip(rope_points(sim.rope), end)
-    run_hand_plan(sim, plan, hand_paths(sim, plan), speed_scale=speed_scale)
+    return _run_tidy(sim, plan_withdraw_tip(rope_points(sim.rope), end), speed_scale)
+
+
+def _run_tidy(sim: Sim, plan: HandPlan | None, speed_scale: float) -> HandPlan | None:
+    """Run the tidying hand ``plan`` (None: nothing to do) and return it."""
+    if plan is not None:
+        run_hand_plan(sim, plan, hand_paths(sim, plan), speed_scale=speed_scale)
     return plan
 
 
