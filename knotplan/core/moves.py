@@ -73,8 +73,8 @@ class Step:
 
 
 #: The refinements :func:`cost_key` adds: a kink move away from the ends, an end's Cross of its
-#: own end segment.
-INNER, OWN = "inner", "own"
+#: own end segment, an end's Cross of the other end's end segment.
+INNER, OWN, TAIL = "inner", "own", "tail"
 
 
 def cost_key(d: Diagram, m: Move, cost_class: str) -> str:
@@ -84,7 +84,10 @@ def cost_key(d: Diagram, m: Move, cost_class: str) -> str:
       removed with its loop between two inner crossings (``R_I-(k)``, ``2 < k < n - 1``), where
       ``n`` is the number of segments;
     * ``cost_class:own`` for an end's Cross over or under its own end segment (``C_I+(1)``,
-      ``C_T+(n)``: a kink made by crossing).
+      ``C_T+(n)``: a kink made by crossing);
+    * ``cost_class:tail`` for an end's Cross over or under the other end's end segment
+      (``C_I+(n)``, ``C_T+(1)`` with ``n > 1``: the strand crossed is a free tail, not held
+      down by a crossing on one side).
 
     A model that does not price a refinement prices it as the class (``docs/planner.md``).
 
@@ -96,6 +99,8 @@ def cost_key(d: Diagram, m: Move, cost_class: str) -> str:
     'RM_I+(in)'
     >>> cost_key(Diagram.straight(), parse_move("C_T+(1,r,U,ccw)"), "CR+(U,out)")
     'CR+(U,out):own'
+    >>> cost_key(kinked, parse_move("C_T+(1,r,U,cw)"), "CR+(U,out)")
+    'CR+(U,out):tail'
     """
     n = d.nsegments
     seg = m.segs[0] if m.segs else 0
@@ -103,6 +108,8 @@ def cost_key(d: Diagram, m: Move, cost_class: str) -> str:
         return f"{cost_class}:{INNER}"
     if (m.kind == "C_I+" and seg == 1) or (m.kind == "C_T+" and seg == n):
         return f"{cost_class}:{OWN}"
+    if (m.kind == "C_I+" and seg == n) or (m.kind == "C_T+" and seg == 1):
+        return f"{cost_class}:{TAIL}"
     return cost_class
 
 

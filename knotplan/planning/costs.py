@@ -1,8 +1,8 @@
 """Cost models: the price of each move class, read from TOML (Table I of the paper by default).
 
-A table may also price refined keys (``class:inner``, ``class:own``: :data:`VARIANTS`, computed
-per move by :func:`knotplan.core.moves.cost_key`) apart from their class; shipped tables
-(``catalog/costs``) load by name (:func:`cost_names`).
+A table may also price refined keys (``class:inner``, ``class:own``, ``class:tail``:
+:data:`VARIANTS`, computed per move by :func:`knotplan.core.moves.cost_key`) apart from their
+class; shipped tables (``catalog/costs``) load by name (:func:`cost_names`).
 
 >>> model = load_costs()
 >>> model("CR+(U,out)")
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
-from knotplan.core.moves import INNER, OWN
+from knotplan.core.moves import INNER, OWN, TAIL
 from knotplan.errors import CostError
 from knotplan.inputs import clip, read_text_bounded
 from knotplan.limits import MAX_COST, MAX_COSTS_BYTES
@@ -51,7 +51,7 @@ CLASSES: tuple[str, ...] = (
 #: class; a table that does not prices each as its class.
 VARIANTS: tuple[str, ...] = tuple(
     f"{c}:{INNER}" for c in ("RM_I+(in)", "RM_I+(out)", "RM_I-(in)", "RM_I-(out)")
-) + tuple(f"CR+({v},{w}):{OWN}" for w in ("in", "out") for v in "UL")
+) + tuple(f"CR+({v},{w}):{r}" for r in (OWN, TAIL) for w in ("in", "out") for v in "UL")
 
 #: Every key a ``[costs]`` table may set.
 KEYS: tuple[str, ...] = CLASSES + VARIANTS

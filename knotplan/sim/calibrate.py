@@ -101,6 +101,8 @@ def _cls(name: str, about: str, *starts: tuple[str, str]) -> CalibrationClass:
 STRAIGHT = "po:::1"
 KINK_I = "po:1U1L:-:1"  # the overhand's first kink, made with the I end
 KINK_T = "po:1L1U:-:1"  # its mirror, made with the T end
+KINK_R = "po:1U1L:+:1"  # the kink R_I+(1,r,+,cw) makes from straight
+KINK_3_1 = "po:1L1U:+:1"  # the trefoil's and 5_2's first kink, R_I+(1,l,+,ccw)
 OVERHAND_2 = "po:1U2L1L2U:--:1"  # the overhand after its second move
 OVERHAND = "po:1U2L3U1L2U3L:---:1"
 
@@ -110,23 +112,27 @@ CALIBRATION_CLASSES: tuple[CalibrationClass, ...] = (
     _cls("RM_I+(in)", "a kink made with an end, from straight",
          (STRAIGHT, "R_I+(1,l,-,ccw)"), (STRAIGHT, "R_I+(1,r,+,cw)")),
     _cls("RM_I+(in):inner", "a kink twisted into an inner segment beside a first kink",
-         (KINK_I, "R_I+(2,r,+,cw)"), ("po:1U1L:+:1", "R_I+(2,l,-,ccw)")),
+         (KINK_I, "R_I+(2,r,+,cw)"), (KINK_R, "R_I+(2,l,-,ccw)")),
     _cls("RM_I+(out)", "a kink whose loop goes round the rest (the end towed round)",
          (STRAIGHT, "R_I+(1,l,+,cw)"), (STRAIGHT, "R_I+(1,r,-,ccw)")),
     _cls("CR+(U,out)", "an end carried over another strand, outer face",
          (KINK_I, "C_T+(2,r,U,ccw)"), (KINK_T, "C_I+(2,l,U,ccw)")),
     _cls("CR+(U,out):own", "an end carried over its own segment (a kink made by crossing)",
          (STRAIGHT, "C_T+(1,r,U,ccw)"), (STRAIGHT, "C_I+(1,l,U,cw)")),
+    _cls("CR+(U,out):tail", "an end carried over the other end's tail",
+         (KINK_I, "C_T+(1,r,U,cw)"), (KINK_3_1, "C_I+(3,r,U,ccw)")),
     _cls("CR+(L,out)", "an end passed under another strand, outer face",
          (KINK_I, "C_T+(2,r,L,ccw)"), (KINK_T, "C_I+(2,l,L,ccw)")),
     _cls("CR+(L,out):own", "an end passed under its own segment (a kink made by crossing)",
          (STRAIGHT, "C_I+(1,l,L,cw)"), (STRAIGHT, "C_T+(1,r,L,ccw)")),
+    _cls("CR+(L,out):tail", "an end passed under the other end's tail (the tail lifted)",
+         (KINK_I, "C_T+(1,r,L,cw)"), (KINK_3_1, "C_I+(3,r,L,ccw)")),
     _cls("CR+(U,in)", "an end carried over a strand inside an inner face",
          (OVERHAND_2, "C_T+(3,l,U)"), ("po:1U2U1L2L:-+:2b", "C_T+(2,l,U)")),
     _cls("CR+(L,in)", "an end passed under a strand inside an inner face",
          (OVERHAND_2, "C_T+(3,l,L)"), ("po:1U2L3U1L3L2U:-++:2b", "C_I+(5,r,L)")),
     _cls("RM_I-(in)", "a kink at an end removed by retracting the end",
-         (KINK_I, "R_I-(2)"), ("po:1U1L:+:1", "R_I-(2)")),
+         (KINK_I, "R_I-(2)"), (KINK_R, "R_I-(2)")),
     _cls("RM_I-(in):inner", "an inner kink untwisted by one held point",
          ("po:1U2U2L1L:-+:1", "R_I-(3)"), ("po:1U2L2U1L:--:1", "R_I-(3)")),
     _cls("RM_I-(out)", "a kink round the rest removed by retracting the end",
@@ -475,8 +481,8 @@ METHOD = (
     "expected time (which so costs 1, as RM_I+(in) does in Table I); success rate p with a "
     f"Wilson 95% interval; p = 0 gives {MAX_COST:g} (unmeasurable). One attempt per trial "
     "(max_retries = 0), no replanning; a refused move is a failure. A refined key "
-    "(class:inner, class:own) is priced apart from its class; classes not measured come "
-    "from base."
+    "(class:inner, class:own, class:tail) is priced apart from its class; classes not "
+    "measured come from base."
 )
 
 

@@ -12,6 +12,7 @@ from knotplan.core.moves import (
     apply_move,
     apply_moves,
     candidate_moves,
+    cost_key,
     count_moves,
     legal_steps,
     undoing_moves,
@@ -29,6 +30,31 @@ def run(moves: str, start: Diagram | None = None) -> Diagram:
 def test_paper_plan_classes():
     steps = apply_moves(Diagram.straight(), parse_moves([PAPER_OVERHAND]))
     assert [s.cost_class for s in steps] == ["RM_I+(in)", "CR+(U,out)", "CR+(L,in)"]
+
+
+@given(states(max_steps=4))
+@settings(max_examples=40, deadline=None)
+def test_a_cross_is_refined_by_whose_end_segment_it_crosses(d):
+    """``:own`` when an end crosses its own end segment, ``:tail`` when it crosses the other
+    end's, the class otherwise; never both."""
+    n = d.nsegments
+    for m in candidate_moves(d, ("C_I+", "C_T+")):
+        key = cost_key(d, m, apply_move(d, m).cost_class)
+        own, other = (1, n) if m.kind == "C_I+" else (n, 1)
+        k = m.segs[0]
+        want = ":own" if k == own else ":tail" if k == other else ""
+        assert key == apply_move(d, m).cost_class + want, (d, m, key)
+
+
+def test_the_tail_key_marks_the_carry_over_the_other_ends_tail():
+    kinked = run("R_I+(1,l,-,ccw)")
+    step = apply_move(kinked, parse_move("C_T+(1,r,U,cw)"))
+    assert cost_key(kinked, step.move, step.cost_class) == "CR+(U,out):tail"
+    paper = apply_moves(Diagram.straight(), parse_moves([PAPER_OVERHAND]))
+    befores = [Diagram.straight(), *(s.state for s in paper[:-1])]
+    assert [cost_key(d, s.move, s.cost_class) for d, s in zip(befores, paper, strict=True)] == [
+        s.cost_class for s in paper
+    ]
 
 
 def test_r1_in_outer_face_needs_t_and_t_decides_in_or_out():

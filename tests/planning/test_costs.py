@@ -71,6 +71,8 @@ def test_a_refined_key_is_priced_apart_or_as_its_class():
     assert c.variants() == {"RM_I+(in):inner": 12} and c.floor("RM_I+(in)") == 1
     cheaper = c.with_costs({"RM_I+(in):inner": 0.5})
     assert cheaper.floor("RM_I+(in)") == 0.5 and cheaper.variants() == {"RM_I+(in):inner": 0.5}
+    tail = c.with_costs({"CR+(U,out):tail": 5.0})
+    assert tail("CR+(U,out):tail") == 5 and tail("CR+(U,out)") == tail("CR+(U,out):own") == 8
     with pytest.raises(CostError, match="unknown cost class 'CR\\+\\(U,in\\):inner'"):
         parse_costs('base = "paper-table1"\n[costs]\n"CR+(U,in):inner" = 1\n', "f.toml")
     assert set(VARIANTS) <= set(KEYS) and not set(VARIANTS) & set(CLASSES)
