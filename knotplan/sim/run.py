@@ -127,7 +127,7 @@ def _measured(cost: CostModel | None, start: Diagram, steps: Sequence) -> set[in
     """:func:`measured_steps` of steps already applied (``move``, ``cost_class``, ``state``)."""
     if cost is None or not cost.measured:
         return set()
-    befores = [start, *(st.state for st in steps[:-1])]
+    befores = [start, *(st.state for st in steps)][: len(steps)]
     return {
         i
         for i, (d, st) in enumerate(zip(befores, steps, strict=True))

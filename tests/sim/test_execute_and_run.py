@@ -408,6 +408,20 @@ def test_replanning_around_a_refused_move() -> None:
     assert other is not None and other.moves[0] != first.moves[0]
 
 
+def test_a_replan_from_the_goal_itself_is_empty_under_a_measured_model() -> None:
+    """A failed move can land on the goal (seed 742 of the overhand: the over-crossing's retry
+    made the overhand at once); the replan from there is the empty plan under every model."""
+    from knotplan.core.canonical import canonical_code
+    from knotplan.planning.costs import load_costs
+    from knotplan.planning.targets import resolve_state
+    from knotplan.sim.run import arm_costs, measured_steps, replan
+
+    goal = resolve_state("overhand")
+    for cost in (load_costs(), load_costs("rv6sl-calibrated")):
+        assert replan(canonical_code(goal), goal, arm_costs(cost)).moves == ()
+    assert measured_steps(load_costs("rv6sl-calibrated"), goal, []) == set()
+
+
 def test_a_measured_model_prices_the_weak_moves_instead_of_filtering_them() -> None:
     """With Table I the inner twist is filtered out of the loop's plans; a calibrated model
     that measured its price lets the planner weigh it (here cheap, so it is taken); the arm's
