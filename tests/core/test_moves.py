@@ -39,11 +39,12 @@ def test_a_cross_is_refined_by_whose_end_segment_it_crosses(d):
     end's, the class otherwise; never both."""
     n = d.nsegments
     for m in candidate_moves(d, ("C_I+", "C_T+")):
-        key = cost_key(d, m, apply_move(d, m).cost_class)
+        cls = apply_move(d, m).cost_class
+        key = cost_key(d, m, cls)
         own, other = (1, n) if m.kind == "C_I+" else (n, 1)
         k = m.segs[0]
         want = ":own" if k == own else ":tail" if k == other else ""
-        assert key == apply_move(d, m).cost_class + want, (d, m, key)
+        assert key == cls + want, (d, m, key)
 
 
 def test_the_tail_key_marks_the_carry_over_the_other_ends_tail():
