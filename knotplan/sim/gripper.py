@@ -8,7 +8,8 @@ lateral friction 1.5). Friction alone holds a 4 g link, but a squeezed capsule c
 of the flat fingers when the rope behind it is dragged, so — only *after* contact on both
 fingers is verified — a fixed constraint is added between the TCP link and the rope link at
 their current relative pose (``SimConfig.gripper_weld``; nothing is moved by it). Releasing
-removes that constraint first and then opens the fingers. Rope links are never teleported,
+removes that constraint first and then opens the fingers just clear of the link
+(:data:`RELEASE_OPEN`). Rope links are never teleported,
 and no collision is disabled.
 """
 
@@ -21,7 +22,23 @@ import pybullet as p
 from knotplan.sim import rv6sl
 from knotplan.sim.world import Sim
 
-__all__ = ["Grasp", "GraspError", "close_on_link", "release", "finger_contacts", "open_fingers"]
+__all__ = [
+    "RELEASE_OPEN",
+    "Grasp",
+    "GraspError",
+    "close_on_link",
+    "release",
+    "finger_contacts",
+    "open_fingers",
+]
+
+
+#: How far each finger opens to let go (m from the centre): 6 mm of play either side of the
+#: 12 mm rope. The fingertips are down at the height of the rope lying on the table, so
+#: fingers opened wide (:data:`~knotplan.sim.rv6sl.FINGER_OPEN`, 3 cm) sweep anything lying
+#: within 4 cm of the held link aside, and a strand they wedge against is lifted with the
+#: rising hand.
+RELEASE_OPEN = 0.012
 
 
 class GraspError(RuntimeError):
@@ -117,7 +134,7 @@ def _weld(sim: Sim, body: int) -> int:
 
 
 def release(sim: Sim, grasp: Grasp) -> None:
-    """Remove the weld (if any) and open the fingers."""
+    """Remove the weld (if any) and open the fingers to :data:`RELEASE_OPEN`."""
     if grasp.weld is not None:
         p.removeConstraint(grasp.weld, physicsClientId=sim.client)
-    open_fingers(sim)
+    open_fingers(sim, RELEASE_OPEN)

@@ -11,7 +11,7 @@ import pytest
 from knotplan.core.canonical import canonical_code
 from knotplan.geometry.recognize import recognize
 from knotplan.sim.geometry import find_crossings
-from knotplan.sim.gripper import close_on_link, release
+from knotplan.sim.gripper import close_on_link, open_fingers, release
 from knotplan.sim.motion import HandPose, move_hand
 from knotplan.sim.rope import (
     RopeError,
@@ -143,3 +143,30 @@ def test_bending_springs_are_optional_and_keep_a_straight_rope(client: int) -> N
         p.stepSimulation(physicsClientId=client)
     pts = rope_points(rope)
     assert np.all(np.abs(pts[:, 0] - 0.55) < 2e-3)  # no sideways bowing from the springs
+
+
+def test_letting_go_leaves_a_strand_beside_the_held_one_where_it_lies(client: int) -> None:
+    # two strands 40 mm apart (centre to centre): the fingers open wide enough to let go of
+    # one without sweeping the other aside or lifting it with the rising hand
+    corners = np.array(
+        [[0.55, -0.35], [0.55, 0.10], [0.52, 0.20], [0.61, 0.22], [0.59, 0.10], [0.59, -0.3]]
+    )
+    chain = resample_chain(np.column_stack([corners, np.full(len(corners), 0.006)]), 60)
+    sim = create_world(client, chain)
+    sim.settle(1.0)
+    before = rope_points(sim.rope)
+    k = int(np.argmin(np.linalg.norm(before[:30, :2] - [0.55, -0.12], axis=1)))
+    other = np.flatnonzero((before[:, 0] > 0.575) & (np.abs(before[:, 1] + 0.12) < 0.06))
+    assert len(other) >= 4
+    g = before[k]
+    yaw = math.pi / 2  # fingers close across the strand, towards the other one
+    open_fingers(sim, 0.015)  # as a hand plan comes down
+    move_hand(sim, [HandPose(g[0], g[1], 0.08, yaw), HandPose(g[0], g[1], 0.008, yaw)])
+    grasp = close_on_link(sim, k)
+    move_hand(sim, [HandPose(g[0], g[1], 0.03, yaw), HandPose(g[0], g[1], 0.015, yaw)])
+    release(sim, grasp)
+    move_hand(sim, [HandPose(g[0], g[1], 0.12, yaw)])
+    sim.settle(1.0)
+    after = rope_points(sim.rope)
+    assert np.linalg.norm(after[other, :2] - before[other, :2], axis=1).max() < 0.001
+    assert after[:, 2].max() < 0.012

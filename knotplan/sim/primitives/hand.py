@@ -13,13 +13,25 @@ from knotplan.sim.rope import relax_bending, rope_points
 from knotplan.sim.rv6sl import JOINT_LOWER, JOINT_UPPER, IKError
 from knotplan.sim.world import Sim
 
-__all__ = ["execute_hand_plan", "hand_paths", "retreat", "run_hand_plan", "wrist_paths"]
+__all__ = [
+    "CARRY_SPEED",
+    "execute_hand_plan",
+    "hand_paths",
+    "retreat",
+    "run_hand_plan",
+    "wrist_paths",
+]
 
 #: J6 this far (rad) off its limits all along a hand motion leaves room for the retreat after
 #: it (30 degrees): :func:`wrist_paths` takes the first grasp that keeps it. A larger margin
 #: changes the grasp of moves that plan and work with the plain yaw (a kink made with J6 51
 #: degrees off, then missed half a turn round).
 WRIST_MARGIN = np.pi / 6
+#: Speed scale (of the rated joint speeds) of the held legs, the lift and the carry: a strand
+#: pulled slowly drags the rope it is tied into along the table, tail and all, where a quick
+#: pull draws it across before the rest follows. The approach and the retreat keep the
+#: caller's ``speed_scale``.
+CARRY_SPEED = 0.5
 
 
 def execute_hand_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None:
@@ -56,7 +68,7 @@ def run_hand_plan(
     grasp = close_on_link(sim, plan.grasp_index)
     try:
         for path in held:
-            run_joint_path(sim, path, speed_scale=speed_scale)
+            run_joint_path(sim, path, speed_scale=CARRY_SPEED)
     finally:
         if sim.rope.params.bend_max_force > 0:
             relax_bending(sim.rope)  # the laid shape is kept, not sprung back

@@ -112,3 +112,33 @@ def test_the_wrist_keeps_j6_off_its_limits_where_a_grasp_allows() -> None:
     lo, hi = rv6sl.JOINT_LOWER[5], rv6sl.JOINT_UPPER[5]
     assert min(plain[-1, 5] - lo, hi - plain[-1, 5]) < math.radians(10)
     assert np.min(joints[:, 5] - lo) >= WRIST_MARGIN and np.min(hi - joints[:, 5]) >= WRIST_MARGIN
+
+
+def test_the_held_legs_run_at_the_carry_speed_and_the_rest_at_the_callers(monkeypatch) -> None:
+    from knotplan.sim.execute import straight_rope
+    from knotplan.sim.primitives import HandPlan, hand
+    from knotplan.sim.rope import rope_points
+    from knotplan.sim.world import create_world
+
+    speeds: list[float] = []
+
+    def recording(sim, path, *, speed_scale):
+        speeds.append(speed_scale)
+        return run(sim, path, speed_scale=speed_scale)
+
+    run = hand.run_joint_path
+    monkeypatch.setattr(hand, "run_joint_path", recording)
+    client = connect()
+    try:
+        sim = create_world(client, straight_rope())
+        sim.settle(0.5)
+        g = rope_points(sim.rope)[30]
+        carry = (HandPose(g[0] + 0.05, g[1], 0.03, math.pi / 2),)
+        carry += (HandPose(g[0] + 0.05, g[1], 0.015, math.pi / 2),)
+        plan = HandPlan(30, math.pi / 2, carry, "test")
+        hand.run_hand_plan(sim, plan, hand.hand_paths(sim, plan), speed_scale=0.1)
+        moved = rope_points(sim.rope)[30]
+    finally:
+        p.disconnect(client)
+    assert speeds == [0.1, hand.CARRY_SPEED, hand.CARRY_SPEED]
+    assert moved[0] - g[0] > 0.04  # the strand was carried to the lay point
