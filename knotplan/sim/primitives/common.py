@@ -101,13 +101,15 @@ class HandPlan:
     """Grasp rope link ``grasp_index`` with tool yaw ``yaw``; move through ``carry`` while
     holding; release at the last carry pose. ``strategy`` names the method used;
     ``slide_off`` (m) is how far past the held end's tip the open hand slides before it
-    lifts (see :func:`execute_hand_plan`)."""
+    lifts (see :func:`execute_hand_plan`); ``quick``: the lift and the carry run at
+    :data:`~knotplan.sim.primitives.hand.CARRY_SPEED`."""
 
     grasp_index: int
     yaw: float
     carry: tuple[HandPose, ...]
     strategy: str
     slide_off: float = 0.0
+    quick: bool = False
 
 
 # ---------------------------------------------------------------------------------------------

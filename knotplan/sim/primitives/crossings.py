@@ -454,6 +454,7 @@ def plan_lift_other(
         yaw,
         carry([x, lay], yaw, LIFT_OTHER_Z, LIFT_OTHER_LAY_Z),
         f"lift segment {k} across end {end}",
+        quick=True,
     )
 
 

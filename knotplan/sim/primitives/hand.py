@@ -27,10 +27,11 @@ __all__ = [
 #: changes the grasp of moves that plan and work with the plain yaw (a kink made with J6 51
 #: degrees off, then missed half a turn round).
 WRIST_MARGIN = np.pi / 6
-#: Speed scale (of the rated joint speeds) of the held legs, the lift and the carry: a strand
-#: pulled slowly drags the rope it is tied into along the table, tail and all, where a quick
-#: pull draws it across before the rest follows. The approach and the retreat keep the
-#: caller's ``speed_scale``.
+#: Speed scale (of the rated joint speeds) of the lift and the carry of a ``quick`` plan, a
+#: strand lifted across an end: pulled slowly, it drags the rope it is tied into along the
+#: table, the end included; pulled quickly, it is across before the rest follows. An end
+#: carried that fast whips its tail about, so other plans hold the caller's ``speed_scale``,
+#: as do every approach and retreat.
 CARRY_SPEED = 0.5
 
 
@@ -68,7 +69,7 @@ def run_hand_plan(
     grasp = close_on_link(sim, plan.grasp_index)
     try:
         for path in held:
-            run_joint_path(sim, path, speed_scale=CARRY_SPEED)
+            run_joint_path(sim, path, speed_scale=CARRY_SPEED if plan.quick else speed_scale)
     finally:
         if sim.rope.params.bend_max_force > 0:
             relax_bending(sim.rope)  # the laid shape is kept, not sprung back

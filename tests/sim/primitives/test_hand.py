@@ -114,7 +114,9 @@ def test_the_wrist_keeps_j6_off_its_limits_where_a_grasp_allows() -> None:
     assert np.min(joints[:, 5] - lo) >= WRIST_MARGIN and np.min(hi - joints[:, 5]) >= WRIST_MARGIN
 
 
-def test_the_held_legs_run_at_the_carry_speed_and_the_rest_at_the_callers(monkeypatch) -> None:
+def test_a_quick_plan_lifts_and_carries_at_the_carry_speed_and_others_at_the_callers(
+    monkeypatch,
+) -> None:
     from knotplan.sim.execute import straight_rope
     from knotplan.sim.primitives import HandPlan, hand
     from knotplan.sim.rope import rope_points
@@ -135,10 +137,23 @@ def test_the_held_legs_run_at_the_carry_speed_and_the_rest_at_the_callers(monkey
         g = rope_points(sim.rope)[30]
         carry = (HandPose(g[0] + 0.05, g[1], 0.03, math.pi / 2),)
         carry += (HandPose(g[0] + 0.05, g[1], 0.015, math.pi / 2),)
-        plan = HandPlan(30, math.pi / 2, carry, "test")
+        plan = HandPlan(30, math.pi / 2, carry, "test", quick=True)
         hand.run_hand_plan(sim, plan, hand.hand_paths(sim, plan), speed_scale=0.1)
         moved = rope_points(sim.rope)[30]
+        plan = HandPlan(30, math.pi / 2, (carry[0],), "test")
+        hand.run_hand_plan(sim, plan, hand.hand_paths(sim, plan), speed_scale=0.1)
     finally:
         p.disconnect(client)
-    assert speeds == [0.1, hand.CARRY_SPEED, hand.CARRY_SPEED]
+    assert speeds == [0.1, hand.CARRY_SPEED, hand.CARRY_SPEED, 0.1, 0.1, 0.1]
     assert moved[0] - g[0] > 0.04  # the strand was carried to the lay point
+
+
+def test_only_the_lift_of_another_strand_is_quick() -> None:
+    from sim_ropes import recorded
+
+    from knotplan.sim.primitives import plan_move
+
+    pts = recorded("overhand-seed9-after-step2.json")  # before the overhand's last move
+    assert plan_move(pts, "C_T+(3,l,L)").quick  # segment 3 lifted across the T tail
+    assert not plan_move(pts, "C_T-").quick  # the T end carried back over segment 2
+    assert not plan_move(pts, "C_I+(3,r,U)").quick  # the I end carried over segment 3
