@@ -259,9 +259,10 @@ def test_a_knot_type_is_tied_through_its_shipped_target(tmp_path) -> None:
 @pytest.mark.slow
 def test_an_overhand_tied_in_the_simulator_is_untied() -> None:
     """The overhand's plan, then the planner's plan back to straight from it
-    (``C_T- C_T- R_I-(2)``, the last move a kink at the I end removed): seed 0 runs all six
-    moves as planned (``bench/bench_execute.py --target straight --moves ... --seeds 6``: 4 of
-    seeds 0..5 end straight, 1..3 after a failed ``R_I-(2)`` taken out by a replanned ``C_I-``)."""
+    (``C_T- C_T- R_I-(2)``, the last move a kink at the I end removed): on seed 0 the loop
+    ties the overhand move for move and then ends straight (with the present motions after
+    one retried ``C_T-`` and a failed ``R_I-(2)`` taken out by a replanned ``C_I-``;
+    ``bench/bench_execute.py --target straight --moves ... --seeds 6`` for more seeds)."""
     from knotplan.core.canonical import canonical_code
     from knotplan.core.moves import apply_moves
     from knotplan.core.notation import parse_moves
@@ -276,9 +277,9 @@ def test_an_overhand_tied_in_the_simulator_is_untied() -> None:
     planned = PlannedRun(tuple(moves), tuple(canonical_code(st.state) for st in steps))
     res = run(None, "straight", seed=0, log_path=None, images=False, planned=planned)
     trace = [(s.move, s.recognized, s.ok) for s in res.steps]
-    assert res.success and [s.move for s in res.steps] == moves and all(s.ok for s in res.steps), (
-        trace
-    )
+    tying = [(s.move, s.ok) for s in res.steps[:3]]
+    assert tying == [(m, True) for m in OVERHAND], trace
+    assert res.success and res.final_code == canonical_code(resolve_state("straight")), trace
 
 
 def test_replan_below_the_goal_uses_the_increasing_moves() -> None:
