@@ -123,12 +123,12 @@ def test_a_quick_plan_lifts_and_carries_at_the_carry_speed_and_others_at_the_cal
     from knotplan.sim.world import create_world
 
     speeds: list[float] = []
+    run = hand.run_joint_path
 
     def recording(sim, path, *, speed_scale):
         speeds.append(speed_scale)
         return run(sim, path, speed_scale=speed_scale)
 
-    run = hand.run_joint_path
     monkeypatch.setattr(hand, "run_joint_path", recording)
     client = connect()
     try:
