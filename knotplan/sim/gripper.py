@@ -9,8 +9,9 @@ of the flat fingers when the rope behind it is dragged, so — only *after* cont
 fingers is verified — a fixed constraint is added between the TCP link and the rope link at
 their current relative pose (``SimConfig.gripper_weld``; nothing is moved by it). Releasing
 removes that constraint first and then opens the fingers just clear of the link
-(:data:`RELEASE_OPEN`). Rope links are never teleported,
-and no collision is disabled.
+(:data:`RELEASE_OPEN`); the hand rises clear of the rope before opening them fully
+(:func:`knotplan.sim.primitives.hand.run_hand_plan`). Rope links are never teleported, and
+no collision is disabled.
 """
 
 from __future__ import annotations

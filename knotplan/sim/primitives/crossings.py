@@ -142,14 +142,13 @@ APPROACH_ROOMS = (0.05, 0.035, 0.025)
 
 @dataclass(frozen=True)
 class _EndView:
-    """The rope as seen from the end being carried: its arclengths ``s``, grasp index ``gi``,
-    the end's arclength and xy, all xy, the rope other than the end's free 10 cm
-    (``others``), the end's own stretch (``own``: arclength bounds), the crossing anchoring
+    """The rope as seen from the end being carried: its arclengths ``s``, the end's
+    arclength and xy, all xy, the rope other than the end's free 10 cm (``others``), the
+    end's own stretch (``own``: arclength bounds), the crossing anchoring
     its tail, the rope the dragged strand must not cross (``rest``) and where the tip
     points (``heading``)."""
 
     s: np.ndarray
-    gi: int
     s_end: float
     e_xy: np.ndarray
     xy: np.ndarray
@@ -162,7 +161,7 @@ class _EndView:
     @classmethod
     def of(cls, points: np.ndarray, end: str, bounds: list) -> _EndView:
         s = arclength(points)
-        gi, s_end, e_xy = end_info(points, end)
+        _, s_end, e_xy = end_info(points, end)
         xy = points[:, :2]
         # the end's own free part may not be used as the target
         near = (0.0, 0.1) if end == "I" else (s[-1] - 0.1, s[-1])
@@ -176,7 +175,7 @@ class _EndView:
         keep = (s < tail[0] - 0.03) | (s > tail[1] + 0.03)
         back = point_at(points, 0.03 if end == "I" else s_end - 0.03)[0][:2]
         heading = e_xy - back  # where the tip points
-        return cls(s, gi, s_end, e_xy, xy, others, own, anchor, xy[keep], heading)
+        return cls(s, s_end, e_xy, xy, others, own, anchor, xy[keep], heading)
 
 
 def plan_endpoint_over(
@@ -187,9 +186,11 @@ def plan_endpoint_over(
 
     The crossing point is the best of 15 interior points of segment ``k``
     (:func:`_over_options`): the least tier of room (``stop`` only, :data:`APPROACH_ROOMS`),
-    then the least cost. An approach holds the end link itself, not the second link: held by
-    the second link, the end link trails, folds back onto the tail, and the lift then crosses
-    that fold twice."""
+    then the least cost. Both hold the end link itself, not the second link. Held by the
+    second link, the end link sticks out past the fingers: laid short of the segment it
+    trails and folds back onto the tail (the lift then crosses that fold twice), and laid
+    across the segment it is caught round a finger's edge by the rising hand, or folds over
+    the strand beyond (an extra crossing)."""
     bounds = segment_bounds(points)
     if not 1 <= k <= len(bounds):
         raise PrimitiveError(f"segment {k} does not exist (rope has {len(bounds)} segments)")
@@ -205,7 +206,7 @@ def plan_endpoint_over(
                 best = option
     if best is None:
         raise PrimitiveError(f"no collision-free approach to segment {k} from end {end}")
-    gi = view.gi if stop is None else 0 if end == "I" else len(points) - 1
+    gi = 0 if end == "I" else len(points) - 1
     yaw = yaw_at(points, gi)
     if stop is None:
         return HandPlan(

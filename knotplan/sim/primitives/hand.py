@@ -33,6 +33,12 @@ WRIST_MARGIN = np.pi / 6
 #: carried that fast whips its tail about, so other plans hold the caller's ``speed_scale``,
 #: as do every approach and retreat.
 CARRY_SPEED = 0.5
+#: TCP height (m) the open hand rises to before it opens the fingers fully: the fingertips
+#: 34 mm up, clear of a rope lying across another (24 mm). Two links pressed diagonally
+#: across the fingers opened just clear of the rope (:data:`~knotplan.sim.gripper.RELEASE_OPEN`)
+#: wedge between them and rise with the hand; opened fully up here, the fingers drop them
+#: about where they were laid, and sweep nothing on the table.
+FREE_Z = 0.04
 
 
 def execute_hand_plan(sim: Sim, plan: HandPlan, *, speed_scale: float = 0.15) -> None:
@@ -62,7 +68,8 @@ def run_hand_plan(
     sim: Sim, plan: HandPlan, paths: list[np.ndarray], *, speed_scale: float = 0.15
 ) -> None:
     """Execute ``plan`` along its joint ``paths`` (:func:`hand_paths`): grasp, carry, lay,
-    release, retreat, settle."""
+    release, retreat (up to :data:`FREE_Z`, the fingers opened fully, then up to
+    :data:`~knotplan.sim.primitives.common.CLEAR_Z`), settle."""
     open_fingers(sim, 0.015)
     to_grasp, *held = paths
     run_joint_path(sim, to_grasp, speed_scale=speed_scale)
@@ -74,7 +81,11 @@ def run_hand_plan(
         if sim.rope.params.bend_max_force > 0:
             relax_bending(sim.rope)  # the laid shape is kept, not sprung back
         release(sim, grasp)  # never leave the weld behind, also when a motion fails
-    move_hand(sim, retreat(rope_points(sim.rope), plan), speed_scale=speed_scale)
+    *low, high = retreat(rope_points(sim.rope), plan)
+    free = HandPose(high.x, high.y, max(FREE_Z, plan.carry[-1].z + 0.004), high.yaw)
+    move_hand(sim, [*low, free], speed_scale=speed_scale)
+    open_fingers(sim)
+    move_hand(sim, [high], speed_scale=speed_scale)
     sim.settle(3.0)
 
 

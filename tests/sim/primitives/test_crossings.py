@@ -171,6 +171,8 @@ def test_an_over_crossing_tows_the_end_on_instead_of_backing_it_up(monkeypatch) 
         return prim.turning(heading, path)
 
     assert turning() < 0.6  # within about 35 degrees of where the tip points
+    # held by the end link: held by the second, the end link sticks out past the fingers
+    assert plan_move(pts, "C_T+(2,l,U)").grasp_index == len(pts) - 1
     monkeypatch.setattr(prim, "_from_the_end", lambda *args: [])
     monkeypatch.setattr(prim, "TOW_TURN", 0.0)
     assert turning() > 2.0  # backed up to the approach point behind the tip first

@@ -197,8 +197,8 @@ def test_the_lift_follows_an_approach_only_if_that_kept_the_crossings(monkeypatc
 @pytest.mark.slow  # a real-physics run of about 30 s: the slow step
 def test_an_over_crossing_round_the_string_lays_the_end_short_of_the_segment_first() -> None:
     """``C_T+(2,r,U,ccw)``, the overhand's second move, on the rope of tuning seed 19 after
-    its kink: the T end is carried round by its end link to beside segment 2, then by its
-    second link across it; the crossing is made and no other."""
+    its kink: the T end is carried round by its end link to beside segment 2, then grasped
+    again by it and carried across; the crossing is made and no other."""
     import knotplan.sim.primitives.dispatch as prim
 
     cid = connect()
@@ -212,9 +212,39 @@ def test_an_over_crossing_round_the_string_lays_the_end_short_of_the_segment_fir
         after = passage_code(rope_points(sim.rope))
     finally:
         p.disconnect(cid)
-    assert [h.grasp_index for h in plans] == [n - 1, n - 2]
+    assert [h.grasp_index for h in plans] == [n - 1, n - 1]
     assert [h.strategy for h in plans] == [
         "carry end T next to segment 2",
         "carry end T over segment 2",
     ]
     assert after == "1U- 2L- 1L- 2U-"
+
+
+@pytest.mark.slow  # two real-physics moves of about 20 s each: the slow step
+@pytest.mark.parametrize(
+    ("recording", "seed"),
+    [
+        ("overhand-seed727-after-step1.json", 201),  # the end rose with the hand
+        ("overhand-seed742-after-step1.json", 216),  # the end link folded over the loop
+    ],
+)
+def test_an_end_carried_across_the_kinks_loop_is_left_lying_across_it(
+    recording: str, seed: int
+) -> None:
+    """``C_T+(2,r,U,ccw)`` on two logged ropes (the chain with its tips) where it failed
+    while the end was held by its second link and the fingers opened fully 12 mm above the
+    table: the end then rose with the hand, caught round a finger, or its end link folded
+    over the loop's far side. Held by its end link and let go as now, it lies across the
+    loop and nothing is lifted."""
+    import knotplan.sim.primitives.dispatch as prim
+
+    cid = connect()
+    try:
+        sim = create_world(cid, recorded(recording), rng=np.random.default_rng(seed))
+        sim.settle(1.0)
+        prim.perform_move(sim, "C_T+(2,r,U,ccw)")
+        after = rope_points(sim.rope)
+    finally:
+        p.disconnect(cid)
+    assert after[:, 2].max() < 0.03
+    assert passage_code(after) == "1U- 2L- 1L- 2U-"

@@ -157,3 +157,41 @@ def test_only_the_lift_of_another_strand_is_quick() -> None:
     assert plan_move(pts, "C_T+(3,l,L)").quick  # segment 3 lifted across the T tail
     assert not plan_move(pts, "C_T-").quick  # the T end carried back over segment 2
     assert not plan_move(pts, "C_I+(3,r,U)").quick  # the I end carried over segment 3
+
+
+def test_the_hand_lets_go_low_and_opens_fully_only_once_clear_of_the_rope(monkeypatch) -> None:
+    from knotplan.sim import gripper
+    from knotplan.sim.execute import straight_rope
+    from knotplan.sim.motion import current_hand
+    from knotplan.sim.primitives import HandPlan, hand
+    from knotplan.sim.rope import rope_points
+    from knotplan.sim.world import create_world
+
+    opened: list[tuple[float, float]] = []  # (width per finger, TCP height)
+
+    def recording(real):
+        def open_fingers(sim, width=rv6sl.FINGER_OPEN, **kw):
+            opened.append((width, current_hand(sim).z))
+            return real(sim, width, **kw)
+
+        return open_fingers
+
+    monkeypatch.setattr(hand, "open_fingers", recording(hand.open_fingers))
+    monkeypatch.setattr(gripper, "open_fingers", recording(gripper.open_fingers))
+    client = connect()
+    try:
+        sim = create_world(client, straight_rope())
+        sim.settle(0.5)
+        g = rope_points(sim.rope)[-1]
+        yaw = math.pi / 2  # the rope lies along y: the fingers close across it
+        carry = (HandPose(g[0] + 0.05, g[1], 0.03, yaw), HandPose(g[0] + 0.05, g[1], 0.012, yaw))
+        plan = HandPlan(len(rope_points(sim.rope)) - 1, yaw, carry, "test")
+        hand.run_hand_plan(sim, plan, hand.hand_paths(sim, plan))
+        after = rope_points(sim.rope)
+    finally:
+        p.disconnect(client)
+    (_, approach), (narrow, low), (wide, free) = opened  # before the grasp, then letting go
+    assert approach > 0.05 and narrow == gripper.RELEASE_OPEN and wide == rv6sl.FINGER_OPEN
+    assert low == pytest.approx(0.012, abs=0.003)  # let go at the lay height
+    assert free == pytest.approx(hand.FREE_Z, abs=0.003)  # opened fully 4 cm up
+    assert after[-1, 0] - g[0] > 0.04 and after[:, 2].max() < 0.012  # laid, and left lying
