@@ -144,9 +144,8 @@ APPROACH_ROOMS = (0.05, 0.035, 0.025)
 class _EndView:
     """The rope as seen from the end being carried: its arclengths ``s``, the end's
     arclength and xy, all xy, the rope other than the end's free 10 cm (``others``), the
-    end's own stretch (``own``: arclength bounds), the crossing anchoring
-    its tail, the rope the dragged strand must not cross (``rest``) and where the tip
-    points (``heading``)."""
+    end's own stretch (``own``: arclength bounds), the crossing anchoring its tail, the rope
+    the dragged strand must not cross (``rest``) and where the tip points (``heading``)."""
 
     s: np.ndarray
     s_end: float
