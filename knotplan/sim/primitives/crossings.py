@@ -98,6 +98,13 @@ LIFT_OTHER_UNDER_CLEAR = 0.06
 LIFT_SQUARE = 60.0
 LIFT_SQUARE_WEIGHT = 0.04
 LIFT_SQUARE_TAIL = 0.08
+#: Least distance in the plane from the lift point to the end's last :data:`LIFT_GRIP_TAIL`
+#: of rope: a tip closer than this is caught as the hand grasps and rises (a finger, opened
+#: 15 mm off the strand, lands on it, or it rests on the links next to the grasp, which rise
+#: too) and is carried with the strand instead of passed under it. Points closer are used
+#: only when no other sweeps cleanly, before :data:`LIFT_OTHER_UNDER_CLEAR` is given up.
+LIFT_GRIP_CLEAR = 0.04
+LIFT_GRIP_TAIL = 0.05
 #: Lift-other choices closer than this in both the lift point and the lay point are one
 #: choice when ranking them (:class:`~knotplan.sim.primitives.common.Variant`).
 LIFT_OTHER_DISTINCT = 0.01
@@ -376,7 +383,8 @@ class _Tail:
     """The end whose tail a lifted strand is laid across: the rope resampled densely
     (``dense``, arclengths ``sd``), the end's arclength ``e_s`` and xy, its tail's length, the
     dense points ordered tip first (``from_tip``), the end (``"I"``/``"T"``) and the xy of
-    the tail up to :data:`LIFT_SQUARE_TAIL` from the tip, tip first (``near_tip``)."""
+    the tail up to :data:`LIFT_SQUARE_TAIL` from the tip, tip first (``near_tip``), and of
+    its last :data:`LIFT_GRIP_TAIL` (``tip_tail``)."""
 
     dense: np.ndarray
     sd: np.ndarray
@@ -386,6 +394,7 @@ class _Tail:
     from_tip: np.ndarray
     end: str
     near_tip: np.ndarray
+    tip_tail: np.ndarray
 
 
 def plan_lift_other(
@@ -402,8 +411,9 @@ def plan_lift_other(
     roughly the triangle (X - 5 cm, X + 5 cm along the strand, L). X and L are chosen so
     that this triangle holds the endpoint and no rope other than the end's tail tip and the
     strand at X itself (:func:`_lift_lays`), preferring arms that cross the tail squarely
-    (:data:`LIFT_SQUARE`); X is kept :data:`LIFT_OTHER_UNDER_CLEAR` from
-    where segment k lies under other rope unless no such X sweeps cleanly. L lies beyond a
+    (:data:`LIFT_SQUARE`); X is kept :data:`LIFT_GRIP_CLEAR` from the end's tip and,
+    after that, :data:`LIFT_OTHER_UNDER_CLEAR` from where segment k lies under other rope,
+    each unless no such X sweeps cleanly. L lies beyond a
     point of the tail near the tip (:data:`LIFT_OTHER_DELTAS`); with ``tip`` (after an
     approach), when none of those sweeps cleanly, beyond the tip itself, the tail then
     allowed in the triangle up to where it first leaves it (:func:`_tip_sweeps`): an
@@ -423,7 +433,8 @@ def plan_lift_other(
     e_xy = points[0, :2] if end == "I" else points[-1, :2]
     from_tip = np.argsort(np.abs(sd - e_s), kind="stable")  # dense points, tip first
     near_tip = dense[from_tip[np.abs(sd[from_tip] - e_s) <= LIFT_SQUARE_TAIL], :2]
-    view = _Tail(dense, sd, e_s, e_xy, tail[1] - tail[0], from_tip, end, near_tip)
+    tip_tail = dense[np.abs(sd - e_s) <= LIFT_GRIP_TAIL, :2]
+    view = _Tail(dense, sd, e_s, e_xy, tail[1] - tail[0], from_tip, end, near_tip, tip_tail)
     s0, s1 = bounds[k - 1]
     under = np.array(
         [c.s_second if c.first_over else c.s_first for c in find_crossings(points)] or [np.inf]
@@ -437,6 +448,9 @@ def plan_lift_other(
         for sx in xs:
             # a point with rope resting near it only when nothing else sweeps cleanly
             penalty = 1.0 if np.min(np.abs(under - sx)) < LIFT_OTHER_UNDER_CLEAR else 0.0
+            # a point whose grasp would catch the tip only when no other sweeps cleanly
+            if _grip_gap(points, sx, view.tip_tail) < LIFT_GRIP_CLEAR:
+                penalty += 2.0
             for cost, x, lay in _lift_lays(points, view, float(sx), tip_based, penalty):
                 options.append((cost, x, lay, float(sx)))
         if options:
@@ -456,6 +470,13 @@ def plan_lift_other(
         f"lift segment {k} across end {end}",
         quick=True,
     )
+
+
+def _grip_gap(points: np.ndarray, sx: float, tip_tail: np.ndarray) -> float:
+    """Least distance (m, in the plane) from the lift point at arclength ``sx`` to the
+    end's last :data:`LIFT_GRIP_TAIL` (``tip_tail``)."""
+    x = point_at(points, sx)[0][:2]
+    return float(np.min(np.linalg.norm(tip_tail - x, axis=1)))
 
 
 def _distinct(options: list) -> list:

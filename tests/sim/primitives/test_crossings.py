@@ -84,7 +84,31 @@ def test_lift_other_keeps_clear_of_rope_resting_on_the_strand(monkeypatch) -> No
     assert clearance() >= prim.LIFT_OTHER_UNDER_CLEAR - 0.008  # within half a link
     monkeypatch.setattr(prim, "LIFT_OTHER_UNDER_CLEAR", 0.0)
     monkeypatch.setattr(prim, "LIFT_SQUARE_WEIGHT", 0.0)  # the square lay also moves it off
+    monkeypatch.setattr(prim, "LIFT_GRIP_CLEAR", 0.0)  # and so does the grasp clear of the tip
     assert clearance() < 0.06  # without the rule the lift starts next to the tail
+
+
+@pytest.mark.parametrize(
+    "recording",
+    ["overhand-seed733-after-step2-relaid.json", "overhand-seed744-after-step2-relaid.json"],
+)
+def test_lift_other_grasps_clear_of_the_ends_tip(monkeypatch, recording: str) -> None:
+    import knotplan.sim.primitives.crossings as prim
+    from knotplan.sim.geometry import arclength
+
+    # the T tip lies 3 cm from segment 3, where the cheapest lift would grasp it
+    pts = recorded(recording)
+    assert passage_code(pts) == "1U- 2L- 1L- 2U-"
+    s = arclength(pts)
+    tip_tail = pts[s >= s[-1] - prim.LIFT_GRIP_TAIL, :2]
+
+    def gap() -> float:
+        plan = plan_move(pts, "C_T+(3,l,L)")
+        return float(np.min(np.linalg.norm(tip_tail - pts[plan.grasp_index, :2], axis=1)))
+
+    assert gap() >= prim.LIFT_GRIP_CLEAR - 0.004  # the grasp is at a link centre
+    monkeypatch.setattr(prim, "LIFT_GRIP_CLEAR", 0.0)
+    assert gap() < 0.035  # without the rule the grasp is next to the tip
 
 
 def _lay_angle(pts: np.ndarray, plan) -> float:
@@ -119,6 +143,7 @@ def test_lift_other_lays_the_strand_across_the_tail_not_along_it(monkeypatch) ->
     # the figure-eight's under-crossing C_T+(2,r,L,cw) after its approach: the T tip lies
     # by segment 2, which can be laid over the tail at several angles
     pts = recorded("figure-eight-seed12-after-approach.json")
+    monkeypatch.setattr(prim, "LIFT_GRIP_CLEAR", 0.0)  # it alone would move the grasp off
     square = _lay_angle(pts, prim.plan_lift_other(pts, "T", 2, tip=True))
     monkeypatch.setattr(prim, "LIFT_SQUARE_WEIGHT", 0.0)
     shallow = _lay_angle(pts, prim.plan_lift_other(pts, "T", 2, tip=True))

@@ -248,3 +248,27 @@ def test_an_end_carried_across_the_kinks_loop_is_left_lying_across_it(
         p.disconnect(cid)
     assert after[:, 2].max() < 0.03
     assert passage_code(after) == "1U- 2L- 1L- 2U-"
+
+
+@pytest.mark.slow  # two real-physics lifts of about 20 s each: the slow step
+@pytest.mark.parametrize(
+    "recording",
+    ["overhand-seed733-after-step2-relaid.json", "overhand-seed744-after-step2-relaid.json"],
+)
+def test_a_strand_lifted_clear_of_the_tip_passes_over_it(recording: str) -> None:
+    """``C_T+(3,l,L)`` on two ropes left by the over-crossing on tuning seeds, with the T tip
+    3 cm from segment 3. Grasped where the lift is cheapest, next to the tip, the hand
+    caught the tip and carried it along (the rope left as it was, or the end pulled back out
+    of the loop, on each of seeds 1..4); grasped 4 cm from it (``LIFT_GRIP_CLEAR``), the strand
+    passes over the end."""
+    import knotplan.sim.primitives.dispatch as prim
+
+    cid = connect()
+    try:
+        sim = create_world(cid, recorded(recording), rng=np.random.default_rng(1))
+        sim.settle(1.0)
+        prim.perform_move(sim, "C_T+(3,l,L)")
+        after = rope_points(sim.rope)
+    finally:
+        p.disconnect(cid)
+    assert passage_code(after) == "1U- 2L- 3U- 1L- 2U- 3L-"
