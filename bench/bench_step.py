@@ -7,6 +7,7 @@ Usage::
     python bench/bench_step.py runs/ --move C_T- --every-attempt --retries 0
     python bench/bench_step.py --from po:1U2U2L1L:-+:1 --cases 4 --move "R_I-(3)" --retries 0
     python bench/bench_step.py runs/ --move "C_T+(3,l,L)" --retries 0 --rehearse --log-out steps/
+    python bench/bench_step.py steps/ --continue --move "C_I-" --retries 0
 
 Full runs are chaotic: a change to one primitive changes every later step of every seed, so
 20 seeds resolve about +-2 runs per 10. This screens a primitive on fixed rope states
@@ -19,7 +20,10 @@ end's free length (to its nearest crossing) in the start state, which decides mo
 endpoint moves. With ``--every-attempt``, every logged attempt of the move is a case
 instead, started from the rope at the step boundary before it and judged against that
 attempt's expected state: the way to screen moves that only replanning makes, such as the
-retracts ``C_I-`` and ``C_T-``. With ``--from STATE`` (repeatable) instead of a log
+retracts ``C_I-`` and ``C_T-``. With ``--continue``, the log directory holds the case logs
+``--log-out`` wrote, and every case whose move came out goes on with ``--move`` from its last
+rope (seed ``--seed-base + n`` for ``case-n``): a plan's moves screened one after another on
+the same ropes. With ``--from STATE`` (repeatable) instead of a log
 directory, the cases are ``--cases`` seeds of each state laid out by ``knotplan embed``, as
 ``knotplan execute --from`` lays it: the way to screen moves no shipped plan makes.
 """
@@ -80,6 +84,27 @@ def every_attempt(log_dir: Path, move: str) -> list[tuple[str, np.ndarray, str]]
     return cases
 
 
+def continued(log_dir: Path, move: str) -> list[tuple[str, np.ndarray, str]]:
+    """(case log name, its last rope, expected code) for every case log of an earlier screen
+    (``--log-out``) whose move came out: the plan's next move, on the ropes the previous one
+    left."""
+    cases = []
+    for path in sorted(log_dir.glob("case-*.mcap"), key=case_number):
+        log = read_log(path)
+        if not log.steps or not log.steps[-1].ok:
+            continue
+        frames = dict(log.rope_points)
+        state, _ = from_code(log.steps[-1].recognized)
+        expected = canonical_code(apply_move(state, parse_move(move)).state)
+        cases.append((path.name, frames[max(frames)], expected))
+    return cases
+
+
+def case_number(path: Path | str) -> int:
+    """``n`` of a case log ``case-n.mcap``."""
+    return int(Path(path).stem.split("-")[1])
+
+
 def embedded(codes: list[str], move: str, n: int) -> list[tuple[str, np.ndarray, str]]:
     """(state and case number, its embedded rope, expected code) ``n`` times per state."""
     cases = []
@@ -117,6 +142,12 @@ def main() -> None:
     ap.add_argument(
         "--every-attempt", action="store_true", help="every logged attempt of the move is a case"
     )
+    ap.add_argument(
+        "--continue",
+        dest="continue_",
+        action="store_true",
+        help="the logs are --log-out cases of an earlier screen: go on from their last ropes",
+    )
     args = ap.parse_args()
     if (args.log_dir is None) == (not args.states):
         ap.error("give a log directory or --from STATE, not both")
@@ -127,6 +158,8 @@ def main() -> None:
             raise SystemExit(str(exc)) from None
     elif args.every_attempt:
         cases = every_attempt(args.log_dir, args.move)
+    elif args.continue_:
+        cases = continued(args.log_dir, args.move)
     else:
         cases = start_states(args.log_dir, args.move)
     if not cases:
@@ -136,6 +169,8 @@ def main() -> None:
     ok = first = attempts = 0
     walls = []
     for i, (name, points, expected) in enumerate(cases):
+        # a continued case keeps its number, so case n has the same seed in every screen
+        seed = args.seed_base + (case_number(name) if args.continue_ else i)
         tail = end_tail(points, args.move)
         t0 = time.perf_counter()
         res = execute_moves(
@@ -143,7 +178,7 @@ def main() -> None:
             PlannedRun(tuple([args.move]), tuple([expected])),
             recognize_code,
             settings=RunSettings(
-                seed=args.seed_base + i,
+                seed=seed,
                 max_retries=args.retries,
                 images=False,
                 rehearse=args.rehearse,
