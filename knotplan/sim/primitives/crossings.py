@@ -103,6 +103,8 @@ LIFT_SQUARE_TAIL = 0.08
 #: 15 mm off the strand, lands on it, or it rests on the links next to the grasp, which rise
 #: too) and is carried with the strand instead of passed under it. Points closer are used
 #: only when no other sweeps cleanly, before :data:`LIFT_OTHER_UNDER_CLEAR` is given up.
+#: Not after an approach, which lays the end straight :data:`LIFT_OTHER_APPROACH` from the
+#: segment so that it can be lifted there: pushed off, the lift sweeps other rope instead.
 LIFT_GRIP_CLEAR = 0.04
 LIFT_GRIP_TAIL = 0.05
 #: Lift-other choices closer than this in both the lift point and the lay point are one
@@ -411,9 +413,9 @@ def plan_lift_other(
     roughly the triangle (X - 5 cm, X + 5 cm along the strand, L). X and L are chosen so
     that this triangle holds the endpoint and no rope other than the end's tail tip and the
     strand at X itself (:func:`_lift_lays`), preferring arms that cross the tail squarely
-    (:data:`LIFT_SQUARE`); X is kept :data:`LIFT_GRIP_CLEAR` from the end's tip and,
-    after that, :data:`LIFT_OTHER_UNDER_CLEAR` from where segment k lies under other rope,
-    each unless no such X sweeps cleanly. L lies beyond a
+    (:data:`LIFT_SQUARE`); X is kept :data:`LIFT_GRIP_CLEAR` from the end's tip (not with
+    ``tip``) and, after that, :data:`LIFT_OTHER_UNDER_CLEAR` from where segment k lies under
+    other rope, each unless no such X sweeps cleanly. L lies beyond a
     point of the tail near the tip (:data:`LIFT_OTHER_DELTAS`); with ``tip`` (after an
     approach), when none of those sweeps cleanly, beyond the tip itself, the tail then
     allowed in the triangle up to where it first leaves it (:func:`_tip_sweeps`): an
@@ -449,7 +451,8 @@ def plan_lift_other(
             # a point with rope resting near it only when nothing else sweeps cleanly
             penalty = 1.0 if np.min(np.abs(under - sx)) < LIFT_OTHER_UNDER_CLEAR else 0.0
             # a point whose grasp would catch the tip only when no other sweeps cleanly
-            if _grip_gap(points, sx, view.tip_tail) < LIFT_GRIP_CLEAR:
+            # (not after an approach: that lays the end near segment k on purpose)
+            if not tip and _grip_gap(points, sx, view.tip_tail) < LIFT_GRIP_CLEAR:
                 penalty += 2.0
             for cost, x, lay in _lift_lays(points, view, float(sx), tip_based, penalty):
                 options.append((cost, x, lay, float(sx)))

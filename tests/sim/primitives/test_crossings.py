@@ -143,7 +143,6 @@ def test_lift_other_lays_the_strand_across_the_tail_not_along_it(monkeypatch) ->
     # the figure-eight's under-crossing C_T+(2,r,L,cw) after its approach: the T tip lies
     # by segment 2, which can be laid over the tail at several angles
     pts = recorded("figure-eight-seed12-after-approach.json")
-    monkeypatch.setattr(prim, "LIFT_GRIP_CLEAR", 0.0)  # it alone would move the grasp off
     square = _lay_angle(pts, prim.plan_lift_other(pts, "T", 2, tip=True))
     monkeypatch.setattr(prim, "LIFT_SQUARE_WEIGHT", 0.0)
     shallow = _lay_angle(pts, prim.plan_lift_other(pts, "T", 2, tip=True))
