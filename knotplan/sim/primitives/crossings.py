@@ -385,8 +385,7 @@ class _Tail:
     """The end whose tail a lifted strand is laid across: the rope resampled densely
     (``dense``, arclengths ``sd``), the end's arclength ``e_s`` and xy, its tail's length, the
     dense points ordered tip first (``from_tip``), the end (``"I"``/``"T"``) and the xy of
-    the tail up to :data:`LIFT_SQUARE_TAIL` from the tip, tip first (``near_tip``), and of
-    its last :data:`LIFT_GRIP_TAIL` (``tip_tail``)."""
+    the tail up to :data:`LIFT_SQUARE_TAIL` from the tip, tip first (``near_tip``)."""
 
     dense: np.ndarray
     sd: np.ndarray
@@ -396,7 +395,6 @@ class _Tail:
     from_tip: np.ndarray
     end: str
     near_tip: np.ndarray
-    tip_tail: np.ndarray
 
 
 def plan_lift_other(
@@ -436,7 +434,7 @@ def plan_lift_other(
     from_tip = np.argsort(np.abs(sd - e_s), kind="stable")  # dense points, tip first
     near_tip = dense[from_tip[np.abs(sd[from_tip] - e_s) <= LIFT_SQUARE_TAIL], :2]
     tip_tail = dense[np.abs(sd - e_s) <= LIFT_GRIP_TAIL, :2]
-    view = _Tail(dense, sd, e_s, e_xy, tail[1] - tail[0], from_tip, end, near_tip, tip_tail)
+    view = _Tail(dense, sd, e_s, e_xy, tail[1] - tail[0], from_tip, end, near_tip)
     s0, s1 = bounds[k - 1]
     under = np.array(
         [c.s_second if c.first_over else c.s_first for c in find_crossings(points)] or [np.inf]
@@ -452,7 +450,7 @@ def plan_lift_other(
             penalty = 1.0 if np.min(np.abs(under - sx)) < LIFT_OTHER_UNDER_CLEAR else 0.0
             # a point whose grasp would catch the tip only when no other sweeps cleanly
             # (not after an approach: that lays the end near segment k on purpose)
-            if not tip and _grip_gap(points, sx, view.tip_tail) < LIFT_GRIP_CLEAR:
+            if not tip and _grip_gap(points, sx, tip_tail) < LIFT_GRIP_CLEAR:
                 penalty += 2.0
             for cost, x, lay in _lift_lays(points, view, float(sx), tip_based, penalty):
                 options.append((cost, x, lay, float(sx)))

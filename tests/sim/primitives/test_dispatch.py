@@ -194,24 +194,28 @@ def test_the_lift_follows_an_approach_only_if_that_kept_the_crossings(monkeypatc
             p.disconnect(cid)
 
 
+def _perform_on(recording: str, move: str, seed: int):
+    """``move`` on the simulated arm from a recorded rope (settled 1 s, friction and pose from
+    ``seed``): the hand plans it ran and the link centres after it."""
+    import knotplan.sim.primitives.dispatch as prim
+
+    cid = connect()
+    try:
+        sim = create_world(cid, recorded(recording), rng=np.random.default_rng(seed))
+        sim.settle(1.0)
+        plans = prim.perform_move(sim, move)
+        return plans, rope_points(sim.rope)
+    finally:
+        p.disconnect(cid)
+
+
 @pytest.mark.slow  # a real-physics run of about 30 s: the slow step
 def test_an_over_crossing_round_the_string_lays_the_end_short_of_the_segment_first() -> None:
     """``C_T+(2,r,U,ccw)``, the overhand's second move, on the rope of tuning seed 19 after
     its kink: the T end is carried round by its end link to beside segment 2, then grasped
     again by it and carried across; the crossing is made and no other."""
-    import knotplan.sim.primitives.dispatch as prim
-
-    cid = connect()
-    try:
-        sim = create_world(
-            cid, recorded("overhand-seed19-after-step1.json"), rng=np.random.default_rng(209)
-        )
-        sim.settle(1.0)
-        n = len(rope_points(sim.rope))
-        plans = prim.perform_move(sim, "C_T+(2,r,U,ccw)")
-        after = passage_code(rope_points(sim.rope))
-    finally:
-        p.disconnect(cid)
+    plans, points = _perform_on("overhand-seed19-after-step1.json", "C_T+(2,r,U,ccw)", 209)
+    n, after = len(points), passage_code(points)
     assert [h.grasp_index for h in plans] == [n - 1, n - 1]
     assert [h.strategy for h in plans] == [
         "carry end T next to segment 2",
@@ -236,16 +240,7 @@ def test_an_end_carried_across_the_kinks_loop_is_left_lying_across_it(
     table: the end then rose with the hand, caught round a finger, or its end link folded
     over the loop's far side. Held by its end link and let go as now, it lies across the
     loop and nothing is lifted."""
-    import knotplan.sim.primitives.dispatch as prim
-
-    cid = connect()
-    try:
-        sim = create_world(cid, recorded(recording), rng=np.random.default_rng(seed))
-        sim.settle(1.0)
-        prim.perform_move(sim, "C_T+(2,r,U,ccw)")
-        after = rope_points(sim.rope)
-    finally:
-        p.disconnect(cid)
+    _, after = _perform_on(recording, "C_T+(2,r,U,ccw)", seed)
     assert after[:, 2].max() < 0.03
     assert passage_code(after) == "1U- 2L- 1L- 2U-"
 
@@ -261,14 +256,5 @@ def test_a_strand_lifted_clear_of_the_tip_passes_over_it(recording: str) -> None
     caught the tip and carried it along (the rope left as it was, or the end pulled back out
     of the loop, on each of seeds 1..4); grasped 4 cm from it (``LIFT_GRIP_CLEAR``), the strand
     passes over the end."""
-    import knotplan.sim.primitives.dispatch as prim
-
-    cid = connect()
-    try:
-        sim = create_world(cid, recorded(recording), rng=np.random.default_rng(1))
-        sim.settle(1.0)
-        prim.perform_move(sim, "C_T+(3,l,L)")
-        after = rope_points(sim.rope)
-    finally:
-        p.disconnect(cid)
+    _, after = _perform_on(recording, "C_T+(3,l,L)", 1)
     assert passage_code(after) == "1U- 2L- 3U- 1L- 2U- 3L-"
