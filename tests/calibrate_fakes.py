@@ -9,6 +9,7 @@ def fake_trial(trial) -> dict:
     """A record for ``trial``: success on even seeds, 2 simulated seconds."""
     ok = trial.seed % 2 == 0
     keys = {"class": trial.cls, "state": trial.state, "move": trial.move, "seed": trial.seed}
+    keys.update({"rope": trial.rope} if trial.rope else {})
     return {**keys, "success": ok, "recognized": trial.expected if ok else "", "sim_seconds": 2.0}
 
 

@@ -48,10 +48,12 @@ def _list(chosen, as_json: bool) -> None:
     table = Table("class", "prices", "what the arm does")
     table.add_column("start state", no_wrap=True)
     table.add_column("move", no_wrap=True)
+    table.add_column("rope")
     for r in rows:
         for i, st in enumerate(r["starts"]):
             head = (r["class"], r["cost_class"], r["about"]) if i == 0 else ("", "", "")
-            table.add_row(*head, st["state"], st["move"])
+            rope = st["rope"].removesuffix(".json") or "embedded"
+            table.add_row(*head, st["state"], st["move"], rope)
     console.print(table)
 
 

@@ -5,7 +5,8 @@ has a motion for, or a refined key of one (:data:`knotplan.planning.costs.VARIAN
 ``RM_I+(in):inner``, the twist, is priced apart from the kink at an end). Each has a fixed,
 documented list of start states, a state code and one move of that class from it
 (:data:`CALIBRATION_CLASSES`). A **trial** lays one start state out as a rope
-(:func:`knotplan.sim.run.start_points`), performs the one move on one seed with no retry
+(:func:`knotplan.sim.run.start_points`; for the retract classes, a rope a full run logged before
+such a retract, :mod:`knotplan.sim.starts`), performs the one move on one seed with no retry
 (:func:`knotplan.sim.execute.execute_moves`, ``max_retries=0``) and recognises the rope with the
 real recogniser; it succeeds when the recognised canonical code is the one the model gives
 (:func:`knotplan.core.moves.apply_move`).
@@ -34,6 +35,7 @@ from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
+import numpy as np
 import tomli_w
 
 from knotplan.core.canonical import canonical_code, from_code
@@ -42,6 +44,8 @@ from knotplan.core.notation import parse_move
 from knotplan.errors import KnotplanError, MoveError, NotationError
 from knotplan.files import atomic_output, check_not_input
 from knotplan.planning.costs import DEFAULT_NAME, KEYS
+from knotplan.planning.shipped import shipped
+from knotplan.sim.starts import read_rope
 
 __all__ = [
     "CALIBRATION_CLASSES",
@@ -78,10 +82,13 @@ class CalibrationError(KnotplanError, ValueError):
 
 @dataclass(frozen=True)
 class Start:
-    """A start state (canonical code) and one move of the class from it."""
+    """A start state (canonical code) and one move of the class from it; laid out by the
+    embedding, or, with ``rope``, the logged rope of that name in ``catalog/calibration/``
+    (:mod:`knotplan.sim.starts`)."""
 
     state: str
     move: str
+    rope: str = ""
 
 
 @dataclass(frozen=True)
@@ -94,8 +101,8 @@ class CalibrationClass:
     about: str
 
 
-def _cls(name: str, about: str, *starts: tuple[str, str]) -> CalibrationClass:
-    return CalibrationClass(name, name.split(":")[0], tuple(Start(s, m) for s, m in starts), about)
+def _cls(name: str, about: str, *starts: tuple[str, ...]) -> CalibrationClass:
+    return CalibrationClass(name, name.split(":")[0], tuple(Start(*s) for s in starts), about)
 
 
 STRAIGHT = "po:::1"
@@ -131,20 +138,34 @@ CALIBRATION_CLASSES: tuple[CalibrationClass, ...] = (
          (OVERHAND_2, "C_T+(3,l,U)"), ("po:1U2U1L2L:-+:2b", "C_T+(2,l,U)")),
     _cls("CR+(L,in)", "an end passed under a strand inside an inner face",
          (OVERHAND_2, "C_T+(3,l,L)"), ("po:1U2L3U1L3L2U:-++:2b", "C_I+(5,r,L)")),
+    # The retracts: from ropes full runs logged before a replan asked for them
+    # (bench/harvest_ropes.py), except RM_I-(out), which no logged run asked for.
     _cls("RM_I-(in)", "a kink at an end removed by retracting the end",
-         (KINK_I, "R_I-(2)"), (KINK_R, "R_I-(2)")),
+         ("po:1U1L2L3U3L2U:-++:1", "R_I-(2)", "figure-eight-864-step7.json"),),
     _cls("RM_I-(in):inner", "an inner kink untwisted by one held point",
-         ("po:1U2U2L1L:-+:1", "R_I-(3)"), ("po:1U2L2U1L:--:1", "R_I-(3)")),
+         ("po:1L2U2L3L3U1U:--+:1", "R_I-(3)", "overhand-899-step7.json"),
+         ("po:1U2U3U3L2L1L:-+-:1", "R_I-(4)", "overhand-863-step7.json")),
     _cls("RM_I-(out)", "a kink round the rest removed by retracting the end",
          ("po:1U1L:-:2f", "R_I-(2)"),),
     _cls("CR-(U,out)", "an end that passes over retracted, outer face",
-         (KINK_I, "C_I-"), (OVERHAND_2, "C_T-")),
+         ("po:1U2U3U1L3L2L:--+:2b", "C_I-", "figure-eight-895-step2.json"),
+         ("po:1U2U3U1L3L2L:--+:2b", "C_I-", "figure-eight-914-step2.json"),
+         ("po:1U1L2L2U:-+:1", "C_T-", "overhand-899-step8.json"),
+         ("po:1U1L2L2U:-+:1", "C_T-", "overhand-903-step9.json")),
     _cls("CR-(L,out)", "an end that passes under retracted, outer face",
-         (KINK_I, "C_T-"), (KINK_T, "C_I-")),
+         ("po:1L2U3U1U2L3L:--+:3b", "C_T-", "figure-eight-894-step2.json"),
+         ("po:1L2U3U1U2L3L:--+:3b", "C_T-", "figure-eight-896-step2.json"),
+         ("po:1U2U1L2L:-+:1", "C_T-", "overhand-899-step5.json"),
+         ("po:1U2U1L2L:-+:1", "C_T-", "overhand-901-step4.json")),
     _cls("CR-(U,in)", "an end that passes over retracted from an inner face",
-         (OVERHAND_2, "C_I-"), (OVERHAND, "C_I-")),
+         ("po:1U2U3U1L2L3L:-+-:1", "C_I-", "overhand-901-step3.json"),
+         ("po:1U2U3U1L2L3L:-+-:1", "C_I-", "overhand-903-step3.json"),
+         ("po:1U2L3L1L2U3U:--+:1", "C_T-", "overhand-882-step6.json")),
     _cls("CR-(L,in)", "an end that passes under retracted from an inner face",
-         (OVERHAND, "C_T-"),),
+         ("po:1L2U3L4U1U2L4L3U:--++:3b", "C_I-", "figure-eight-908-step3.json"),
+         ("po:1L2U3L4U1U2L4L3U:--++:3b", "C_I-", "figure-eight-912-step3.json"),
+         ("po:1U2U3U1L2L3L:-+-:1", "C_T-", "overhand-901-step3.json"),
+         ("po:1U2U3U1L2L3L:-+-:1", "C_T-", "overhand-903-step3.json")),
 )  # fmt: skip
 
 _BY_NAME = {c.name: c for c in CALIBRATION_CLASSES}
@@ -181,7 +202,12 @@ def describe_classes(classes: Sequence[CalibrationClass]) -> list[dict]:
             "cost_class": c.cost_class,
             "about": c.about,
             "starts": [
-                {"state": s.state, "move": s.move, "expected": expected_code(s, c.name)}
+                {
+                    "state": s.state,
+                    "move": s.move,
+                    "rope": s.rope,
+                    "expected": expected_code(s, c.name),
+                }
                 for s in c.starts
             ],
         }
@@ -194,17 +220,19 @@ def describe_classes(classes: Sequence[CalibrationClass]) -> list[dict]:
 
 @dataclass(frozen=True)
 class Trial:
-    """One trial: class, start state, move, seed, and the code the move should give."""
+    """One trial: class, start state, move, seed, the code the move should give, and the
+    logged rope it starts from ("" for the embedded layout)."""
 
     cls: str
     state: str
     move: str
     seed: int
     expected: str
+    rope: str = ""
 
     @property
-    def key(self) -> tuple[str, str, str, int]:
-        return (self.cls, self.state, self.move, self.seed)
+    def key(self) -> tuple[str, str, str, int, str]:
+        return (self.cls, self.state, self.move, self.seed, self.rope)
 
 
 def expected_code(start: Start, key: str) -> str:
@@ -233,8 +261,10 @@ def plan_trials(
     for c in classes:
         expected = [expected_code(s, c.name) for s in c.starts]
         for j in range(trials):
-            k = j % len(c.starts)
-            out.append(Trial(c.name, c.starts[k].state, c.starts[k].move, seeds[j], expected[k]))
+            st = c.starts[j % len(c.starts)]
+            out.append(
+                Trial(c.name, st.state, st.move, seeds[j], expected[j % len(c.starts)], st.rope)
+            )
     return out
 
 
@@ -256,7 +286,11 @@ def run_trial(trial: Trial) -> dict:
     from knotplan.sim.run import start_points
 
     t0 = time.perf_counter()
-    points = start_points(from_code(trial.state)[0])
+    points = (
+        rope_points(trial.rope, trial.state)
+        if trial.rope
+        else start_points(from_code(trial.state)[0])
+    )
     res = execute_moves(
         points,
         PlannedRun((trial.move,), (trial.expected,)),
@@ -264,7 +298,7 @@ def run_trial(trial: Trial) -> dict:
         settings=RunSettings(seed=trial.seed, max_retries=0, images=False),
     )
     error = res.steps[0].error if res.steps else "no step was executed"
-    return {
+    rec = {
         "class": trial.cls,
         "state": trial.state,
         "move": trial.move,
@@ -278,6 +312,16 @@ def run_trial(trial: Trial) -> dict:
         "wall_seconds": round(time.perf_counter() - t0, 3),
         "versions": versions(),
     }
+    return {**rec, "rope": trial.rope} if trial.rope else rec
+
+
+def rope_points(name: str, state: str) -> np.ndarray:
+    """The link centres of the shipped logged rope ``catalog/calibration/<name>``, which must
+    have been recognised as ``state`` when it was logged."""
+    rope = read_rope(Path(str(shipped("calibration", name))))
+    if rope.state != state:
+        raise CalibrationError(f"logged rope {name} is of {rope.state}, not {state}")
+    return rope.array
 
 
 # -- the results file ------------------------------------------------------------------------------
@@ -311,8 +355,8 @@ def read_results(path: str | Path) -> list[dict]:
     return records
 
 
-def _key(rec: dict) -> tuple[str, str, str, int]:
-    return (rec["class"], rec["state"], rec["move"], int(rec["seed"]))
+def _key(rec: dict) -> tuple[str, str, str, int, str]:
+    return (rec["class"], rec["state"], rec["move"], int(rec["seed"]), rec.get("rope", ""))
 
 
 def _open_for_append(path: Path):
@@ -330,7 +374,8 @@ def _record_of(fut, trial: Trial) -> dict:
     try:
         return fut.result()
     except Exception as exc:  # noqa: BLE001 - any worker failure, pickling included
-        what = f"{trial.cls} {trial.state} {trial.move} seed {trial.seed}"
+        rope = f" on rope {trial.rope}" if trial.rope else ""
+        what = f"{trial.cls} {trial.state} {trial.move}{rope} seed {trial.seed}"
         raise CalibrationError(f"trial {what} failed: {type(exc).__name__}: {exc}") from None
 
 
@@ -399,7 +444,7 @@ class ClassEstimate:
     mean_seconds: float
     mean_wall_seconds: float
     seeds: tuple[int, ...]
-    starts: tuple[tuple[str, str, int, int], ...]  # (state, move, trials, successes)
+    starts: tuple[tuple[str, str, str, int, int], ...]  # (state, move, rope, trials, successes)
     cost: float = MAX_COST
     cost_low: float = MAX_COST
     cost_high: float = MAX_COST
@@ -415,6 +460,10 @@ def _mean(xs: Sequence[float]) -> float:
     return sum(xs) / len(xs) if xs else 0.0
 
 
+def _start_of(rec: dict) -> tuple[str, str, str]:
+    return (rec["state"], rec["move"], rec.get("rope", ""))
+
+
 def estimate(classes: Sequence[CalibrationClass], records: Iterable[dict]) -> list[ClassEstimate]:
     """Rate, Wilson interval and mean seconds per class from its trial records (costs unset)."""
     by_class: dict[str, list[dict]] = {}
@@ -427,9 +476,9 @@ def estimate(classes: Sequence[CalibrationClass], records: Iterable[dict]) -> li
             continue
         ok = sum(bool(r["success"]) for r in recs)
         starts = tuple(
-            (s.state, s.move, len(rs), sum(bool(r["success"]) for r in rs))
+            (s.state, s.move, s.rope, len(rs), sum(bool(r["success"]) for r in rs))
             for s in c.starts
-            if (rs := [r for r in recs if (r["state"], r["move"]) == (s.state, s.move)])
+            if (rs := [r for r in recs if _start_of(r) == (s.state, s.move, s.rope)])
         )
         lo, hi = wilson(ok, len(recs))
         out.append(
@@ -501,7 +550,10 @@ def _class_table(e: ClassEstimate) -> dict:
         "cost_low": round(e.cost_low, 3),
         "cost_high": round(e.cost_high, 3),
         "unmeasurable": e.unmeasurable,
-        "starts": [{"state": s, "move": m, "trials": n, "successes": k} for s, m, n, k in e.starts],
+        "starts": [
+            {"state": s, "move": m, **({"rope": r} if r else {}), "trials": n, "successes": k}
+            for s, m, r, n, k in e.starts
+        ],
     }
 
 
