@@ -48,7 +48,7 @@ __all__ = [
 ]
 
 #: The ``format`` field of a logged-rope file.
-FORMAT = "knotplan-rope-start/1"
+FORMAT = "knotplan-logged-rope/1"
 #: Move kinds a rope start is harvested for.
 RETRACTS = ("C_I-", "C_T-", "R_I-")
 #: Largest logged-rope file read (a 60-link rope is about 3 KB).
@@ -56,7 +56,7 @@ MAX_ROPE_BYTES = 1 << 20
 
 
 class RopeStartError(KnotplanError, ValueError):
-    """A rope start file that cannot be read, or a log that cannot give one."""
+    """A logged-rope file that cannot be read, or a run log whose seed is not a number."""
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,12 @@ def logged_retracts(log_paths: Iterable[str | Path]) -> list[RopeStart]:
         meta = log.metadata.get("knotplan", {})
         frames = dict(log.rope_points)
         state = meta.get("start_code", "")
-        seed = int(meta.get("seed", -1))
+        try:
+            seed = int(meta.get("seed", -1))
+        except ValueError:
+            raise RopeStartError(
+                f"{path}: the log's seed {meta['seed']!r} is not a number"
+            ) from None
         for s in log.steps:
             points = frames.get(s.step - 1)
             if s.move.startswith(RETRACTS) and state and points is not None:

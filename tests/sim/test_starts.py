@@ -71,6 +71,14 @@ def test_logged_retracts_take_the_rope_and_state_before_each(logs) -> None:
     assert found[0].rope.array[0, 0] == -1.0 and found[0].rope.name == "a-1-step0.json"
 
 
+def test_a_log_whose_seed_is_not_a_number_is_named(tmp_path: Path) -> None:
+    bad = _log(tmp_path / "x.mcap", 0, KINK_I, [("C_T-", KINK_I)])
+    with McapLogger(tmp_path / "y.mcap") as lg:
+        lg.metadata("knotplan", {"seed": "seven", "start_code": KINK_I})
+    with pytest.raises(RopeStartError, match="y.mcap: the log's seed 'seven' is not a number"):
+        logged_retracts([bad, tmp_path / "y.mcap"])
+
+
 def test_harvest_ranks_pairs_by_attempts_once_per_seed(logs) -> None:
     one = harvest(logs, pairs=1, ropes=2)["CR-(L,out)"]
     assert [(s.rope.state, s.move, s.rope.seed) for s in one] == [
