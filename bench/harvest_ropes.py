@@ -3,15 +3,18 @@
 Usage::
 
     python bench/harvest_ropes.py catalog/calibration LOGDIR [LOGDIR ...] [--pairs 2 --ropes 2]
+    python bench/harvest_ropes.py catalog/calibration LOGDIR ... --costs rv6sl-calibrated
 
 LOGDIR holds MCAP logs of full runs (``bench/bench_execute.py --log-dir``). The rule is
 :func:`knotplan.sim.starts.harvest`: per cost key of a retract, the ``--pairs`` (state, move)
 pairs the logged replans asked for most often, and of each the first ``--ropes`` ropes (one
 per seed) that read as the logged state with the recogniser and also after being laid out
 again and settled on each of the seeds ``--check-seeds`` (:func:`relaid_code`). Each rope is
-written as ``<log>-step<k>.json``; the rows printed are the starts for
-``knotplan.sim.calibrate.CALIBRATION_CLASSES``. A file of that name with other points is an
-error, not overwritten.
+written as ``<log>-step<k>.json``. With ``--costs``, at each pair's state the retract that a
+closed-loop replan under that table asks for first (``knotplan.sim.run.replan_within``, to
+the state the run was planned to) is a pair too, if the logs did not have it. The rows
+printed are the starts for ``knotplan.sim.calibrate.CALIBRATION_CLASSES``. A file of that
+name with other points is an error, not overwritten.
 """
 
 from __future__ import annotations
@@ -19,8 +22,22 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from knotplan.core.canonical import from_code
 from knotplan.geometry.recognize import recognize_code
+from knotplan.planning.costs import load_costs
+from knotplan.sim.run import replan_within
 from knotplan.sim.starts import RopeStart, harvest, read_rope, relaid_code, write_rope
+
+
+def replan_asks(costs: str):
+    """(state, goal code) -> the first move of the closed loop's replan under ``costs``."""
+    model = load_costs(costs)
+
+    def asks(state: str, goal: str) -> str | None:
+        planned = replan_within(state, from_code(goal)[0], model, 30.0) if goal else None
+        return planned.moves[0] if planned and planned.moves else None
+
+    return asks
 
 
 def main() -> None:
@@ -30,6 +47,7 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=2)
     ap.add_argument("--ropes", type=int, default=2)
     ap.add_argument("--check-seeds", default="0,1", help="seeds the relaid rope is read on")
+    ap.add_argument("--costs", help="also the retracts this table's replans ask for")
     args = ap.parse_args()
     seeds = [int(s) for s in args.check_seeds.split(",")]
     paths = sorted(p for d in args.log_dirs for p in d.glob("*.mcap"))
@@ -41,7 +59,8 @@ def main() -> None:
         print(f"  {'take' if ok else 'skip'} {s.key} {state} {s.move} {s.rope.name}", flush=True)
         return ok
 
-    found = harvest(paths, pairs=args.pairs, ropes=args.ropes, accept=accept)
+    asks = replan_asks(args.costs) if args.costs else None
+    found = harvest(paths, pairs=args.pairs, ropes=args.ropes, accept=accept, asks=asks)
     args.out.mkdir(parents=True, exist_ok=True)
     for key, starts in found.items():
         print(f"{key}:")

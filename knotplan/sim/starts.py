@@ -83,11 +83,13 @@ class LoggedRope:
 
 @dataclass(frozen=True)
 class RopeStart:
-    """A retract a replan asked for on a logged rope, and the move's cost key."""
+    """A retract a replan asked for on a logged rope, the move's cost key, and the state the
+    run was planned to (its code)."""
 
     key: str
     move: str
     rope: LoggedRope
+    goal: str = ""
 
 
 def _key_of(state: str, move: str) -> str:
@@ -110,7 +112,7 @@ def logged_retracts(log_paths: Iterable[str | Path]) -> list[RopeStart]:
         log = read_log(path)
         meta = log.metadata.get("knotplan", {})
         frames = dict(log.rope_points)
-        state = meta.get("start_code", "")
+        state, goal = meta.get("start_code", ""), meta.get("planned_to", "")
         try:
             seed = int(meta.get("seed", -1))
         except ValueError:
@@ -122,7 +124,7 @@ def logged_retracts(log_paths: Iterable[str | Path]) -> list[RopeStart]:
             if s.move.startswith(RETRACTS) and state and points is not None:
                 with contextlib.suppress(MoveError, NotationError):
                     rope = LoggedRope(state, _rounded(points), Path(path).name, seed, s.step)
-                    out.append(RopeStart(_key_of(state, s.move), s.move, rope))
+                    out.append(RopeStart(_key_of(state, s.move), s.move, rope, goal))
             if s.recognized:
                 state = s.recognized
     return out
@@ -134,6 +136,7 @@ def harvest(
     pairs: int = 2,
     ropes: int = 2,
     accept: Callable[[RopeStart], bool] | None = None,
+    asks: Callable[[str, str], str | None] | None = None,
 ) -> dict[str, list[RopeStart]]:
     """Rope starts per cost key, by a fixed rule.
 
@@ -143,20 +146,54 @@ def harvest(
     code, then move), and of each the first ``ropes`` attempts that ``accept`` takes (all, if
     None; it is called in that order, only until enough are taken, so it may be slow, e.g.
     :func:`relaid_code` checks).
+
+    With ``asks`` ((state, goal code) -> the first move a replan asks for there, or None):
+    at the state of every pair taken, a retract it asks for that is not a pair yet becomes
+    one of its key, on the first ``ropes`` ropes logged in that state that ``accept`` takes.
+    A cost table's replans ask for retracts the runs logged under another table never made;
+    with ``asks`` from the table being measured, its own replans' retracts are priced too.
     """
     seen: set[tuple[int, str, str]] = set()
-    by_key: dict[str, dict[tuple[str, str], list[RopeStart]]] = {}
+    kept = []  # in log order, one per (seed, state, move)
     for start in logged_retracts(log_paths):
         ident = (start.rope.seed, start.rope.state, start.move)
         if ident not in seen:
             seen.add(ident)
-            pair = (start.rope.state, start.move)
-            by_key.setdefault(start.key, {}).setdefault(pair, []).append(start)
-    out = {}
-    for key in sorted(by_key):
-        ranked = sorted(by_key[key].items(), key=lambda kv: (-len(kv[1]), kv[0]))
-        taken = [_first(found, ropes, accept) for _, found in ranked[:pairs]]
-        out[key] = [s for found in taken for s in found]
+            kept.append(start)
+    by_key: dict[str, dict[tuple[str, str], list[RopeStart]]] = {}
+    for start in kept:
+        pair = (start.rope.state, start.move)
+        by_key.setdefault(start.key, {}).setdefault(pair, []).append(start)
+    chosen = {
+        key: sorted(by_key[key].items(), key=lambda kv: (-len(kv[1]), kv[0]))[:pairs]
+        for key in sorted(by_key)
+    }
+    out = {
+        key: [s for _, found in ranked for s in _first(found, ropes, accept)]
+        for key, ranked in chosen.items()
+    }
+    if asks is not None:
+        states = [s for ranked in chosen.values() for _, found in ranked for s in found]
+        for found in _asked(kept, states, asks):
+            out.setdefault(found[0].key, []).extend(_first(found, ropes, accept))
+    return out
+
+
+def _asked(kept: list[RopeStart], states: list[RopeStart], asks) -> list[list[RopeStart]]:
+    """For each (state, goal) of ``states``: the retract ``asks`` gives there, if it is not a
+    logged pair, on every rope logged in that state (one per seed, in log order)."""
+    logged = {(s.rope.state, s.move) for s in kept}
+    at_state: dict[str, dict[int, LoggedRope]] = {}
+    for s in kept:
+        at_state.setdefault(s.rope.state, {}).setdefault(s.rope.seed, s.rope)
+    out = []
+    for state, goal in dict.fromkeys((s.rope.state, s.goal) for s in states):
+        move = asks(state, goal)
+        if not move or not move.startswith(RETRACTS) or (state, move) in logged:
+            continue
+        logged.add((state, move))
+        key = _key_of(state, move)
+        out.append([RopeStart(key, move, rope, goal) for rope in at_state[state].values()])
     return out
 
 

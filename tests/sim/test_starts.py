@@ -93,6 +93,23 @@ def test_harvest_ranks_pairs_by_attempts_once_per_seed(logs) -> None:
     assert [s.rope.seed for s in asked] == [1, 3]
 
 
+def test_harvest_adds_the_retracts_a_replan_asks_for(logs) -> None:
+    asked = []
+
+    def asks(state: str, goal: str) -> str | None:
+        asked.append(state)
+        return "C_I-" if state == KINK_I else "C_T-"  # C_T- at KINK_T is no logged pair
+
+    found = harvest(logs, pairs=1, ropes=2, asks=asks)
+    assert asked == [KINK_I]  # the one chosen pair's state, asked once
+    assert [(s.move, s.rope.seed) for s in found["CR-(L,out)"]] == [("C_T-", 1), ("C_T-", 3)]
+    # C_I- at KINK_I is a Cross over: another key, on every rope logged in that state
+    assert [(s.rope.state, s.move, s.rope.seed) for s in found["CR-(U,out)"]] == [
+        (KINK_I, "C_I-", 1), (KINK_I, "C_I-", 3),
+    ]  # fmt: skip
+    assert harvest(logs, pairs=1, asks=lambda state, goal: "C_T-") == harvest(logs, pairs=1)
+
+
 def test_a_rope_file_round_trips_and_bad_ones_are_refused(tmp_path: Path) -> None:
     rope = LoggedRope(KINK_I, ((0.0, 0.1, 0.2), (0.5, 0.25, 0.125)), "x.mcap", 7, 2)
     path = write_rope(tmp_path / rope.name, rope)
