@@ -111,7 +111,6 @@ KINK_T = "po:1L1U:-:1"  # its mirror, made with the T end
 KINK_R = "po:1U1L:+:1"  # the kink R_I+(1,r,+,cw) makes from straight
 KINK_3_1 = "po:1L1U:+:1"  # the trefoil's and 5_2's first kink, R_I+(1,l,+,ccw)
 OVERHAND_2 = "po:1U2L1L2U:--:1"  # the overhand after its second move
-OVERHAND = "po:1U2L3U1L2U3L:---:1"
 
 #: Every class the arm has a motion for, with its start states (derived from the model: each
 #: move applies to its state and is of the class; ``tests/sim/test_calibrate.py`` checks it).
@@ -261,10 +260,9 @@ def plan_trials(
     for c in classes:
         expected = [expected_code(s, c.name) for s in c.starts]
         for j in range(trials):
-            st = c.starts[j % len(c.starts)]
-            out.append(
-                Trial(c.name, st.state, st.move, seeds[j], expected[j % len(c.starts)], st.rope)
-            )
+            k = j % len(c.starts)
+            st = c.starts[k]
+            out.append(Trial(c.name, st.state, st.move, seeds[j], expected[k], st.rope))
     return out
 
 
