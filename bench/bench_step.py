@@ -8,6 +8,7 @@ Usage::
     python bench/bench_step.py --from po:1U2U2L1L:-+:1 --cases 4 --move "R_I-(3)" --retries 0
     python bench/bench_step.py runs/ --move "C_T+(3,l,L)" --retries 0 --rehearse --log-out steps/
     python bench/bench_step.py steps/ --continue --move "C_I-" --retries 0
+    python bench/bench_step.py runs/ --at-state po:1L2U3U1U2L3L:--+:3b --move C_I- --retries 0
 
 Full runs are chaotic: a change to one primitive changes every later step of every seed, so
 20 seeds resolve about +-2 runs per 10. This screens a primitive on fixed rope states
@@ -23,9 +24,12 @@ attempt's expected state: the way to screen moves that only replanning makes, su
 retracts ``C_I-`` and ``C_T-``. With ``--continue``, the log directory holds the case logs
 ``--log-out`` wrote, and every case whose move came out goes on with ``--move`` from its last
 rope (seed ``--seed-base + n`` for ``case-n``): a plan's moves screened one after another on
-the same ropes. With ``--from STATE`` (repeatable) instead of a log
-directory, the cases are ``--cases`` seeds of each state laid out by ``knotplan embed``, as
-``knotplan execute --from`` lays it: the way to screen moves no shipped plan makes.
+the same ropes. With ``--at-state CODE``, the cases are the first rope of each seed's logs
+recognised as CODE at a step boundary, whatever move the run made next: a move no logged
+run made there (a replan under another cost table) screened on the ropes the runs left.
+With ``--from STATE`` (repeatable) instead of a log directory, the cases are ``--cases``
+seeds of each state laid out by ``knotplan embed``, as ``knotplan execute --from`` lays it:
+the way to screen moves no shipped plan makes.
 """
 
 from __future__ import annotations
@@ -100,6 +104,23 @@ def continued(log_dir: Path, move: str) -> list[tuple[str, np.ndarray, str]]:
     return cases
 
 
+def at_state(log_dir: Path, move: str, code: str) -> list[tuple[str, np.ndarray, str]]:
+    """(log name and step, rope, expected code) for the first step boundary of each seed's
+    logs at which the rope was recognised as ``code``: ``move`` screened on every rope the
+    runs left in that state, whichever move they made there."""
+    expected = canonical_code(apply_move(from_code(code)[0], parse_move(move)).state)
+    cases, seeds = [], set()
+    for path in sorted(log_dir.glob("*.mcap")):
+        log = read_log(path)
+        seed = log.metadata.get("knotplan", {}).get("seed")
+        frames = dict(log.rope_points)
+        hit = next((s for s in log.steps if s.recognized == code and s.step in frames), None)
+        if hit is not None and seed not in seeds:
+            seeds.add(seed)
+            cases.append((f"{path.name}:{hit.step}", frames[hit.step], expected))
+    return cases
+
+
 def case_number(path: Path | str) -> int:
     """``n`` of a case log ``case-n.mcap``."""
     return int(Path(path).stem.split("-")[1])
@@ -142,6 +163,7 @@ def main() -> None:
     ap.add_argument(
         "--every-attempt", action="store_true", help="every logged attempt of the move is a case"
     )
+    ap.add_argument("--at-state", help="the move on every logged rope recognised as this code")
     ap.add_argument(
         "--continue",
         dest="continue_",
@@ -160,6 +182,8 @@ def main() -> None:
         cases = every_attempt(args.log_dir, args.move)
     elif args.continue_:
         cases = continued(args.log_dir, args.move)
+    elif args.at_state:
+        cases = at_state(args.log_dir, args.move, args.at_state)
     else:
         cases = start_states(args.log_dir, args.move)
     if not cases:
