@@ -285,7 +285,7 @@ def run_trial(trial: Trial) -> dict:
 
     t0 = time.perf_counter()
     points = (
-        rope_points(trial.rope, trial.state)
+        logged_rope_points(trial.rope, trial.state)
         if trial.rope
         else start_points(from_code(trial.state)[0])
     )
@@ -313,7 +313,7 @@ def run_trial(trial: Trial) -> dict:
     return {**rec, "rope": trial.rope} if trial.rope else rec
 
 
-def rope_points(name: str, state: str) -> np.ndarray:
+def logged_rope_points(name: str, state: str) -> np.ndarray:
     """The link centres of the shipped logged rope ``catalog/calibration/<name>``, which must
     have been recognised as ``state`` when it was logged."""
     rope = read_rope(Path(str(shipped("calibration", name))))

@@ -18,7 +18,7 @@ from __future__ import annotations
 import contextlib
 import json
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -153,13 +153,10 @@ def harvest(
     A cost table's replans ask for retracts the runs logged under another table never made;
     with ``asks`` from the table being measured, its own replans' retracts are priced too.
     """
-    seen: set[tuple[int, str, str]] = set()
-    kept = []  # in log order, one per (seed, state, move)
+    first: dict[tuple[int, str, str], RopeStart] = {}
     for start in logged_retracts(log_paths):
-        ident = (start.rope.seed, start.rope.state, start.move)
-        if ident not in seen:
-            seen.add(ident)
-            kept.append(start)
+        first.setdefault((start.rope.seed, start.rope.state, start.move), start)
+    kept = list(first.values())  # in log order, one per (seed, state, move)
     by_key: dict[str, dict[tuple[str, str], list[RopeStart]]] = {}
     for start in kept:
         pair = (start.rope.state, start.move)
@@ -249,11 +246,11 @@ def read_rope(path: str | Path) -> LoggedRope:
         raise RopeStartError(f"{p}: not a logged-rope file (format {FORMAT!r})")
     try:
         pts = np.asarray(doc["points"], dtype=float)
-        state = str(doc["state"])
+        state, log = str(doc["state"]), str(doc["log"])
+        seed, step = int(doc["seed"]), int(doc["step"])
         from_code(state)
-        rope = LoggedRope(state, (), str(doc["log"]), int(doc["seed"]), int(doc["step"]))
     except (KeyError, TypeError, ValueError, NotationError) as exc:
         raise RopeStartError(f"{p}: bad logged-rope field: {exc}") from None
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2 or not np.isfinite(pts).all():
         raise RopeStartError(f"{p}: points must be an N x 3 array of finite numbers")
-    return replace(rope, points=_rounded(pts))
+    return LoggedRope(state, _rounded(pts), log, seed, step)

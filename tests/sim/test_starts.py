@@ -10,7 +10,7 @@ import pytest
 
 from knotplan.geometry.recognize import recognize_code
 from knotplan.io.mcaplog import McapLogger
-from knotplan.sim.calibrate import CALIBRATION_CLASSES, rope_points
+from knotplan.sim.calibrate import CALIBRATION_CLASSES, logged_rope_points
 from knotplan.sim.starts import (
     FORMAT,
     LoggedRope,
@@ -29,7 +29,7 @@ def test_every_shipped_rope_reads_as_its_start_state() -> None:
     ropes = [(c.name, s) for c in CALIBRATION_CLASSES for s in c.starts if s.rope]
     assert {name for name, _ in ropes} >= {"CR-(L,out)", "CR-(L,in)", "CR-(U,out)", "CR-(U,in)"}
     for name, s in ropes:
-        points = rope_points(s.rope, s.state)
+        points = logged_rope_points(s.rope, s.state)
         assert points.shape[1] == 3 and len(points) >= 60, (name, s.rope)
         assert recognize_code(points) == s.state, (name, s.rope)
 
@@ -142,4 +142,4 @@ def test_a_rope_file_round_trips_and_bad_ones_are_refused(tmp_path: Path) -> Non
 def test_every_shipped_rope_reads_as_its_state_laid_out_again() -> None:
     starts = {(s.rope, s.state) for c in CALIBRATION_CLASSES for s in c.starts if s.rope}
     for rope, state in sorted(starts):
-        assert relaid_code(rope_points(rope, state), recognize_code, seed=0) == state, rope
+        assert relaid_code(logged_rope_points(rope, state), recognize_code, seed=0) == state, rope
